@@ -1,0 +1,101 @@
+"""The path follower: turns a route of waypoints and a pose estimate into wheel speeds.
+
+It sees only the estimate it is given, never the ground truth. It cruises at the scenario's
+speed, slows for sharp turns, corners and the goal, turns in place when the heading error is
+large, and stops within the goal tolerance. Speed and turn rate are rate-limited, as a real
+motor controller's would be.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from testbed.models import wrap_angle
+from testbed.scenario import ControllerConfig
+
+PASS_RADIUS_FACTOR = 4.0  # a waypoint already behind the robot counts as passed this close
+
+
+def _heading(a: tuple[float, float], b: tuple[float, float]) -> float:
+    return math.atan2(b[1] - a[1], b[0] - a[0])
+
+
+class WaypointFollower:
+    """Drives along ``route`` (waypoints ending at the goal) from ``start``."""
+
+    def __init__(self, route: tuple[tuple[float, float], ...], start: tuple[float, float],
+                 config: ControllerConfig, wheel_base: float, dt: float) -> None:
+        if not route:
+            raise ValueError("a route needs at least the goal")
+        self.route = route
+        self.config = config
+        self.wheel_base = wheel_base
+        self.dt = dt
+        self.index = 0
+        self.previous = start
+        self.v = 0.0  # [m/s] commanded forward speed
+        self.w = 0.0  # [rad/s] commanded turn rate
+        self.arrived = False
+
+    @property
+    def target(self) -> tuple[float, float]:
+        return self.route[self.index]
+
+    def _corner_speed(self) -> float:
+        """The speed [m/s] at which to pass the current waypoint, given the turn after it."""
+        if self.index == len(self.route) - 1:
+            return 0.0
+        turn = abs(float(wrap_angle(_heading(self.previous, self.target)
+                                    - _heading(self.target, self.route[self.index + 1]))))
+        if turn >= self.config.turn_in_place:
+            return 0.0
+        return self.config.speed * math.cos(turn)
+
+    def _advance(self, position: NDArray[np.float64]) -> float:
+        """Move on past reached waypoints; returns the distance [m] to the current target."""
+        c = self.config
+        while True:
+            target = np.asarray(self.target)
+            distance = float(np.linalg.norm(target - position))
+            if self.index == len(self.route) - 1:
+                if distance < c.goal_tolerance:
+                    self.arrived = True
+                return distance
+            behind = np.dot(target - position, target - np.asarray(self.previous)) < 0
+            if distance < c.waypoint_tolerance or (
+                    behind and distance < PASS_RADIUS_FACTOR * c.waypoint_tolerance):
+                self.previous = self.target
+                self.index += 1
+                continue
+            return distance
+
+    def step(self, pose: NDArray[np.float64]) -> tuple[float, float]:
+        """The wheel rim speeds ``(v_left, v_right)`` [m/s] for the next control tick."""
+        c = self.config
+        distance = 0.0 if self.arrived else self._advance(pose[:2])
+        if self.arrived:
+            v_goal, w_goal = 0.0, 0.0
+        else:
+            error = float(wrap_angle(math.atan2(self.target[1] - pose[1],
+                                                self.target[0] - pose[0]) - pose[2]))
+            w_goal = float(np.clip(c.heading_gain * error, -c.max_turn_rate, c.max_turn_rate))
+            if abs(error) > c.turn_in_place:
+                v_goal = 0.0
+            else:
+                braking = math.sqrt(self._corner_speed() ** 2 + 2.0 * c.max_accel * distance)
+                # the tightest circle the turn-rate limit allows must still reach the target
+                reachable = c.max_turn_rate * distance / max(2.0 * abs(math.sin(error)), 1e-9)
+                v_goal = min(c.speed * math.cos(error), braking, reachable)
+        self.v += float(np.clip(v_goal - self.v, -c.max_accel * self.dt, c.max_accel * self.dt))
+        self.w += float(np.clip(w_goal - self.w, -c.max_turn_accel * self.dt,
+                                c.max_turn_accel * self.dt))
+        half = 0.5 * self.w * self.wheel_base
+        return self.v - half, self.v + half
+
+    @property
+    def stopped(self) -> bool:
+        """Arrived and at rest."""
+        return self.arrived and self.v == 0.0 and self.w == 0.0

@@ -1,0 +1,1 @@
+"""State estimators: each is valid from construction and exposes its estimate ``x``."""

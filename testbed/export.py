@@ -1,0 +1,64 @@
+"""Files the testbed writes: results JSON and TUM trajectories, each written atomically.
+
+A file is written to a temporary name beside its target and renamed into place, so a reader
+(or a crash) never sees half a file.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from testbed.models import wrap_angle
+
+
+@contextlib.contextmanager
+def atomic_path(target: Path) -> Iterator[Path]:
+    """A temporary path beside ``target``; renamed onto it when the block ends without error."""
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, target)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+@contextlib.contextmanager
+def atomic_text(target: Path) -> Iterator[IO[str]]:
+    """A text file handle whose content replaces ``target`` only once fully written."""
+    with atomic_path(target) as tmp, tmp.open("w", encoding="utf-8") as handle:
+        yield handle
+        handle.flush()
+        os.fsync(handle.fileno())
+
+
+def write_json(target: Path, data: dict[str, Any]) -> None:
+    with atomic_text(target) as handle:
+        json.dump(data, handle, indent=2, sort_keys=False)
+        handle.write("\n")
+
+
+def write_tum(target: Path, times: NDArray[np.float64], poses: NDArray[np.float64]) -> None:
+    """A planar trajectory (k, 3) in the TUM format: ``t x y z qx qy qz qw`` per line."""
+    half = 0.5 * np.asarray(poses)[:, 2]
+    with atomic_text(target) as handle:
+        for t, (x, y, _), qz, qw in zip(times, poses, np.sin(half), np.cos(half), strict=True):
+            handle.write(f"{t:.6f} {x:.9f} {y:.9f} 0 0 0 {qz:.9f} {qw:.9f}\n")
+
+
+def read_tum(path: Path) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Times (k,) and planar poses (k, 3) from a TUM file written by :func:`write_tum`."""
+    rows = np.loadtxt(path, ndmin=2)
+    theta = wrap_angle(2.0 * np.arctan2(rows[:, 6], rows[:, 7]))
+    return rows[:, 0], np.stack([rows[:, 1], rows[:, 2], theta], axis=1)

@@ -1,0 +1,124 @@
+"""The ray-cast lidar: a fan of ``rayTestBatch`` rays from the lidar link, and the landmark
+observations derived from the rays that hit each pole.
+
+How an observation is made from the rays (all in the lidar's own frame first):
+- the bearing of a pole is the mean angle of the rays that hit it (the rays that see a pole
+  are a contiguous fan around its centre unless something hides part of it);
+- the range to its centre is the shortest hit range plus the pole's radius (the shortest ray
+  is the one closest to the centre line; the bias is below ``radius * (1 - cos(spacing))``);
+- the centre so found is moved into the robot's base frame (the axle centre) with the lidar's
+  mount offset, and the range and bearing reported are from the base origin, the point whose
+  pose the filters estimate.
+A pole hit by fewer than ``min_hits`` rays is not reported. Occlusion and the field of view
+are physical: a pole behind a wall is never hit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from testbed.models import wrap_angle
+from testbed.physics import pybullet
+from testbed.robot import Robot
+from testbed.scenario import LidarConfig
+from testbed.scene import SceneBodies
+
+
+@dataclass(frozen=True)
+class Scan:
+    """One sweep of the lidar. Angles are relative to the lidar's heading."""
+
+    origin: NDArray[np.float64]  # (3,) lidar position in the world [m]
+    heading: float  # lidar yaw in the world [rad]
+    angles: NDArray[np.float64]  # (n,) [rad]
+    ranges: NDArray[np.float64]  # (n,) [m]; max_range where nothing was hit
+    hit: NDArray[np.bool_]  # (n,)
+    landmark: NDArray[np.int64]  # (n,) index into the world's landmarks, -1 if none
+
+    def endpoints(self) -> NDArray[np.float64]:
+        """Where each ray ended, (n, 3) world [m]."""
+        a = self.heading + self.angles
+        return np.stack([self.origin[0] + self.ranges * np.cos(a),
+                         self.origin[1] + self.ranges * np.sin(a),
+                         np.full_like(a, self.origin[2])], axis=1)
+
+
+@dataclass(frozen=True)
+class Observations:
+    """Landmarks seen in one scan: ids, and range [m] and bearing [rad] from the base frame."""
+
+    ids: NDArray[np.int64]  # (m,) landmark ids as the world names them
+    ranges: NDArray[np.float64]  # (m,)
+    bearings: NDArray[np.float64]  # (m,)
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def with_noise(self, range_sigma: float, bearing_sigma: float,
+                   rng: np.random.Generator) -> Observations:
+        """The same observations with additive zero-mean Gaussian noise drawn from ``rng``."""
+        if len(self) == 0 or (range_sigma == 0.0 and bearing_sigma == 0.0):
+            return self
+        noise = rng.standard_normal((2, len(self)))
+        return Observations(self.ids, self.ranges + range_sigma * noise[0],
+                            wrap_angle(self.bearings + bearing_sigma * noise[1]))
+
+
+class Lidar:
+    """A planar lidar mounted on the robot's lidar link."""
+
+    def __init__(self, client: int, robot: Robot, scene: SceneBodies, config: LidarConfig,
+                 min_hits: int = 2) -> None:
+        self.client = client
+        self.robot = robot
+        self.scene = scene
+        self.config = config
+        self.min_hits = min_hits
+        self.angles = np.linspace(-config.fov / 2, config.fov / 2, config.rays)
+        self._landmark_bodies = np.array(scene.landmarks, dtype=int)
+
+    def scan(self) -> tuple[Scan, Observations]:
+        """Cast the rays now; returns the scan and the noise-free landmark observations."""
+        p = pybullet()
+        state = p.getLinkState(self.robot.body, self.robot.lidar_link,
+                               computeForwardKinematics=True, physicsClientId=self.client)
+        origin = np.array(state[4])
+        x, y, z, w = state[5]
+        heading = float(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+        world_angles = heading + self.angles
+        r = self.config.max_range
+        ends = np.stack([origin[0] + r * np.cos(world_angles), origin[1] + r * np.sin(world_angles),
+                         np.full_like(world_angles, origin[2])], axis=1)
+        starts = np.broadcast_to(origin, ends.shape)
+        results = p.rayTestBatch(starts.tolist(), ends.tolist(), numThreads=1,
+                                 physicsClientId=self.client)
+        body = np.array([res[0] for res in results], dtype=int)
+        fraction = np.array([res[2] for res in results])
+        hit = (body >= 0) & (body != self.robot.body)
+        ranges = np.where(hit, fraction * r, r)
+        landmark = np.full(len(results), -1, dtype=np.int64)
+        on_pole = hit & np.isin(body, self._landmark_bodies)
+        if on_pole.any():
+            points = np.array([results[i][3][:2] for i in np.flatnonzero(on_pole)])
+            landmark[on_pole] = self.scene.landmark_at(points)
+        scan = Scan(origin, heading, self.angles, ranges, hit, landmark)
+        return scan, self._observe(scan)
+
+    def _observe(self, scan: Scan) -> Observations:
+        seen = np.unique(scan.landmark[scan.landmark >= 0])
+        ids, ranges, bearings = [], [], []
+        ox, oy, _ = self.robot.geometry.lidar_offset
+        for index in seen:
+            rays = scan.landmark == index
+            if rays.sum() < self.min_hits:
+                continue
+            bearing = float(np.mean(scan.angles[rays]))
+            distance = float(np.min(scan.ranges[rays])) + float(self.scene.landmark_radius[index])
+            cx, cy = ox + distance * np.cos(bearing), oy + distance * np.sin(bearing)
+            ids.append(int(self.scene.landmark_ids[index]))
+            ranges.append(float(np.hypot(cx, cy)))
+            bearings.append(float(np.arctan2(cy, cx)))
+        return Observations(np.array(ids, dtype=np.int64), np.array(ranges), np.array(bearings))

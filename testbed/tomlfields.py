@@ -1,0 +1,155 @@
+"""Strict reading of TOML files: every field is typed and checked, unknown keys are errors.
+
+A :class:`Fields` wraps one TOML table. Each accessor takes a key, checks its type and range,
+and remembers it; :meth:`Fields.finish` then rejects any key nobody asked for, with a
+"did you mean" hint. Errors are :class:`~testbed.errors.ConfigError` naming the file and the
+dotted field path (``landmarks[2].radius``).
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from testbed.errors import ConfigError
+
+_REQUIRED: Any = object()
+
+
+def load_toml(path: Path) -> dict[str, Any]:
+    """Parse a TOML file, turning a missing file or a syntax error into a ConfigError."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(path, "", "no such file") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ConfigError(path, "", f"cannot read: {err}") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(path, "", f"not valid TOML: {err}") from None
+
+
+def _type_name(value: object) -> str:
+    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
+            list: "an array", dict: "a table"}.get(type(value), type(value).__name__)
+
+
+class Fields:
+    """One TOML table being read; see the module docstring."""
+
+    def __init__(self, data: dict[str, Any], file: Path, path: str = "") -> None:
+        self.data = data
+        self.file = file
+        self.path = path
+        self._taken: set[str] = set()
+
+    def name(self, key: str) -> str:
+        """The dotted field path of ``key`` in this table."""
+        return f"{self.path}.{key}" if self.path else key
+
+    def error(self, key: str, problem: str) -> ConfigError:
+        return ConfigError(self.file, self.name(key), problem)
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def _raw(self, key: str, default: Any) -> Any:
+        self._taken.add(key)
+        if key in self.data:
+            return self.data[key]
+        if default is _REQUIRED:
+            raise self.error(key, "is required but missing")
+        return default
+
+    def number(self, key: str, default: Any = _REQUIRED, *, positive: bool = False,
+               minimum: float | None = None, maximum: float | None = None) -> float:
+        """A finite real number (an integer is accepted), optionally range-checked."""
+        value = self._raw(key, default)
+        return self._check_number(key, value, positive=positive, minimum=minimum,
+                                  maximum=maximum)
+
+    def _check_number(self, key: str, value: Any, *, positive: bool = False,
+                      minimum: float | None = None, maximum: float | None = None) -> float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise self.error(key, f"must be a number, not {_type_name(value)}")
+        number = float(value)
+        if not math.isfinite(number):
+            raise self.error(key, f"must be finite, not {number}")
+        if positive and number <= 0:
+            raise self.error(key, f"must be positive, not {value}")
+        if minimum is not None and number < minimum:
+            raise self.error(key, f"must be at least {minimum:g}, not {value}")
+        if maximum is not None and number > maximum:
+            raise self.error(key, f"must be at most {maximum:g}, not {value}")
+        return number
+
+    def integer(self, key: str, default: Any = _REQUIRED, *, minimum: int | None = None,
+                maximum: int | None = None) -> int:
+        value = self._raw(key, default)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(key, f"must be an integer, not {_type_name(value)}")
+        if minimum is not None and value < minimum:
+            raise self.error(key, f"must be at least {minimum}, not {value}")
+        if maximum is not None and value > maximum:
+            raise self.error(key, f"must be at most {maximum}, not {value}")
+        return value
+
+    def string(self, key: str, default: Any = _REQUIRED, *,
+               choices: tuple[str, ...] | None = None) -> str:
+        value = self._raw(key, default)
+        if not isinstance(value, str):
+            raise self.error(key, f"must be a string, not {_type_name(value)}")
+        if choices is not None and value not in choices:
+            raise self.error(key, f"must be one of {', '.join(choices)}, not {value!r}")
+        return value
+
+    def boolean(self, key: str, default: Any = _REQUIRED) -> bool:
+        value = self._raw(key, default)
+        if not isinstance(value, bool):
+            raise self.error(key, f"must be true or false, not {_type_name(value)}")
+        return value
+
+    def vector(self, key: str, length: int, default: Any = _REQUIRED) -> tuple[float, ...]:
+        """An array of exactly ``length`` finite numbers."""
+        value = self._raw(key, default)
+        return self._check_vector(key, value, length)
+
+    def _check_vector(self, key: str, value: Any, length: int) -> tuple[float, ...]:
+        if not isinstance(value, list) or len(value) != length:
+            raise self.error(key, f"must be an array of {length} numbers, not {value!r}")
+        return tuple(self._check_number(f"{key}[{i}]", item) for i, item in enumerate(value))
+
+    def points(self, key: str, default: Any = _REQUIRED) -> tuple[tuple[float, float], ...]:
+        """An array of [x, y] pairs."""
+        value = self._raw(key, default)
+        if not isinstance(value, list):
+            raise self.error(key, f"must be an array of [x, y] pairs, not {_type_name(value)}")
+        return tuple(self._check_vector(f"{key}[{i}]", item, 2)  # type: ignore[misc]
+                     for i, item in enumerate(value))
+
+    def table(self, key: str, *, required: bool = False) -> Fields:
+        """A sub-table; an absent optional one reads as empty, so every field takes its default."""
+        value = self._raw(key, _REQUIRED if required else {})
+        if not isinstance(value, dict):
+            raise self.error(key, f"must be a table, not {_type_name(value)}")
+        return Fields(value, self.file, self.name(key))
+
+    def tables(self, key: str) -> list[Fields]:
+        """An array of tables (``[[key]]``); absent reads as empty."""
+        value = self._raw(key, [])
+        if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+            raise self.error(key, "must be an array of tables ([[" + key + "]])")
+        return [Fields(v, self.file, f"{self.name(key)}[{i}]") for i, v in enumerate(value)]
+
+    def finish(self) -> None:
+        """Reject every key that no accessor asked for."""
+        for key in self.data:
+            if key not in self._taken:
+                close = difflib.get_close_matches(key, sorted(self._taken), n=1)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                known = ", ".join(sorted(self._taken)) or "none"
+                raise self.error(key, f"unknown key{hint}; known keys here: {known}")

@@ -1,0 +1,235 @@
+"""World files: a documented TOML format, loaded into frozen, validated objects.
+
+The format is described in ``worlds/README.md``. A :class:`World` knows its geometry and
+yields the 2-D :class:`~testbed.footprint.Footprint` used by planning and validation; turning
+it into PyBullet bodies is :mod:`testbed.scene`'s job.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from testbed.footprint import Circle, Footprint, Rectangle
+from testbed.tomlfields import Fields, load_toml
+
+DEFAULT_WALL_THICKNESS = 0.05  # [m]
+DEFAULT_HEIGHT = 0.3  # [m] walls, boxes, cylinders and landmark poles
+DEFAULT_LANDMARK_RADIUS = 0.02  # [m]
+
+
+@dataclass(frozen=True)
+class Wall:
+    """A straight wall: a box centred on the segment ``start``-``end`` [m], ``thickness`` wide,
+    reaching ``thickness / 2`` past each end so that walls meeting at a point close the corner."""
+
+    start: tuple[float, float]
+    end: tuple[float, float]
+    thickness: float
+    height: float
+
+    def rectangle(self) -> Rectangle:
+        (x0, y0), (x1, y1) = self.start, self.end
+        length = math.hypot(x1 - x0, y1 - y0)
+        return Rectangle(((x0 + x1) / 2, (y0 + y1) / 2),
+                         (length / 2 + self.thickness / 2, self.thickness / 2),
+                         math.atan2(y1 - y0, x1 - x0))
+
+
+@dataclass(frozen=True)
+class Box:
+    """A box obstacle standing on the floor: centre [m], size along its own x, y [m], yaw [rad]."""
+
+    center: tuple[float, float]
+    size: tuple[float, float]
+    height: float
+    yaw: float
+
+    def rectangle(self) -> Rectangle:
+        return Rectangle(self.center, (self.size[0] / 2, self.size[1] / 2), self.yaw)
+
+
+@dataclass(frozen=True)
+class Cylinder:
+    """A round obstacle (a pillar): centre [m], radius [m]."""
+
+    center: tuple[float, float]
+    radius: float
+    height: float
+
+
+@dataclass(frozen=True)
+class Landmark:
+    """A pole at a known place with a unique id: the lidar sees it, and so do the filters."""
+
+    id: int
+    position: tuple[float, float]
+    radius: float
+    height: float
+
+
+@dataclass(frozen=True)
+class FrictionZone:
+    """A rectangle of floor with its own friction coefficient (a wet or polished patch)."""
+
+    name: str
+    min: tuple[float, float]
+    max: tuple[float, float]
+    friction: float
+
+    def contains(self, x: float, y: float) -> bool:
+        return self.min[0] <= x <= self.max[0] and self.min[1] <= y <= self.max[1]
+
+
+@dataclass(frozen=True)
+class World:
+    """A validated world: bounds, floor, obstacles, landmarks and friction zones."""
+
+    name: str
+    description: str
+    path: Path
+    bounds_min: tuple[float, float]
+    bounds_max: tuple[float, float]
+    floor_friction: float
+    walls: tuple[Wall, ...]
+    boxes: tuple[Box, ...]
+    cylinders: tuple[Cylinder, ...]
+    landmarks: tuple[Landmark, ...]
+    zones: tuple[FrictionZone, ...]
+
+    def obstacle_footprint(self) -> Footprint:
+        """Walls, boxes and cylinders, without the landmark poles."""
+        rects = tuple(w.rectangle() for w in self.walls) + tuple(b.rectangle() for b in self.boxes)
+        circles = tuple(Circle(c.center, c.radius) for c in self.cylinders)
+        return Footprint(self.bounds_min, self.bounds_max, rects, circles)
+
+    def footprint(self) -> Footprint:
+        """Everything the robot can run into: obstacles and landmark poles alike."""
+        obstacles = self.obstacle_footprint()
+        poles = tuple(Circle(m.position, m.radius) for m in self.landmarks)
+        return Footprint(self.bounds_min, self.bounds_max, obstacles.rectangles,
+                         obstacles.circles + poles)
+
+    def friction_at(self, x: float, y: float) -> float:
+        """The floor's friction coefficient at a point."""
+        for zone in self.zones:
+            if zone.contains(x, y):
+                return zone.friction
+        return self.floor_friction
+
+    def landmark_positions(self) -> np.ndarray:
+        """Landmark centres, shape (n, 2) [m], in the order of :attr:`landmarks`."""
+        return np.array([m.position for m in self.landmarks], dtype=float).reshape(-1, 2)
+
+
+def _read_bounds(root: Fields) -> tuple[tuple[float, float], tuple[float, float]]:
+    bounds = root.table("bounds", required=True)
+    lo = bounds.vector("min", 2)
+    hi = bounds.vector("max", 2)
+    bounds.finish()
+    if not (hi[0] > lo[0] and hi[1] > lo[1]):
+        raise bounds.error("max", f"must be greater than min {list(lo)} on both axes, "
+                           f"not {list(hi)}")
+    return (lo[0], lo[1]), (hi[0], hi[1])
+
+
+def _inside(point: tuple[float, ...], lo: tuple[float, float], hi: tuple[float, float],
+            tol: float = 0.0) -> bool:
+    return all(lo[i] - tol <= point[i] <= hi[i] + tol for i in range(2))
+
+
+def load_world(path: Path) -> World:
+    """Read and validate a world file; any problem is a one-line ConfigError."""
+    root = Fields(load_toml(path), path)
+    name = root.string("name", path.stem)
+    description = root.string("description", "")
+    lo, hi = _read_bounds(root)
+    floor = root.table("floor")
+    floor_friction = floor.number("friction", 0.8, positive=True)
+    floor.finish()
+
+    def where(f: Fields, key: str, value: tuple[float, ...], tol: float = 0.0) -> None:
+        if not _inside(value, lo, hi, tol):
+            raise f.error(key, f"{list(value)} lies outside the bounds {list(lo)}-{list(hi)}")
+
+    walls = []
+    for f in root.tables("walls"):
+        start, end = f.vector("from", 2), f.vector("to", 2)
+        thickness = f.number("thickness", DEFAULT_WALL_THICKNESS, positive=True)
+        height = f.number("height", DEFAULT_HEIGHT, positive=True)
+        f.finish()
+        where(f, "from", start, thickness)
+        where(f, "to", end, thickness)
+        if math.dist(start, end) == 0:
+            raise f.error("to", "must differ from 'from' (a wall needs a length)")
+        walls.append(Wall((start[0], start[1]), (end[0], end[1]), thickness, height))
+
+    boxes = []
+    for f in root.tables("boxes"):
+        center, size = f.vector("center", 2), f.vector("size", 2)
+        for i, s in enumerate(size):
+            if s <= 0:
+                raise f.error(f"size[{i}]", f"must be positive, not {s:g}")
+        height = f.number("height", DEFAULT_HEIGHT, positive=True)
+        yaw = math.radians(f.number("yaw_deg", 0.0))
+        f.finish()
+        where(f, "center", center)
+        boxes.append(Box((center[0], center[1]), (size[0], size[1]), height, yaw))
+
+    cylinders = []
+    for f in root.tables("cylinders"):
+        center = f.vector("center", 2)
+        radius = f.number("radius", positive=True)
+        height = f.number("height", DEFAULT_HEIGHT, positive=True)
+        f.finish()
+        where(f, "center", center)
+        cylinders.append(Cylinder((center[0], center[1]), radius, height))
+
+    obstacles = Footprint(lo, hi, tuple(w.rectangle() for w in walls)
+                          + tuple(b.rectangle() for b in boxes),
+                          tuple(Circle(c.center, c.radius) for c in cylinders))
+    landmarks: list[Landmark] = []
+    seen: dict[int, int] = {}
+    for i, f in enumerate(root.tables("landmarks")):
+        ident = f.integer("id", minimum=0)
+        position = f.vector("position", 2)
+        radius = f.number("radius", DEFAULT_LANDMARK_RADIUS, positive=True)
+        height = f.number("height", DEFAULT_HEIGHT, positive=True)
+        f.finish()
+        if ident in seen:
+            raise f.error("id", f"duplicate landmark id {ident} (also landmarks[{seen[ident]}])")
+        seen[ident] = i
+        where(f, "position", position)
+        clearance = float(obstacles.distance([position])[0])
+        if clearance < radius:
+            raise f.error("position", f"landmark {ident} at {list(position)} lies inside or "
+                          f"touches a wall or obstacle (clearance {clearance:.3f} m < radius "
+                          f"{radius:g} m)")
+        for j, other in enumerate(landmarks):
+            if math.dist(other.position, position) < other.radius + radius:
+                raise f.error("position", f"landmark {ident} overlaps landmark {other.id} "
+                              f"(landmarks[{j}])")
+        landmarks.append(Landmark(ident, (position[0], position[1]), radius, height))
+
+    zones: list[FrictionZone] = []
+    for i, f in enumerate(root.tables("zones")):
+        zone_name = f.string("name", f"zone{i}")
+        zmin, zmax = f.vector("min", 2), f.vector("max", 2)
+        friction = f.number("friction", positive=True)
+        f.finish()
+        if not (zmax[0] > zmin[0] and zmax[1] > zmin[1]):
+            raise f.error("max", f"must be greater than min {list(zmin)} on both axes")
+        where(f, "min", zmin)
+        where(f, "max", zmax)
+        for j, other in enumerate(zones):
+            if (zmin[0] < other.max[0] and other.min[0] < zmax[0]
+                    and zmin[1] < other.max[1] and other.min[1] < zmax[1]):
+                raise f.error("min", f"zone {zone_name!r} overlaps zone {other.name!r} "
+                              f"(zones[{j}])")
+        zones.append(FrictionZone(zone_name, (zmin[0], zmin[1]), (zmax[0], zmax[1]), friction))
+    root.finish()
+    return World(name, description, path, lo, hi, floor_friction, tuple(walls), tuple(boxes),
+                 tuple(cylinders), tuple(landmarks), tuple(zones))
