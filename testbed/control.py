@@ -17,6 +17,7 @@ from testbed.models import wrap_angle
 from testbed.scenario import ControllerConfig
 
 PASS_RADIUS_FACTOR = 4.0  # a waypoint already behind the robot counts as passed this close
+LOOKAHEAD = 0.12  # [m] the robot steers for a point this far ahead along the current segment
 
 
 def _heading(a: tuple[float, float], b: tuple[float, float]) -> float:
@@ -72,6 +73,18 @@ class WaypointFollower:
                 continue
             return distance
 
+    def carrot(self, position: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The point [m] the robot steers for: ``LOOKAHEAD`` beyond its projection onto the
+        current segment, never past the segment's end; so it keeps to the route between
+        waypoints instead of cutting across."""
+        a, b = np.asarray(self.previous), np.asarray(self.target)
+        along = b - a
+        length = float(np.linalg.norm(along))
+        if length < 1e-9:
+            return b
+        s = float(np.clip(np.dot(position - a, along) / length, 0.0, length))
+        return a + along * min(s + LOOKAHEAD, length) / length
+
     def step(self, pose: NDArray[np.float64]) -> tuple[float, float]:
         """The wheel rim speeds ``(v_left, v_right)`` [m/s] for the next control tick."""
         c = self.config
@@ -79,13 +92,15 @@ class WaypointFollower:
         if self.arrived:
             v_goal, w_goal = 0.0, 0.0
         else:
-            error = float(wrap_angle(math.atan2(self.target[1] - pose[1],
-                                                self.target[0] - pose[0]) - pose[2]))
+            aim = self.carrot(pose[:2])
+            error = float(wrap_angle(math.atan2(aim[1] - pose[1], aim[0] - pose[0]) - pose[2]))
             w_goal = float(np.clip(c.heading_gain * error, -c.max_turn_rate, c.max_turn_rate))
             if abs(error) > c.turn_in_place:
                 v_goal = 0.0
             else:
-                braking = math.sqrt(self._corner_speed() ** 2 + 2.0 * c.max_accel * distance)
+                # brake so as to pass the waypoint (or stop at the goal) at the corner speed
+                braking = math.sqrt(self._corner_speed() ** 2
+                                    + 2.0 * c.max_accel * max(distance - c.waypoint_tolerance, 0.0))
                 # the tightest circle the turn-rate limit allows must still reach the target
                 reachable = c.max_turn_rate * distance / max(2.0 * abs(math.sin(error)), 1e-9)
                 v_goal = min(c.speed * math.cos(error), braking, reachable)

@@ -1,0 +1,212 @@
+"""Rerun recordings of runs and worlds: the one module that imports rerun.
+
+Entity paths follow the frame tree: ``world/map/...`` holds the static geometry,
+``world/robot`` carries the true pose over the ``sim_time`` timeline (the robot's model and
+its landmark observations are its children), ``world/<estimator>/...`` each estimate, and
+``world/lidar/rays`` each scan. Whole paths are logged as static lines as well, so a
+recording reads well at a glance before the timeline is played. Time series are buffered by
+the run and sent as columns (``send_columns``: under 1 us a row, against 100-270 us for a
+``log`` call, ``../shared/MEASURED.md``).
+
+A recording is written to a temporary file and renamed into place when complete.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from testbed.export import atomic_path
+from testbed.run import RunResult
+from testbed.world import World
+
+TIMELINE = "sim_time"
+FLOOR_Z = 0.001  # [m] flat things sit just above the floor so that they stay visible
+PATH_Z = 0.05  # [m] trajectories are drawn at lidar height
+COLOURS = {
+    "truth": (40, 200, 60),
+    "odometry": (30, 30, 30),
+    "ekf": (230, 140, 20),
+    "ukf": (60, 120, 230),
+    "faukf": (0, 200, 220),
+    "aukf": (170, 60, 200),
+}
+WALL_COLOUR = (140, 140, 155)
+OBSTACLE_COLOUR = (190, 140, 90)
+LANDMARK_COLOUR = (245, 190, 25)
+ZONE_COLOUR = (80, 150, 255, 90)
+RAY_COLOUR = (255, 60, 60, 110)
+MISS_COLOUR = (255, 140, 140, 40)
+
+
+def _yaw_quaternions(yaws: np.ndarray) -> np.ndarray:
+    half = 0.5 * np.asarray(yaws, dtype=float)
+    zeros = np.zeros_like(half)
+    return np.stack([zeros, zeros, np.sin(half), np.cos(half)], axis=1)
+
+
+def _flat(points: np.ndarray, z: float) -> np.ndarray:
+    return np.column_stack([points[:, :2], np.full(len(points), z)])
+
+
+def log_world(rec: rr.RecordingStream, world: World) -> None:
+    """The world's static geometry under ``world/map``."""
+    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    (x0, y0), (x1, y1) = world.bounds_min, world.bounds_max
+    rec.log("world/map/bounds", rr.LineStrips3D(
+        [[[x0, y0, 0], [x1, y0, 0], [x1, y1, 0], [x0, y1, 0], [x0, y0, 0]]],
+        colors=[(90, 90, 90)], radii=0.005), static=True)
+    for key, items, colour in (("walls", world.walls, WALL_COLOUR),
+                               ("boxes", world.boxes, OBSTACLE_COLOUR)):
+        if not items:
+            continue
+        rects = [item.rectangle() for item in items]
+        heights = np.array([item.height for item in items])
+        rec.log(f"world/map/{key}", rr.Boxes3D(
+            centers=[(*r.center, h / 2) for r, h in zip(rects, heights, strict=True)],
+            half_sizes=[(*r.half_extents, h / 2) for r, h in zip(rects, heights, strict=True)],
+            quaternions=_yaw_quaternions(np.array([r.yaw for r in rects])),
+            colors=[colour], fill_mode="solid"), static=True)
+    if world.cylinders:
+        rec.log("world/map/cylinders", rr.Cylinders3D(
+            lengths=[c.height for c in world.cylinders], radii=[c.radius for c in world.cylinders],
+            centers=[(*c.center, c.height / 2) for c in world.cylinders],
+            colors=[OBSTACLE_COLOUR], fill_mode="solid"), static=True)
+    if world.landmarks:
+        rec.log("world/map/landmarks", rr.Cylinders3D(
+            lengths=[m.height for m in world.landmarks], radii=[m.radius for m in world.landmarks],
+            centers=[(*m.position, m.height / 2) for m in world.landmarks],
+            labels=[f"L{m.id}" for m in world.landmarks], show_labels=False,
+            colors=[LANDMARK_COLOUR], fill_mode="solid"), static=True)
+    if world.zones:
+        rec.log("world/map/zones", rr.Boxes3D(
+            mins=[(*z.min, 0.0) for z in world.zones],
+            sizes=[(z.max[0] - z.min[0], z.max[1] - z.min[1], FLOOR_Z) for z in world.zones],
+            labels=[f"{z.name} (friction {z.friction:g})" for z in world.zones],
+            colors=[ZONE_COLOUR], fill_mode="solid"), static=True)
+
+
+def _log_robot_model(rec: rr.RecordingStream) -> None:
+    """A simple model of the robot in its base frame (the axle centre), below ``world/robot``."""
+    rec.log("world/robot/chassis", rr.Boxes3D(centers=[(-0.003, 0, 0)],
+                                              half_sizes=[(0.03, 0.02, 0.01)],
+                                              colors=[(50, 100, 205)], fill_mode="solid"),
+            static=True)
+    rec.log("world/robot/wheels", rr.Cylinders3D(
+        lengths=[0.008, 0.008], radii=[0.015, 0.015], centers=[(0, 0.025, 0), (0, -0.025, 0)],
+        rotation_axis_angles=[rr.RotationAxisAngle(axis=(1, 0, 0), degrees=90)] * 2,
+        colors=[(25, 25, 25)], fill_mode="solid"), static=True)
+
+
+def _scalars(rec: rr.RecordingStream, path: str, times: np.ndarray, values: np.ndarray) -> None:
+    rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=times)],
+                     columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=float)))
+
+
+def log_run(rec: rr.RecordingStream, result: RunResult) -> None:
+    """Everything a run produced: poses, paths, scans, observations and time series."""
+    scenario = result.scenario
+    log_world(rec, scenario.world)
+    _log_robot_model(rec)
+    t = result.times
+    index = [rr.TimeColumn(TIMELINE, duration=t)]
+    rec.send_columns("world/robot", indexes=index, columns=rr.Transform3D.columns(
+        translation=result.truth_z[:, :3], quaternion=result.truth_z[:, 3:]))
+    rec.log("world/truth/path", rr.LineStrips3D([_flat(result.truth, PATH_Z)],
+                                                colors=[COLOURS["truth"]], radii=0.004),
+            static=True)
+    goal = np.array([[*scenario.goal, FLOOR_Z]])
+    rec.log("world/route", rr.LineStrips3D(
+        [_flat(np.array([scenario.start[:2], *scenario.route]), FLOOR_Z)],
+        colors=[(220, 60, 60)], radii=0.003), static=True)
+    rec.log("world/goal", rr.Points3D(goal, radii=scenario.controller.goal_tolerance,
+                                      colors=[(220, 60, 60)], labels=["goal"]), static=True)
+    for name, estimate in result.estimates.items():
+        colour = COLOURS.get(name, (120, 120, 120))
+        rec.log(f"world/{name}/path", rr.LineStrips3D([_flat(estimate, PATH_Z)], colors=[colour],
+                                                       radii=0.003), static=True)
+        rec.send_columns(f"world/{name}/pose", indexes=index, columns=rr.Points3D.columns(
+            positions=_flat(estimate, PATH_Z), colors=np.tile(colour, (len(t), 1)),
+            radii=np.full(len(t), 0.01)))
+        error = np.hypot(*(estimate[:, :2] - result.truth[:, :2]).T)
+        _scalars(rec, f"errors/position/{name}", t, error)
+    _scalars(rec, "encoders/ds_l", t, result.encoders[:, 0])
+    _scalars(rec, "encoders/ds_r", t, result.encoders[:, 1])
+    for i, side in enumerate(("left", "right")):
+        _scalars(rec, f"wheels/{side}/commanded", t, result.wheel_commands[:, i])
+        _scalars(rec, f"wheels/{side}/measured", t, result.wheel_speeds[:, i])
+    for record in result.scans:
+        rec.set_time(TIMELINE, duration=record.t)
+        scan = record.scan
+        ends = scan.endpoints()
+        rec.log("world/lidar/rays", rr.LineStrips3D(
+            [[scan.origin, end] for end in ends], radii=0.0008,
+            colors=[RAY_COLOUR if h else MISS_COLOUR for h in scan.hit]))
+        obs = record.observations
+        local = np.column_stack([obs.ranges * np.cos(obs.bearings),
+                                 obs.ranges * np.sin(obs.bearings), np.full(len(obs), 0.03)])
+        rec.log("world/robot/observations", rr.Points3D(
+            local.reshape(-1, 3), radii=0.012, colors=[(255, 0, 200)],
+            labels=[f"L{i}" for i in obs.ids]))
+    rec.log("summary", rr.TextDocument(summary_markdown(result.summary),
+                                       media_type=rr.MediaType.MARKDOWN), static=True)
+
+
+def summary_markdown(summary: dict[str, Any]) -> str:
+    """The run's summary as a Markdown table, for the recording's text panel."""
+    lines = [f"# {summary['scenario']} (world {summary['world']}, seed {summary['seed']})", "",
+             f"{summary['sim_s']:.2f} s simulated, {summary['distance_m']:.2f} m driven, "
+             f"goal reached: {summary['goal_reached']}, collisions: {summary['collisions']}", "",
+             "| estimator | rmse x [m] | rmse y [m] | rmse theta [rad] | rmse pos [m] "
+             "| final error [m] |", "|---|---|---|---|---|---|"]
+    for name, e in summary["estimators"].items():
+        lines.append(f"| {name} | {e['rmse_x']:.4f} | {e['rmse_y']:.4f} | "
+                     f"{e['rmse_theta']:.4f} | {e['rmse_pos']:.4f} | {e['final_error_m']:.4f} |")
+    return "\n".join(lines)
+
+
+def blueprint(world: World, with_run: bool) -> rrb.Blueprint:
+    """The layout a recording opens with: the world large on the left, looked at from above
+    and behind its lower edge; the summary and the time series on the right."""
+    (x0, y0), (x1, y1) = world.bounds_min, world.bounds_max
+    centre = ((x0 + x1) / 2, (y0 + y1) / 2, 0.0)
+    span = max(x1 - x0, y1 - y0)
+    world_view = rrb.Spatial3DView(
+        origin="world", name="world",
+        eye_controls=rrb.EyeControls3D(position=(centre[0], centre[1] - 0.55 * span, 0.95 * span),
+                                       look_target=centre, eye_up=(0, 0, 1)))
+    if not with_run:
+        return rrb.Blueprint(world_view, collapse_panels=True)
+    side = rrb.Vertical(
+        rrb.TextDocumentView(origin="summary", name="summary"),
+        rrb.TimeSeriesView(origin="errors/position", name="position error [m]"),
+        rrb.TimeSeriesView(origin="wheels", name="wheel rim speeds [m/s]"),
+        rrb.TimeSeriesView(origin="encoders", name="encoder increments [m]"),
+        row_shares=[1.2, 1, 1, 1])
+    return rrb.Blueprint(rrb.Horizontal(world_view, side, column_shares=[2, 1]),
+                         collapse_panels=True)
+
+
+def _write(target: Path, recording_id: str, layout: rrb.Blueprint, fill: Any) -> None:
+    with atomic_path(target) as tmp:
+        rec = rr.RecordingStream("testbed", recording_id=recording_id)
+        rec.save(tmp, default_blueprint=layout)
+        fill(rec)
+        rec.flush()
+        rec.disconnect()
+
+
+def write_run_recording(target: Path, result: RunResult) -> None:
+    """Write the recording of one run to ``target`` (an ``.rrd`` file)."""
+    _write(target, f"{result.scenario.name}-seed{result.seed}",
+           blueprint(result.scenario.world, with_run=True), lambda rec: log_run(rec, result))
+
+
+def write_world_recording(target: Path, world: World) -> None:
+    """Write a recording of a world's geometry alone."""
+    _write(target, f"world-{world.name}", blueprint(world, with_run=False),
+           lambda rec: log_world(rec, world))
