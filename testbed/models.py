@@ -17,7 +17,8 @@ def wrap_angle(angle: ArrayLike) -> NDArray[np.float64]:
     return np.where(wrapped == -np.pi, np.pi, wrapped)
 
 
-def motion(x: NDArray[np.float64], u: NDArray[np.float64], wheel_base: float) -> NDArray[np.float64]:
+def motion(x: NDArray[np.float64], u: NDArray[np.float64],
+           wheel_base: float) -> NDArray[np.float64]:
     """The midpoint odometry model (METHOD.md eq. 10): the pose after rolling ``u``.
 
     ``ds = (ds_r + ds_l) / 2``, ``dtheta = (ds_r - ds_l) / L``; the robot moves ``ds`` along

@@ -10,7 +10,7 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
-from testbed.errors import ConfigError
+from testbed.errors import ConfigError, TestbedError
 
 _KINDS = {"urdf": ("assets/urdf", ".urdf"), "world": ("worlds", ".toml"),
           "scenario": ("scenarios", ".toml")}
@@ -55,4 +55,6 @@ def resolve(kind: str, name_or_path: str, relative_to: Path | None = None,
                else f"no shipped {kind} named {name_or_path!r} (shipped: {known})")
     if referenced_from is not None:
         raise ConfigError(referenced_from[0], referenced_from[1], problem)
-    raise ConfigError(path, "", problem)
+    if looks_like_path:
+        raise ConfigError(path, "", f"no such {kind} file")
+    raise TestbedError(problem)

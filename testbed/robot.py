@@ -57,14 +57,23 @@ class Robot:
         self.geometry = self._measure_geometry(joints)
         # The base's reported position is its centre of mass; the pose we mean is the base frame.
         self._com_offset = np.array(p.getDynamicsInfo(self.body, -1, physicsClientId=client)[3])
-        r = self.geometry.wheel_radius
-        p.resetBasePositionAndOrientation(
-            self.body, [start[0], start[1], r],
-            p.getQuaternionFromEuler([0, 0, start[2]]), physicsClientId=client)
+        self.place(start)
         self._set_dynamics(joints)
         self._wheel_friction = [math.nan, math.nan]
         self.update_floor_friction()
         self._last_angles = self.wheel_angles()
+
+    def place(self, pose: tuple[float, float, float]) -> None:
+        """Put the robot at rest on the floor with its base frame at ``pose`` [m, m, rad]."""
+        p = pybullet()
+        # PyBullet places the base's centre of mass; put the base frame on the pose.
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        ox, oy, oz = self._com_offset
+        p.resetBasePositionAndOrientation(
+            self.body, [pose[0] + c * ox - s * oy, pose[1] + s * ox + c * oy,
+                        self.geometry.wheel_radius + oz],
+            p.getQuaternionFromEuler([0, 0, pose[2]]), physicsClientId=self.client)
+        p.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0], physicsClientId=self.client)
 
     def _measure_geometry(self, joints: dict[str, int]) -> RobotGeometry:
         p = pybullet()

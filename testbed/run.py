@@ -20,16 +20,12 @@ from numpy.typing import NDArray
 
 from testbed import models
 from testbed.control import WaypointFollower
-from testbed.errors import ConfigError
 from testbed.estimators.odometry import Odometry
-from testbed.lidar import Lidar, Observations, Scan
+from testbed.lidar import Observations, Scan
 from testbed.metrics import error_summary, path_length
-from testbed.physics import Physics, connect, disconnect, pybullet
-from testbed.robot import Robot
 from testbed.scenario import Scenario
-from testbed.scene import build_scene
+from testbed.sim import Simulation
 
-SETTLE_S = 0.1  # [s] the robot settles on its wheels before the clock starts
 Progress = Callable[[float, float], None]  # (sim time, time limit) [s]
 
 
@@ -57,15 +53,6 @@ class RunResult:
     summary: dict[str, Any] = field(default_factory=dict)
 
 
-def _check_start_clearance(scenario: Scenario, radius: float) -> None:
-    footprint = scenario.world.footprint()
-    for key, xy in (("start", scenario.start[:2]), ("goal", scenario.goal)):
-        if not footprint.is_free([xy], radius)[0]:
-            raise ConfigError(scenario.path, key,
-                              f"{list(xy)}: the robot (radius {radius:.3f} m) does not fit "
-                              f"there: it would touch an obstacle or leave the bounds")
-
-
 def run_scenario(scenario: Scenario, seed: int | None = None,
                  progress: Progress | None = None) -> RunResult:
     """Run ``scenario`` headless with ``seed`` (default: the scenario's) and return the result."""
@@ -73,24 +60,15 @@ def run_scenario(scenario: Scenario, seed: int | None = None,
     rng = np.random.default_rng(seed)
     rates = scenario.rates
     dt = 1.0 / rates.control_hz
-    client = connect(Physics(time_step=1.0 / rates.physics_hz,
-                             solver_iterations=rates.solver_iterations))
     wall_start = time.perf_counter()
-    try:
-        p = pybullet()
-        scene = build_scene(client, scenario.world)
-        robot = Robot(client, scenario.robot, scenario.world, scenario.start)
-        _check_start_clearance(scenario, robot.geometry.radius)
-        lidar = Lidar(client, robot, scene, scenario.lidar)
-        for _ in range(round(SETTLE_S * rates.physics_hz)):
-            p.stepSimulation(physicsClientId=client)
-        robot.read_encoders()
+    with Simulation(scenario) as sim:
+        robot = sim.robot
         wheel_base = robot.geometry.wheel_base
         estimators = [Odometry(np.array(scenario.start), wheel_base, models.motion)]
         cpu = {e.name: 0.0 for e in estimators}
         controller = WaypointFollower(scenario.route, scenario.start[:2], scenario.controller,
                                       wheel_base, dt)
-        solid = scene.solid
+        solid = sim.scene.solid
         times: list[float] = []
         truth: list[NDArray[np.float64]] = []
         truth_3d: list[NDArray[np.float64]] = []
@@ -100,8 +78,7 @@ def run_scenario(scenario: Scenario, seed: int | None = None,
         speeds: list[NDArray[np.float64]] = []
         scans: list[ScanRecord] = []
         collisions, touching, max_tilt = 0, False, 0.0
-        ticks = int(math.floor(scenario.duration_s * rates.control_hz + 1e-9))
-        steps = 0
+        ticks = math.floor(scenario.duration_s * rates.control_hz + 1e-9)
         for k in range(ticks + 1):
             t = k * dt
             u = robot.read_encoders()
@@ -111,7 +88,7 @@ def run_scenario(scenario: Scenario, seed: int | None = None,
                     estimator.predict(u)
                     cpu[estimator.name] += time.process_time() - began
             if k % rates.ticks_per_scan == 0:
-                scan, seen = lidar.scan()
+                scan, seen = sim.lidar.scan()
                 noise = scenario.lidar.noise_at(t)
                 scans.append(ScanRecord(t, scan, seen.with_noise(noise.range_sigma,
                                                                  noise.bearing_sigma, rng)))
@@ -133,12 +110,8 @@ def run_scenario(scenario: Scenario, seed: int | None = None,
                 commands.append((0.0, 0.0))
                 break
             commands.append(robot.command(*controller.step(estimators[0].x)))
-            for _ in range(rates.substeps):
-                robot.update_floor_friction()
-                p.stepSimulation(physicsClientId=client)
-            steps += rates.substeps
-    finally:
-        disconnect(client)
+            sim.step(rates.substeps)
+        steps = sim.steps
     wall_s = time.perf_counter() - wall_start
     result = RunResult(
         scenario=scenario, seed=seed, times=np.array(times), truth=np.array(truth),

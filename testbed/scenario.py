@@ -39,7 +39,7 @@ class Rates:
 @dataclass(frozen=True)
 class RobotConfig:
     urdf: Path
-    wheel_friction: float  # friction coefficient of the tyres (PyBullet multiplies it by the floor's)
+    wheel_friction: float  # tyre friction coefficient; PyBullet multiplies it by the floor's
     max_wheel_torque: float  # [N m] motor torque limit per wheel
     max_wheel_speed: float  # [m/s] rim speed limit per wheel
     encoder_ticks_per_rev: int  # 0: ideal encoders (joint angle as PyBullet reports it)
@@ -139,7 +139,8 @@ def _read_lidar(f: Fields) -> LidarConfig:
     for step in f.tables("noise_schedule"):
         from_s = step.number("from_s", minimum=0.0)
         if from_s <= noise[-1].from_s and len(noise) > 1:
-            raise step.error("from_s", f"must be later than the step before ({noise[-1].from_s:g} s)")
+            raise step.error("from_s",
+                             f"must be later than the step before ({noise[-1].from_s:g} s)")
         noise.append(NoiseStep(from_s, step.number("range_sigma_m", minimum=0.0),
                                math.radians(step.number("bearing_sigma_deg", minimum=0.0))))
         step.finish()

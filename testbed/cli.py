@@ -1,0 +1,139 @@
+"""The ``testbed`` command: a thin layer over :mod:`testbed.jobs`.
+
+Errors the user can fix are printed as one line, ``testbed: error: ...``, with exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from testbed import __version__, resources
+from testbed.errors import TestbedError
+from testbed.run import Progress
+
+EXIT_USAGE = 2
+
+
+def _terminal_progress(label: str) -> Progress | None:
+    """A one-line progress display on stderr, when stderr is a terminal."""
+    if not sys.stderr.isatty():
+        return None
+    last = [0.0]
+
+    def show(t: float, limit: float) -> None:
+        now = time.monotonic()
+        if now - last[0] >= 0.1:
+            last[0] = now
+            sys.stderr.write(f"\r{label}: {t:6.2f} / {limit:.1f} s simulated")
+            sys.stderr.flush()
+
+    return show
+
+
+def _clear_progress() -> None:
+    if sys.stderr.isatty():
+        sys.stderr.write("\r\033[K")
+        sys.stderr.flush()
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from testbed.jobs import run_job
+    from testbed.report import summary_table
+
+    progress = None if args.quiet else _terminal_progress(args.scenario or "paper")
+    try:
+        result, json_path = run_job(args.scenario, args.seed, args.record, args.json, args.tum,
+                                    progress)
+    finally:
+        if progress is not None:
+            _clear_progress()
+    print(summary_table(result.summary))
+    written = [f"results {json_path}"]
+    if args.tum:
+        written.append(f"trajectories {args.tum}/")
+    if args.record:
+        written.append(f"recording {args.record}")
+    print("wrote " + ", ".join(written))
+    return 0
+
+
+def _cmd_worlds_validate(args: argparse.Namespace) -> int:
+    from testbed.jobs import validate_worlds
+
+    failed = 0
+    for name, outcome in validate_worlds(args.files):
+        if isinstance(outcome, TestbedError):
+            failed += 1
+            print(f"testbed: error: {outcome}", file=sys.stderr)
+        else:
+            w = outcome
+            print(f"ok {name}: {w.name}, {len(w.walls)} walls, {len(w.boxes)} boxes, "
+                  f"{len(w.cylinders)} cylinders, {len(w.landmarks)} landmarks, "
+                  f"{len(w.zones)} friction zones")
+    return EXIT_USAGE if failed else 0
+
+
+def _cmd_worlds_show(args: argparse.Namespace) -> int:
+    from testbed.jobs import show_world
+
+    world = show_world(args.file, args.record)
+    print(f"wrote recording {args.record} of world {world.name}")
+    return 0
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    for kind in ("scenario", "world"):
+        print(f"{kind}s: {', '.join(resources.shipped_names(kind))}")
+    return 0
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="testbed", description="Mobile-robot localization and navigation testbed.")
+    parser.add_argument("--version", action="version", version=f"testbed {__version__}")
+    verbs = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    run = verbs.add_parser("run", help="run a scenario headless and print its results")
+    run.add_argument("scenario", nargs="?", help="shipped scenario name or path (default: paper)")
+    run.add_argument("--seed", type=int, help="random seed (default: the scenario's)")
+    run.add_argument("--record", type=Path, metavar="FILE.rrd", help="write a Rerun recording")
+    run.add_argument("--json", type=Path, metavar="FILE",
+                     help="results JSON (default: results/NAME-seedN.json)")
+    run.add_argument("--tum", type=Path, metavar="DIR",
+                     help="write truth.tum and one NAME.tum per estimator")
+    run.add_argument("--quiet", action="store_true", help="no progress display")
+    run.set_defaults(handler=_cmd_run)
+
+    worlds = verbs.add_parser("worlds", help="check and look at world files")
+    world_verbs = worlds.add_subparsers(dest="worlds_command", required=True, metavar="COMMAND")
+    validate = world_verbs.add_parser("validate", help="check world files")
+    validate.add_argument("files", nargs="+", metavar="FILE", help="world file or shipped name")
+    validate.set_defaults(handler=_cmd_worlds_validate)
+    show = world_verbs.add_parser("show", help="write a recording of a world")
+    show.add_argument("file", metavar="FILE", help="world file or shipped name")
+    show.add_argument("--record", type=Path, required=True, metavar="FILE.rrd")
+    show.set_defaults(handler=_cmd_worlds_show)
+
+    listing = verbs.add_parser("list", help="list the shipped scenarios and worlds")
+    listing.set_defaults(handler=_cmd_list)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return int(args.handler(args))
+    except TestbedError as err:
+        print(f"testbed: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("testbed: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

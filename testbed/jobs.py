@@ -1,0 +1,70 @@
+"""What the command line does, as library calls: run a scenario and write its outputs,
+validate worlds, record a world. Each command-line verb calls one function here."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+
+from testbed import resources
+from testbed.errors import TestbedError
+from testbed.export import write_json, write_tum
+from testbed.run import Progress, RunResult, run_scenario
+from testbed.scenario import find_scenario, load_scenario
+from testbed.world import World, load_world
+
+
+def _writing(path: Path, write: object) -> None:
+    try:
+        write()  # type: ignore[operator]
+    except OSError as err:
+        raise TestbedError(f"{path}: cannot write: {err.strerror or err}") from None
+
+
+def default_json_path(scenario_name: str, seed: int) -> Path:
+    return Path("results") / f"{scenario_name}-seed{seed}.json"
+
+
+def run_job(scenario: str | None, seed: int | None = None, record: Path | None = None,
+            json_path: Path | None = None, tum_dir: Path | None = None,
+            progress: Progress | None = None) -> tuple[RunResult, Path]:
+    """Load a scenario (shipped name or path; None: the default), run it, and write the
+    results JSON (default ``results/NAME-seedN.json``), the TUM trajectories and the
+    recording, in that order. Returns the result and where the JSON went."""
+    if seed is not None and seed < 0:
+        raise TestbedError(f"--seed: must be a non-negative integer, not {seed}")
+    loaded = load_scenario(find_scenario(scenario))
+    result = run_scenario(loaded, seed=seed, progress=progress)
+    json_path = json_path or default_json_path(loaded.name, result.seed)
+    _writing(json_path, lambda: write_json(json_path, result.summary))
+    if tum_dir is not None:
+        _writing(tum_dir / "truth.tum", lambda: write_tum(tum_dir / "truth.tum", result.times,
+                                                          result.truth))
+        for name, estimate in result.estimates.items():
+            target = tum_dir / f"{name}.tum"
+            _writing(target, lambda t=target, e=estimate: write_tum(t, result.times, e))
+    if record is not None:
+        from testbed.recording import write_run_recording  # rerun is only loaded when asked
+
+        _writing(record, lambda: write_run_recording(record, result))
+    return result, json_path
+
+
+def validate_worlds(files: Iterable[str]) -> list[tuple[str, World | TestbedError]]:
+    """Load each world file (path or shipped name); returns each one's world or its error."""
+    checked: list[tuple[str, World | TestbedError]] = []
+    for name in files:
+        try:
+            checked.append((name, load_world(resources.resolve("world", name, Path.cwd()))))
+        except TestbedError as err:
+            checked.append((name, err))
+    return checked
+
+
+def show_world(file: str, record: Path) -> World:
+    """Write a recording of one world's geometry (path or shipped name)."""
+    world = load_world(resources.resolve("world", file, Path.cwd()))
+    from testbed.recording import write_world_recording
+
+    _writing(record, lambda: write_world_recording(record, world))
+    return world

@@ -1,0 +1,54 @@
+"""Shared helpers: small worlds and scenarios written to a temporary folder."""
+
+from __future__ import annotations
+
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from testbed.scenario import Scenario, load_scenario
+
+DATA = Path(__file__).resolve().parent / "data"
+
+OPEN_WORLD = """
+name = "open"
+[bounds]
+min = [-5.0, -5.0]
+max = [5.0, 5.0]
+[[landmarks]]
+id = 1
+position = [4.5, 4.5]
+"""
+
+
+@pytest.fixture
+def write(tmp_path: Path):
+    """Write a text file (dedented) into the test's temporary folder and return its path."""
+
+    def _write(name: str, text: str) -> Path:
+        path = tmp_path / name
+        path.write_text(textwrap.dedent(text).lstrip(), encoding="utf-8")
+        return path
+
+    return _write
+
+
+@pytest.fixture
+def make_scenario(write):
+    """Build a Scenario from a world's TOML text and extra scenario lines."""
+
+    def _make(world: str = OPEN_WORLD, start: tuple[float, float, float] = (0.0, 0.0, 0.0),
+              goal: tuple[float, float] = (1.0, 0.0), extra: str = "",
+              duration_s: float = 10.0) -> Scenario:
+        world_path = write("world.toml", world)
+        scenario_path = write("scenario.toml", f"""
+            name = "test"
+            world = "{world_path.name}"
+            duration_s = {duration_s}
+            start = {list(start)}
+            goal = {list(goal)}
+            """ + textwrap.dedent(extra))
+        return load_scenario(scenario_path)
+
+    return _make

@@ -1,0 +1,140 @@
+"""Bad worlds and scenarios: one line naming the file, the field and the problem; exit 2."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from testbed.cli import main
+
+GOOD_WORLD = """
+[bounds]
+min = [0.0, 0.0]
+max = [2.0, 2.0]
+[[walls]]
+from = [1.0, 0.0]
+to = [1.0, 1.0]
+[[boxes]]
+center = [1.5, 1.5]
+size = [0.2, 0.2]
+[[landmarks]]
+id = 1
+position = [0.5, 1.5]
+"""
+
+GOOD_SCENARIO = """
+world = "world.toml"
+duration_s = 5.0
+start = [0.3, 0.3, 0.0]
+goal = [0.5, 0.8]
+"""
+
+
+def _run(argv: list[str], capsys) -> tuple[int, str, str]:
+    code = main(argv)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _replace(text: str, old: str, new: str) -> str:
+    assert old in text
+    return text.replace(old, new)
+
+
+WORLD_CASES = {
+    "syntax error": (lambda w: w + "\n[[landmarks]\n", "", "not valid TOML"),
+    "unknown key deep": (lambda w: _replace(w, "size = [0.2, 0.2]", "size = [0.2, 0.2]\nhieght = 1"),
+                         "boxes[0].hieght", "unknown key (did you mean 'height'?)"),
+    "unknown table": (lambda w: w + "\n[floor]\nfriction = 0.5\nmu = 1\n", "floor.mu", "unknown key"),
+    "wrong type": (lambda w: _replace(w, "id = 1", 'id = "one"'), "landmarks[0].id",
+                   "must be an integer"),
+    "non-positive size": (lambda w: _replace(w, "size = [0.2, 0.2]", "size = [0.2, -0.1]"),
+                          "boxes[0].size[1]", "must be positive"),
+    "zero wall thickness": (lambda w: _replace(w, "to = [1.0, 1.0]", "to = [1.0, 1.0]\nthickness = 0"),
+                            "walls[0].thickness", "must be positive"),
+    "duplicate landmark id": (lambda w: w + "[[landmarks]]\nid = 1\nposition = [0.2, 1.8]\n",
+                              "landmarks[1].id", "duplicate landmark id 1"),
+    "landmark inside a wall": (lambda w: w + "[[landmarks]]\nid = 2\nposition = [1.0, 0.5]\n",
+                               "landmarks[1].position", "inside or touches a wall"),
+    "bounds reversed": (lambda w: _replace(w, "max = [2.0, 2.0]", "max = [2.0, -2.0]"),
+                        "bounds.max", "must be greater than min"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(WORLD_CASES))
+def test_bad_world_is_one_clear_line(case, write, capsys):
+    edit, field, problem = WORLD_CASES[case]
+    world = write("world.toml", edit(textwrap.dedent(GOOD_WORLD)))
+    scenario = write("scenario.toml", GOOD_SCENARIO)
+    for argv in (["worlds", "validate", str(world)], ["run", str(scenario), "--quiet"]):
+        code, out, err = _run(argv, capsys)
+        assert code == 2
+        assert out == "" or out.startswith("ok") is False
+        lines = err.strip().splitlines()
+        assert len(lines) == 1, err
+        assert lines[0].startswith(f"testbed: error: {world}: {field}")
+        assert problem in lines[0]
+
+
+SCENARIO_CASES = {
+    "start outside the bounds": (lambda s: _replace(s, "start = [0.3, 0.3, 0.0]",
+                                                    "start = [2.5, 0.3, 0.0]"),
+                                 "start", "outside the bounds"),
+    "start inside an obstacle": (lambda s: _replace(s, "start = [0.3, 0.3, 0.0]",
+                                                    "start = [1.5, 1.5, 0.0]"),
+                                 "start", "inside an obstacle"),
+    "robot does not fit at the start": (lambda s: _replace(s, "start = [0.3, 0.3, 0.0]",
+                                                           "start = [0.97, 0.3, 0.0]"),
+                                        "start", "does not fit"),
+    "unknown key deep": (lambda s: s + "[lidar]\nrange_sigma = 0.1\n", "lidar.range_sigma",
+                         "did you mean 'range_sigma_m'?"),
+    "wrong type": (lambda s: _replace(s, "duration_s = 5.0", 'duration_s = "long"'), "duration_s",
+                   "must be a number"),
+    "missing field": (lambda s: _replace(s, "goal = [0.5, 0.8]", ""), "goal",
+                      "is required but missing"),
+    "missing world file": (lambda s: _replace(s, '"world.toml"', '"nowhere.toml"'), "world",
+                           "no such world file"),
+    "rates that do not divide": (lambda s: s + "[rates]\ncontrol_hz = 60\n", "rates.control_hz",
+                                 "must divide physics_hz"),
+    "syntax error": (lambda s: s + "start = [1, 2, 3]\n", "", "not valid TOML"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(SCENARIO_CASES))
+def test_bad_scenario_is_one_clear_line(case, write, capsys):
+    edit, field, problem = SCENARIO_CASES[case]
+    write("world.toml", GOOD_WORLD)
+    scenario = write("scenario.toml", edit(textwrap.dedent(GOOD_SCENARIO)))
+    code, out, err = _run(["run", str(scenario), "--quiet", "--json",
+                           str(scenario.parent / "r.json")], capsys)
+    assert code == 2
+    assert out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith(f"testbed: error: {scenario}: {field}")
+    assert problem in lines[0]
+    assert not (scenario.parent / "r.json").exists()
+
+
+def test_missing_scenario_file_and_unknown_name(tmp_path, capsys):
+    code, _, err = _run(["run", str(tmp_path / "absent.toml")], capsys)
+    assert code == 2
+    assert err.strip() == f"testbed: error: {tmp_path / 'absent.toml'}: no such scenario file"
+    code, _, err = _run(["run", "no_such_scenario"], capsys)
+    assert code == 2
+    assert "no shipped scenario named 'no_such_scenario'" in err
+    assert "paper" in err
+
+
+def test_the_installed_command_prints_no_traceback(write):
+    write("world.toml", GOOD_WORLD)
+    scenario = write("scenario.toml", GOOD_SCENARIO + "[robot]\nwheel_friction = -1\n")
+    done = subprocess.run([sys.executable, "-m", "testbed", "run", str(scenario)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2
+    assert done.stdout == ""
+    assert done.stderr == (f"testbed: error: {scenario}: robot.wheel_friction: "
+                           "must be positive, not -1\n")

@@ -1,0 +1,121 @@
+"""The robot as PyBullet sees it: geometry, inertias, stability and walls."""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+from testbed import resources
+from testbed.physics import pybullet
+from testbed.sim import Simulation
+
+
+def test_wheel_base_measured_from_joint_frames_is_five_centimetres(make_scenario):
+    p = pybullet()
+    with Simulation(make_scenario()) as sim:
+        robot = sim.robot
+        frames = [np.array(p.getLinkState(robot.body, link, computeForwardKinematics=True,
+                                          physicsClientId=sim.client)[4])
+                  for link in robot.wheels]
+        assert np.linalg.norm(frames[0] - frames[1]) == pytest.approx(0.05, abs=1e-9)
+        assert robot.geometry.wheel_base == pytest.approx(0.05, abs=1e-9)
+        assert robot.geometry.wheel_radius == pytest.approx(0.015, abs=1e-12)
+        # the left wheel is on the robot's left (+y of the base frame)
+        assert robot.geometry.lidar_offset[0] == pytest.approx(0.022, abs=1e-9)
+
+
+def _solid_inertia(kind: str, mass: float, geometry: ET.Element, rpy: str) -> np.ndarray:
+    """Diagonal inertia [kg m^2] of a uniform solid, in the link frame."""
+    if kind == "box":
+        x, y, z = (float(v) for v in geometry.get("size").split())
+        return mass / 12 * np.array([y * y + z * z, x * x + z * z, x * x + y * y])
+    if kind == "sphere":
+        r = float(geometry.get("radius"))
+        return np.full(3, 0.4 * mass * r * r)
+    r, h = float(geometry.get("radius")), float(geometry.get("length"))
+    across, along = mass * (3 * r * r + h * h) / 12, mass * r * r / 2
+    roll = float(rpy.split()[0])
+    # a cylinder's axis is its z; rolled by 90 degrees about x it lies along y
+    return (np.array([across, along, across]) if abs(abs(roll) - math.pi / 2) < 1e-6
+            else np.array([across, across, along]))
+
+
+def test_urdf_inertias_are_those_of_the_link_geometry():
+    urdf = ET.parse(resources.data_dir("urdf") / "diffbot.urdf").getroot()
+    checked = 0
+    for link in urdf.iter("link"):
+        inertial = link.find("inertial")
+        visual = link.find("visual")
+        shape = visual.find("geometry")[0]
+        mass = float(inertial.find("mass").get("value"))
+        tensor = inertial.find("inertia")
+        listed = np.array([float(tensor.get(k)) for k in ("ixx", "iyy", "izz")])
+        expected = _solid_inertia(shape.tag, mass, shape, visual.find("origin").get("rpy"))
+        np.testing.assert_allclose(listed, expected, rtol=1e-4, err_msg=link.get("name"))
+        assert all(float(tensor.get(k)) == 0 for k in ("ixy", "ixz", "iyz"))
+        checked += 1
+    assert checked == 6
+
+
+def _drive(sim: Simulation, v_left: float, v_right: float, seconds: float) -> tuple[float, float]:
+    """Command rim speeds for a while; returns the largest tilt [rad] and height excursion [m]."""
+    robot = sim.robot
+    rest_z = robot.pose_3d()[0][2]
+    tilt, lift = 0.0, 0.0
+    robot.command(v_left, v_right)
+    for _ in range(round(seconds * sim.scenario.rates.physics_hz)):
+        sim.step()
+        tilt = max(tilt, robot.tilt())
+        lift = max(lift, abs(robot.pose_3d()[0][2] - rest_z))
+    return tilt, lift
+
+
+def test_robot_stays_upright_at_full_speed_and_full_turn_rate(make_scenario):
+    scenario = make_scenario()
+    turn = scenario.controller.max_turn_rate * 0.05 / 2  # rim speed difference at full turn
+    top = scenario.robot.max_wheel_speed
+    with Simulation(scenario) as sim:
+        worst_tilt, worst_lift = 0.0, 0.0
+        for left, right, seconds in [(1.0 - turn, 1.0 + turn, 3.0),  # 1 m/s at full turn rate
+                                     (-top, top, 1.5),  # spinning on the spot at top speed
+                                     (top, -top, 1.0),  # and reversing the spin at once
+                                     (1.0, 1.0, 1.0), (0.0, 0.0, 0.5)]:  # full speed, full stop
+            tilt, lift = _drive(sim, left, right, seconds)
+            worst_tilt, worst_lift = max(worst_tilt, tilt), max(worst_lift, lift)
+    assert math.degrees(worst_tilt) < 5.0
+    assert worst_lift < 0.002
+
+
+def test_robot_does_not_pass_through_a_wall_at_full_speed(make_scenario):
+    world = """
+        [bounds]
+        min = [-1.0, -1.0]
+        max = [2.0, 1.0]
+        [[walls]]
+        from = [1.0, -1.0]
+        to = [1.0, 1.0]
+        thickness = 0.05
+        [[landmarks]]
+        id = 1
+        position = [0.0, 0.8]
+        """
+    p = pybullet()
+    with Simulation(make_scenario(world=world, goal=(0.5, 0.0))) as sim:
+        face = 1.0 - 0.025
+        deepest = -1.0
+        sim.robot.command(1.0, 1.0)
+        touched = False
+        for _ in range(2 * sim.scenario.rates.physics_hz):
+            sim.step()
+            front = max(p.getAABB(sim.robot.body, link, physicsClientId=sim.client)[1][0]
+                        for link in range(-1, p.getNumJoints(sim.robot.body,
+                                                             physicsClientId=sim.client)))
+            deepest = max(deepest, front - face)
+            touched = touched or sim.robot.touching(sim.scene.solid)
+        assert touched
+        assert sim.robot.pose()[0] < face
+        assert deepest < 0.005  # AABBs carry a small margin; no real penetration
+        assert math.degrees(sim.robot.tilt()) < 5.0
