@@ -18,6 +18,7 @@ from testbed.scenario import ControllerConfig
 
 PASS_RADIUS_FACTOR = 4.0  # a waypoint already behind the robot counts as passed this close
 LOOKAHEAD = 0.12  # [m] the robot steers for a point this far ahead along the current segment
+TURN_ON_SPOT_SPEED = 0.05  # [m/s] below this forward speed a turn on the spot may begin
 
 
 def _heading(a: tuple[float, float], b: tuple[float, float]) -> float:
@@ -96,7 +97,11 @@ class WaypointFollower:
             error = float(wrap_angle(math.atan2(aim[1] - pose[1], aim[0] - pose[0]) - pose[2]))
             w_goal = float(np.clip(c.heading_gain * error, -c.max_turn_rate, c.max_turn_rate))
             if abs(error) > c.turn_in_place:
+                # stop first, then turn on the spot: braking while turning unloads the
+                # wheels onto the front caster and makes the robot slew
                 v_goal = 0.0
+                if self.v > TURN_ON_SPOT_SPEED:
+                    w_goal = 0.0
             else:
                 # brake so as to pass the waypoint (or stop at the goal) at the corner speed
                 braking = math.sqrt(self._corner_speed() ** 2

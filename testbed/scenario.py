@@ -152,7 +152,7 @@ def _read_controller(f: Fields) -> ControllerConfig:
     config = ControllerConfig(
         speed=f.number("speed_m_s", 1.0, positive=True),
         max_turn_rate=math.radians(f.number("max_turn_rate_deg_s", 79.5, positive=True)),
-        max_accel=f.number("max_accel_m_s2", 2.0, positive=True),
+        max_accel=f.number("max_accel_m_s2", 3.5, positive=True),
         max_turn_accel=math.radians(f.number("max_turn_accel_deg_s2", 720.0, positive=True)),
         heading_gain=f.number("heading_gain", 4.0, positive=True),
         turn_in_place=math.radians(f.number("turn_in_place_deg", 45.0, positive=True,

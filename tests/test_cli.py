@@ -1,0 +1,119 @@
+"""``testbed run`` end to end: results JSON, TUM trajectories and a recording that verifies."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from testbed.cli import main
+from testbed.export import read_tum
+from testbed.metrics import error_summary
+
+from .conftest import DATA
+
+RERUN = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
+
+
+def recording_entities(path: Path) -> dict[str, int]:
+    """Entity path -> number of rows, as ``rerun rrd print`` reads the file back."""
+    listing = subprocess.run([RERUN, "rrd", "print", str(path)], capture_output=True, text=True,
+                             timeout=120, check=True).stdout
+    rows: dict[str, int] = {}
+    for match in re.finditer(r"with (\d+) rows \([^)]*\) - (/\S*) - data columns", listing):
+        rows[match.group(2)] = rows.get(match.group(2), 0) + int(match.group(1))
+    return rows
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    argv = ["run", str(DATA / "short.toml"), "--quiet", "--json", str(out / "r.json"),
+            "--record", str(out / "r.rrd"), "--tum", str(out / "tum")]
+    code = main(argv)
+    return code, out
+
+
+def test_run_writes_results_json_with_the_documented_fields(short_run):
+    code, out = short_run
+    assert code == 0
+    result = json.loads((out / "r.json").read_text())
+    for key in ("scenario", "seed", "sim_s", "wall_s", "physics_steps", "distance_m",
+                "goal_reached", "collisions", "estimators"):
+        assert key in result
+    assert result["scenario"] == "short" and result["seed"] == 3
+    assert result["goal_reached"] is True and result["collisions"] == 0
+    assert result["physics_steps"] == round(result["sim_s"] * 250)
+    assert 1.5 < result["distance_m"] < 2.0
+    odometry = result["estimators"]["odometry"]
+    for key in ("rmse_x", "rmse_y", "rmse_theta", "rmse_pos", "mae_x", "mae_y", "mae_theta",
+                "final_error_m", "cpu_s"):
+        assert np.isfinite(odometry[key])
+    assert 0 < odometry["rmse_pos"] < 0.05
+
+
+def test_tum_files_hold_exactly_the_ticks_the_errors_were_computed_over(short_run):
+    _, out = short_run
+    result = json.loads((out / "r.json").read_text())
+    times, truth = read_tum(out / "tum" / "truth.tum")
+    times_o, odometry = read_tum(out / "tum" / "odometry.tum")
+    np.testing.assert_array_equal(times, times_o)
+    assert times[-1] == pytest.approx(result["sim_s"])
+    np.testing.assert_allclose(np.diff(times), 0.02, atol=1e-6)
+    line = (out / "tum" / "truth.tum").read_text().splitlines()[0].split()
+    assert len(line) == 8 and line[3] == "0"
+    recomputed = error_summary(truth, odometry)
+    for key in ("rmse_x", "rmse_y", "rmse_theta", "rmse_pos", "mae_x", "final_error_m"):
+        assert recomputed[key] == pytest.approx(result["estimators"]["odometry"][key], abs=2e-6)
+
+
+def test_recording_verifies_and_holds_the_run(short_run):
+    _, out = short_run
+    rrd = out / "r.rrd"
+    subprocess.run([RERUN, "rrd", "verify", str(rrd)], check=True, capture_output=True,
+                   timeout=120)
+    rows = recording_entities(rrd)
+    result = json.loads((out / "r.json").read_text())
+    ticks = round(result["sim_s"] * 50) + 1
+    for static in ("/world/map/walls", "/world/map/boxes", "/world/map/landmarks",
+                   "/world/truth/path", "/world/odometry/path", "/world/route"):
+        assert rows.get(static) == 1, static
+    for series in ("/world/robot", "/world/odometry/pose", "/encoders/ds_l", "/encoders/ds_r",
+                   "/errors/position/odometry", "/wheels/left/commanded"):
+        assert rows.get(series) == ticks, series
+    scans = result["lidar"]["scans"]
+    assert rows.get("/world/lidar/rays") == scans
+    assert rows.get("/world/robot/observations") == scans
+    assert not list(out.glob(".*.tmp"))
+
+
+def test_same_scenario_and_seed_give_the_same_numbers(tmp_path):
+    for name in ("a", "b"):
+        assert main(["run", str(DATA / "short.toml"), "--quiet", "--seed", "11",
+                     "--json", str(tmp_path / f"{name}.json")]) == 0
+    a, b = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("a", "b"))
+    a.pop("wall_s"), b.pop("wall_s")
+    for r in (a, b):
+        for e in r["estimators"].values():
+            e.pop("cpu_s")
+    assert a == b
+
+
+def test_worlds_show_writes_a_recording_of_the_world(tmp_path, capsys):
+    rrd = tmp_path / "office.rrd"
+    assert main(["worlds", "show", "office", "--record", str(rrd)]) == 0
+    assert "office" in capsys.readouterr().out
+    rows = recording_entities(rrd)
+    assert rows.get("/world/map/walls") == 1 and rows.get("/world/map/landmarks") == 1
+
+
+def test_shipped_worlds_validate(capsys):
+    assert main(["worlds", "validate", "paper_room", "office", "warehouse"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert [line.split()[1] for line in out] == ["paper_room:", "office:", "warehouse:"]
