@@ -17,7 +17,7 @@ from testbed.models import wrap_angle
 from testbed.scenario import ControllerConfig
 
 PASS_RADIUS_FACTOR = 4.0  # a waypoint already behind the robot counts as passed this close
-LOOKAHEAD = 0.12  # [m] the robot steers for a point this far ahead along the current segment
+LOOKAHEAD = 0.25  # [m] the robot steers for a point this far ahead along the current segment
 TURN_ON_SPOT_SPEED = 0.05  # [m/s] below this forward speed a turn on the spot may begin
 
 
@@ -41,6 +41,7 @@ class WaypointFollower:
         self.v = 0.0  # [m/s] commanded forward speed
         self.w = 0.0  # [rad/s] commanded turn rate
         self.arrived = False
+        self.turning = False  # turning on the spot
 
     @property
     def target(self) -> tuple[float, float]:
@@ -96,7 +97,10 @@ class WaypointFollower:
             aim = self.carrot(pose[:2])
             error = float(wrap_angle(math.atan2(aim[1] - pose[1], aim[0] - pose[0]) - pose[2]))
             w_goal = float(np.clip(c.heading_gain * error, -c.max_turn_rate, c.max_turn_rate))
-            if abs(error) > c.turn_in_place:
+            # turn on the spot once the heading is off by more than turn_in_place, and keep
+            # turning until it is within a quarter of that (hysteresis, so it leaves straight)
+            self.turning = abs(error) > (c.turn_in_place / 4 if self.turning else c.turn_in_place)
+            if self.turning:
                 # stop first, then turn on the spot: braking while turning unloads the
                 # wheels onto the front caster and makes the robot slew
                 v_goal = 0.0

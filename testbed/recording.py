@@ -29,7 +29,7 @@ FLOOR_Z = 0.001  # [m] flat things sit just above the floor so that they stay vi
 PATH_Z = 0.05  # [m] trajectories are drawn at lidar height
 COLOURS = {
     "truth": (40, 200, 60),
-    "odometry": (30, 30, 30),
+    "odometry": (235, 235, 235),
     "ekf": (230, 140, 20),
     "ukf": (60, 120, 230),
     "faukf": (0, 200, 220),

@@ -1,0 +1,41 @@
+"""The shipped scenarios: each runs, arrives without touching anything, and sees landmarks
+about once a second along its route."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from testbed import resources
+from testbed.run import run_scenario
+from testbed.scenario import find_scenario, load_scenario
+
+
+@pytest.fixture(scope="module", params=resources.shipped_names("scenario"))
+def shipped_run(request):
+    return run_scenario(load_scenario(find_scenario(request.param)))
+
+
+def test_every_world_has_a_shipped_scenario():
+    worlds = {load_scenario(find_scenario(n)).world.name
+              for n in resources.shipped_names("scenario")}
+    assert worlds == set(resources.shipped_names("world"))
+    assert "paper" in resources.shipped_names("scenario")
+
+
+def test_shipped_scenario_runs_without_collisions(shipped_run):
+    s = shipped_run.summary
+    assert s["collisions"] == 0
+    assert s["goal_distance_m"] < 0.3
+    assert s["max_tilt_deg"] < 5.0
+    assert s["distance_m"] > 5.0
+
+
+def test_landmarks_are_seen_about_once_a_second(shipped_run):
+    seen = np.array([record.t for record in shipped_run.scans if len(record.observations)])
+    end = shipped_run.times[-1]
+    gaps = np.diff(np.concatenate([[0.0], seen, [end]]))
+    assert gaps.max() <= 2.5
+    starts = np.arange(0.0, end - 1.0, 0.2)
+    covered = [np.any((seen >= a) & (seen < a + 1.0)) for a in starts]
+    assert np.mean(covered) >= 0.85
