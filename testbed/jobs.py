@@ -3,7 +3,7 @@ validate worlds, record a world. Each command-line verb calls one function here.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 from testbed import resources
@@ -14,9 +14,10 @@ from testbed.scenario import find_scenario, load_scenario
 from testbed.world import World, load_world
 
 
-def _writing(path: Path, write: object) -> None:
+def _writing(path: Path, write: Callable[[], None]) -> None:
+    """Run ``write``, turning an OS error into a one-line TestbedError about ``path``."""
     try:
-        write()  # type: ignore[operator]
+        write()
     except OSError as err:
         raise TestbedError(f"{path}: cannot write: {err.strerror or err}") from None
 

@@ -18,7 +18,7 @@ GRAVITY = 9.81  # [m/s^2]
 
 
 @contextlib.contextmanager
-def _quiet_output() -> Iterator[None]:
+def quiet_output() -> Iterator[None]:
     """Send file descriptors 1 and 2 to /dev/null for the duration, C-level prints included."""
     sys.stdout.flush()
     sys.stderr.flush()
@@ -40,7 +40,7 @@ def _quiet_output() -> Iterator[None]:
 def pybullet() -> ModuleType:
     """The pybullet module, imported without its banner."""
     if "pybullet" not in sys.modules:
-        with _quiet_output():
+        with quiet_output():
             import pybullet  # noqa: F401
     return sys.modules["pybullet"]
 
@@ -60,7 +60,7 @@ class Physics:
 def connect(physics: Physics, gui: bool = False) -> int:
     """Start a PyBullet server of our own and return its client id."""
     p = pybullet()
-    with _quiet_output():
+    with quiet_output():
         client = p.connect(p.GUI if gui else p.DIRECT)
     if client < 0:
         raise RuntimeError("PyBullet could not start a physics server")

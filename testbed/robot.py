@@ -11,7 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from testbed.physics import pybullet
+from testbed.errors import TestbedError
+from testbed.physics import pybullet, quiet_output
 from testbed.scenario import RobotConfig
 from testbed.world import World
 
@@ -46,12 +47,16 @@ class Robot:
         self.config = config
         self.world = world
         # Load far from everything, read the geometry, then place it on the floor at the start.
-        self.body = p.loadURDF(str(config.urdf), [0, 0, 10.0], physicsClientId=client)
+        try:
+            with quiet_output():  # PyBullet prints its URDF parser's complaints itself
+                self.body = p.loadURDF(str(config.urdf), [0, 0, 10.0], physicsClientId=client)
+        except p.error:
+            raise TestbedError(f"{config.urdf}: PyBullet cannot load this URDF") from None
         joints = {p.getJointInfo(self.body, j, physicsClientId=client)[1].decode(): j
                   for j in range(p.getNumJoints(self.body, physicsClientId=client))}
         missing = [n for n in (LEFT_WHEEL, RIGHT_WHEEL, LIDAR, *CASTERS) if n not in joints]
         if missing:
-            raise ValueError(f"{config.urdf}: URDF lacks the joints {', '.join(missing)}")
+            raise TestbedError(f"{config.urdf}: the robot needs the joints {', '.join(missing)}")
         self.wheels = (joints[LEFT_WHEEL], joints[RIGHT_WHEEL])
         self.lidar_link = joints[LIDAR]
         self.geometry = self._measure_geometry(joints)
@@ -91,7 +96,7 @@ class Robot:
         left, right = in_base(self.wheels[0]), in_base(self.wheels[1])
         shape = p.getCollisionShapeData(self.body, self.wheels[0], physicsClientId=c)[0]
         if shape[2] != p.GEOM_SPHERE:
-            raise ValueError(f"{self.config.urdf}: wheel collision shapes must be spheres")
+            raise TestbedError(f"{self.config.urdf}: wheel collision shapes must be spheres")
         aabb_extent = 0.0
         for link in range(-1, p.getNumJoints(self.body, physicsClientId=c)):
             lo, hi = p.getAABB(self.body, link, physicsClientId=c)

@@ -141,3 +141,18 @@ def test_the_installed_command_prints_no_traceback(write):
     assert done.stdout == ""
     assert done.stderr == (f"testbed: error: {scenario}: robot.wheel_friction: "
                            "must be positive, not -1\n")
+
+
+def test_a_urdf_that_is_not_the_robot_is_one_clear_line(write):
+    write("world.toml", GOOD_WORLD)
+    bad = write("bad.urdf", "<robot name='x'><link name='base_link'/></robot>")
+    broken = write("broken.urdf", "<robot name='x'><link")
+    for urdf, problem in ((bad, "the robot needs the joints left_wheel_joint"),
+                          (broken, "PyBullet cannot load this URDF")):
+        scenario = write("scenario.toml", GOOD_SCENARIO + f'[robot]\nurdf = "{urdf.name}"\n')
+        done = subprocess.run([sys.executable, "-m", "testbed", "run", str(scenario)],
+                              capture_output=True, text=True, timeout=120)
+        assert done.returncode == 2
+        assert done.stdout == ""
+        lines = done.stderr.splitlines()
+        assert len(lines) == 1 and lines[0].startswith(f"testbed: error: {urdf}: {problem}")

@@ -20,11 +20,10 @@ def test_wheel_base_measured_from_joint_frames_is_five_centimetres(make_scenario
         frames = [np.array(p.getLinkState(robot.body, link, computeForwardKinematics=True,
                                           physicsClientId=sim.client)[4])
                   for link in robot.wheels]
-        assert np.linalg.norm(frames[0] - frames[1]) == pytest.approx(0.05, abs=1e-9)
-        assert robot.geometry.wheel_base == pytest.approx(0.05, abs=1e-9)
+        assert np.linalg.norm(frames[0] - frames[1]) == pytest.approx(0.05, abs=1e-7)  # float32
+        assert robot.geometry.wheel_base == pytest.approx(0.05, abs=1e-7)
         assert robot.geometry.wheel_radius == pytest.approx(0.015, abs=1e-12)
-        # the left wheel is on the robot's left (+y of the base frame)
-        assert robot.geometry.lidar_offset[0] == pytest.approx(0.022, abs=1e-9)
+        assert robot.geometry.lidar_offset[0] == pytest.approx(0.022, abs=1e-7)
 
 
 def _solid_inertia(kind: str, mass: float, geometry: ET.Element, rpy: str) -> np.ndarray:
