@@ -9,8 +9,11 @@ How an observation is made from the rays (all in the lidar's own frame first):
 - the centre so found is moved into the robot's base frame (the axle centre) with the lidar's
   mount offset, and the range and bearing reported are from the base origin, the point whose
   pose the filters estimate.
-A pole hit by fewer than ``min_hits`` rays is not reported. Occlusion and the field of view
-are physical: a pole behind a wall is never hit.
+A pole is reported only when its whole outline is in view: hit by at least ``min_hits``
+contiguous rays, not touching the edge of the field of view, and with neither neighbouring ray
+stopped by something nearer. A pole cut short by the edge or by an occluder would have its
+bearing pulled off its centre (by up to half its angular width: 4 degrees for a 2 cm pole at
+0.3 m). Occlusion and the field of view are physical: a pole behind a wall is never hit.
 """
 
 from __future__ import annotations
@@ -111,10 +114,18 @@ class Lidar:
         seen = np.unique(scan.landmark[scan.landmark >= 0])
         ids, ranges, bearings = [], [], []
         ox, oy, _ = self.robot.geometry.lidar_offset
+        last = len(scan.angles) - 1
         for index in seen:
             rays = scan.landmark == index
-            if rays.sum() < self.min_hits:
-                continue
+            hits = np.flatnonzero(rays)
+            first, end = int(hits[0]), int(hits[-1])
+            if len(hits) < self.min_hits or end - first + 1 != len(hits):
+                continue  # too few rays, or split by something in front of it
+            if first == 0 or end == last:
+                continue  # cut by the edge of the field of view
+            near = float(np.min(scan.ranges[rays]))
+            if any(scan.hit[i] and scan.ranges[i] < near for i in (first - 1, end + 1)):
+                continue  # partly hidden behind something nearer
             bearing = float(np.mean(scan.angles[rays]))
             distance = float(np.min(scan.ranges[rays])) + float(self.scene.landmark_radius[index])
             cx, cy = ox + distance * np.cos(bearing), oy + distance * np.sin(bearing)
