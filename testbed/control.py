@@ -18,6 +18,7 @@ from testbed.scenario import ControllerConfig
 
 PASS_RADIUS_FACTOR = 4.0  # a waypoint already behind the robot counts as passed this close
 LOOKAHEAD = 0.25  # [m] the robot steers for a point this far ahead along the current segment
+ARRIVAL_FRACTION = 0.5  # stop once this fraction of the goal tolerance away: braking takes the rest
 TURN_ON_SPOT_SPEED = 0.05  # [m/s] below this forward speed a turn on the spot may begin
 
 
@@ -64,7 +65,7 @@ class WaypointFollower:
             target = np.asarray(self.target)
             distance = float(np.linalg.norm(target - position))
             if self.index == len(self.route) - 1:
-                if distance < c.goal_tolerance:
+                if distance < ARRIVAL_FRACTION * c.goal_tolerance:
                     self.arrived = True
                 return distance
             behind = np.dot(target - position, target - np.asarray(self.previous)) < 0
@@ -107,9 +108,10 @@ class WaypointFollower:
                 if self.v > TURN_ON_SPOT_SPEED:
                     w_goal = 0.0
             else:
-                # brake so as to pass the waypoint (or stop at the goal) at the corner speed
-                braking = math.sqrt(self._corner_speed() ** 2
-                                    + 2.0 * c.max_accel * max(distance - c.waypoint_tolerance, 0.0))
+                # brake so as to pass the waypoint at the corner speed, or to stop on the goal
+                last = self.index == len(self.route) - 1
+                room = distance if last else max(distance - c.waypoint_tolerance, 0.0)
+                braking = math.sqrt(self._corner_speed() ** 2 + 2.0 * c.max_accel * room)
                 # the tightest circle the turn-rate limit allows must still reach the target
                 reachable = c.max_turn_rate * distance / max(2.0 * abs(math.sin(error)), 1e-9)
                 v_goal = min(c.speed * math.cos(error), braking, reachable)

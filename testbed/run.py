@@ -1,10 +1,12 @@
 """``run_scenario``: one closed-loop run of a scenario, the library call behind ``testbed run``.
 
 Per control tick ``k`` (time ``t_k = k / control_hz``): read the wheel encoders (the motion
-since ``t_{k-1}``) and predict every estimator; on a lidar tick, scan; record the truth and
-every estimate at ``t_k``; let the controller choose wheel speeds from the in-loop estimate;
-step the physics to ``t_{k+1}``. The run ends when the robot is at rest at the goal or the
-time limit is reached.
+since ``t_{k-1}``) and predict every estimator; on a lidar tick, scan and update every
+estimator with the same observations; record the truth and every estimate at ``t_k``; let the
+controller choose wheel speeds from the in-loop estimator's estimate; step the physics to
+``t_{k+1}``. The run ends when the robot is at rest at the goal or the time limit is reached.
+Every estimator sees the identical sensor stream; each one's CPU time is measured around its
+own calls.
 """
 
 from __future__ import annotations
@@ -18,11 +20,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from testbed import models
 from testbed.control import WaypointFollower
-from testbed.estimators.odometry import Odometry
+from testbed.estimators import build_estimators
+from testbed.estimators.adapt import FuzzyAdaptation
+from testbed.estimators.ukf import UKF
 from testbed.lidar import Observations, Scan
-from testbed.metrics import error_summary, path_length
+from testbed.metrics import error_summary, nees, path_length
 from testbed.scenario import Scenario
 from testbed.sim import Simulation
 
@@ -37,6 +40,16 @@ class ScanRecord:
 
 
 @dataclass
+class AdaptationTrace:
+    """An adaptive filter's R over its updates; for the FAUKF also DOM and alpha."""
+
+    times: list[float] = field(default_factory=list)
+    r_trace: list[float] = field(default_factory=list)
+    dom: list[float] = field(default_factory=list)
+    alpha: list[float] = field(default_factory=list)
+
+
+@dataclass
 class RunResult:
     """Everything one run produced: per-tick trajectories, the scans and the summary."""
 
@@ -46,6 +59,8 @@ class RunResult:
     truth: NDArray[np.float64]  # (k, 3) true poses
     truth_z: NDArray[np.float64]  # (k, 7) true 3-D base pose: x, y, z, qx, qy, qz, qw
     estimates: dict[str, NDArray[np.float64]]  # name -> (k, 3)
+    covariances: dict[str, NDArray[np.float64]]  # name -> (k, 3, 3)
+    adaptation: dict[str, AdaptationTrace]  # adaptive filters only
     encoders: NDArray[np.float64]  # (k, 2) [m] ds_l, ds_r read at each tick (0 at t_0)
     wheel_commands: NDArray[np.float64]  # (k, 2) [m/s] rim speeds commanded at each tick
     wheel_speeds: NDArray[np.float64]  # (k, 2) [m/s] rim speeds measured at each tick
@@ -61,11 +76,16 @@ def run_scenario(scenario: Scenario, seed: int | None = None,
     rates = scenario.rates
     dt = 1.0 / rates.control_hz
     wall_start = time.perf_counter()
+    landmark_xy = {m.id: m.position for m in scenario.world.landmarks}
     with Simulation(scenario) as sim:
         robot = sim.robot
         wheel_base = robot.geometry.wheel_base
-        estimators = [Odometry(np.array(scenario.start), wheel_base, models.motion)]
+        estimators = build_estimators(scenario.estimators, np.array(scenario.start), wheel_base,
+                                      dt)
+        in_loop = next(e for e in estimators if e.name == scenario.estimators.in_loop)
         cpu = {e.name: 0.0 for e in estimators}
+        adaptive = {e.name: AdaptationTrace() for e in estimators
+                    if isinstance(e, UKF) and e.adaptation is not None}
         controller = WaypointFollower(scenario.route, scenario.start[:2], scenario.controller,
                                       wheel_base, dt)
         solid = sim.scene.solid
@@ -73,6 +93,7 @@ def run_scenario(scenario: Scenario, seed: int | None = None,
         truth: list[NDArray[np.float64]] = []
         truth_3d: list[NDArray[np.float64]] = []
         estimates: dict[str, list[NDArray[np.float64]]] = {e.name: [] for e in estimators}
+        covariances: dict[str, list[NDArray[np.float64]]] = {e.name: [] for e in estimators}
         encoders: list[NDArray[np.float64]] = []
         commands: list[tuple[float, float]] = []
         speeds: list[NDArray[np.float64]] = []
@@ -90,14 +111,23 @@ def run_scenario(scenario: Scenario, seed: int | None = None,
             if k % rates.ticks_per_scan == 0:
                 scan, seen = sim.lidar.scan()
                 noise = scenario.lidar.noise_at(t)
-                scans.append(ScanRecord(t, scan, seen.with_noise(noise.range_sigma,
-                                                                 noise.bearing_sigma, rng)))
+                observed = seen.with_noise(noise.range_sigma, noise.bearing_sigma, rng)
+                scans.append(ScanRecord(t, scan, observed))
+                z = np.column_stack([observed.ranges, observed.bearings])
+                at = np.array([landmark_xy[int(i)] for i in observed.ids]).reshape(-1, 2)
+                for estimator in estimators:
+                    began = time.process_time()
+                    estimator.update(z, at)
+                    cpu[estimator.name] += time.process_time() - began
+                    if estimator.name in adaptive and len(z):
+                        _trace(adaptive[estimator.name], t, estimator)
             position, orientation = robot.pose_3d()
             times.append(t)
             truth.append(robot.pose())
             truth_3d.append(np.concatenate([position, orientation]))
             for estimator in estimators:
                 estimates[estimator.name].append(estimator.x.copy())
+                covariances[estimator.name].append(estimator.P.copy())
             encoders.append(u)
             speeds.append(robot.wheel_speeds())
             now_touching = robot.touching(solid)
@@ -109,7 +139,7 @@ def run_scenario(scenario: Scenario, seed: int | None = None,
             if controller.stopped or k == ticks:
                 commands.append((0.0, 0.0))
                 break
-            commands.append(robot.command(*controller.step(estimators[0].x)))
+            commands.append(robot.command(*controller.step(in_loop.x)))
             sim.step(rates.substeps)
         steps = sim.steps
     wall_s = time.perf_counter() - wall_start
@@ -117,32 +147,60 @@ def run_scenario(scenario: Scenario, seed: int | None = None,
         scenario=scenario, seed=seed, times=np.array(times), truth=np.array(truth),
         truth_z=np.array(truth_3d),
         estimates={name: np.array(rows) for name, rows in estimates.items()},
-        encoders=np.array(encoders), wheel_commands=np.array(commands),
+        covariances={name: np.array(rows) for name, rows in covariances.items()},
+        adaptation=adaptive, encoders=np.array(encoders), wheel_commands=np.array(commands),
         wheel_speeds=np.array(speeds), scans=scans)
+    result.summary = _summary(result, wall_s, steps, collisions, max_tilt, controller.arrived,
+                              in_loop.name, cpu, {e.name: e for e in estimators})
+    return result
+
+
+def _trace(trace: AdaptationTrace, t: float, estimator: UKF) -> None:
+    trace.times.append(t)
+    trace.r_trace.append(float(np.trace(estimator.R)))
+    if isinstance(estimator.adaptation, FuzzyAdaptation):
+        trace.dom.append(estimator.adaptation.dom)
+        trace.alpha.append(estimator.adaptation.alpha)
+
+
+def _summary(result: RunResult, wall_s: float, steps: int, collisions: int, max_tilt: float,
+             arrived: bool, in_loop: str, cpu: dict[str, float],
+             estimators: dict[str, Any]) -> dict[str, Any]:
+    scenario = result.scenario
     final_distance = float(np.hypot(*(result.truth[-1, :2] - np.asarray(scenario.goal))))
-    seen_at = [s.t for s in scans if len(s.observations)]
-    gaps = np.diff([0.0, *seen_at, result.times[-1]]) if scans else np.array([0.0])
-    result.summary = {
+    seen_at = [s.t for s in result.scans if len(s.observations)]
+    gaps = np.diff([0.0, *seen_at, result.times[-1]]) if result.scans else np.array([0.0])
+    rows: dict[str, Any] = {}
+    for name, estimate in result.estimates.items():
+        P = result.covariances[name]
+        row: dict[str, Any] = {**error_summary(result.truth, estimate), "cpu_s": cpu[name],
+                               "nees_mean": float(np.mean(nees(result.truth, estimate, P, 2))),
+                               "nees3_mean": float(np.mean(nees(result.truth, estimate, P, 3))),
+                               "updates": estimators[name].updates,
+                               "rejected": estimators[name].rejected}
+        if name in result.adaptation:
+            trace = result.adaptation[name].r_trace or [float(np.trace(estimators[name].R))]
+            row["r_trace_final"] = trace[-1]
+            row["r_trace_mean"] = float(np.mean(trace))
+        rows[name] = row
+    return {
         "scenario": scenario.name,
         "world": scenario.world.name,
-        "seed": seed,
+        "seed": result.seed,
         "sim_s": float(result.times[-1]),
         "wall_s": wall_s,
         "physics_steps": steps,
         "distance_m": path_length(result.truth),
-        "goal_reached": bool(controller.arrived
-                             and final_distance <= scenario.controller.goal_tolerance),
+        "goal_reached": bool(arrived and final_distance <= scenario.controller.goal_tolerance),
         "goal_distance_m": final_distance,
         "collisions": collisions,
         "max_tilt_deg": math.degrees(max_tilt),
-        "estimator_in_loop": estimators[0].name,
+        "estimator_in_loop": in_loop,
         "lidar": {
-            "scans": len(scans),
-            "observations": int(sum(len(s.observations) for s in scans)),
+            "scans": len(result.scans),
+            "observations": int(sum(len(s.observations) for s in result.scans)),
             "scans_with_landmark": len(seen_at),
             "longest_blind_s": float(np.max(gaps)),
         },
-        "estimators": {name: {**error_summary(result.truth, est), "cpu_s": cpu[name]}
-                       for name, est in result.estimates.items()},
+        "estimators": rows,
     }
-    return result

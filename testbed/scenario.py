@@ -82,6 +82,56 @@ class ControllerConfig:
     goal_tolerance: float  # [m] distance to the goal at which the robot stops
 
 
+ESTIMATOR_NAMES = ("odometry", "ekf", "ukf", "faukf", "aukf")
+FUZZY_INPUT_SETS = ("S", "MS", "ZE", "MB", "B")
+FUZZY_OUTPUT_SETS = ("RL", "R", "M", "I", "IL")
+
+
+@dataclass(frozen=True)
+class ProcessNoiseConfig:
+    model: str  # "speed_turn" (the paper's sigma_v, sigma_gamma) or "wheel"
+    sigma_v: float  # [m/s]
+    sigma_gamma: float  # [rad] per control tick
+    wheel_k: float  # [sqrt(m)]
+    wheel_floor: float  # [m]
+
+
+@dataclass(frozen=True)
+class FuzzyConfig:
+    window: int  # landmark innovations in the window
+    dom: str  # "trace" (the paper's) or "nis"
+    input_range: tuple[float, float]
+    input_sets: tuple[tuple[float, float, float, float], ...]  # S, MS, ZE, MB, B corners
+    output_range: tuple[float, float]
+    output_points: int
+    output_sets: tuple[tuple[float, float, float, float], ...]  # RL, R, M, I, IL corners
+    r_min_factor: float  # R's diagonal is held within these multiples of the initial R
+    r_max_factor: float
+
+
+@dataclass(frozen=True)
+class SageHusaConfig:
+    fading: float  # b
+    r_min_factor: float
+    r_max_factor: float
+
+
+@dataclass(frozen=True)
+class EstimatorsConfig:
+    names: tuple[str, ...]  # which estimators run, in this order
+    in_loop: str  # the one whose estimate drives the controller
+    initial_sigma: tuple[float, float, float]  # [m, m, rad]
+    range_sigma: float  # [m] the filters' R (the adaptive filters' starting R)
+    bearing_sigma: float  # [rad]
+    gate_probability: float | None  # chi-square gate on each landmark's innovation
+    process_noise: ProcessNoiseConfig
+    alpha: float  # sigma points
+    beta: float
+    kappa: float
+    fuzzy: FuzzyConfig
+    sage_husa: SageHusaConfig
+
+
 @dataclass(frozen=True)
 class Scenario:
     name: str
@@ -97,6 +147,9 @@ class Scenario:
     robot: RobotConfig
     lidar: LidarConfig
     controller: ControllerConfig
+    estimators: EstimatorsConfig
+    reference: dict[str, dict[str, float]]  # published numbers to print beside ours
+    reference_source: str
 
     @property
     def route(self) -> tuple[tuple[float, float], ...]:
@@ -164,6 +217,101 @@ def _read_controller(f: Fields) -> ControllerConfig:
     return config
 
 
+def _corners(f: Fields, key: str, default: tuple[float, ...]) -> tuple[float, float, float, float]:
+    a, b, c, d = f.vector(key, 4, list(default))
+    if not a <= b <= c <= d:
+        raise f.error(key, f"corners must be ordered a <= b <= c <= d, not {[a, b, c, d]}")
+    return a, b, c, d
+
+
+def _read_fuzzy(f: Fields) -> FuzzyConfig:
+    # Defaults: ZE covers DOM's 95% band for a well-matched filter at W = 20 (about 0.6-1.5,
+    # METHOD.md 4); the output universe keeps one update's change of R within a factor
+    # (1 +/- 0.6^3) = 0.78..1.22.
+    input_defaults = ((0.0, 0.0, 0.3, 0.6), (0.3, 0.6, 0.6, 1.0), (0.6, 1.0, 1.0, 1.6),
+                      (1.0, 1.6, 1.6, 2.5), (1.6, 2.5, 4.0, 4.0))
+    output_defaults = ((-0.6, -0.6, -0.6, -0.3), (-0.6, -0.3, -0.3, 0.0), (-0.3, 0.0, 0.0, 0.3),
+                       (0.0, 0.3, 0.3, 0.6), (0.3, 0.6, 0.6, 0.6))
+    lo, hi = f.vector("input_range", 2, [0.0, 4.0])
+    out_lo, out_hi = f.vector("output_range", 2, [-0.6, 0.6])
+    if not (hi > lo and out_hi > out_lo):
+        raise f.error("input_range", "each range must run from low to high")
+    config = FuzzyConfig(
+        window=f.integer("window", 20, minimum=1),
+        dom=f.string("dom", "trace", choices=("trace", "nis")),
+        input_range=(lo, hi),
+        input_sets=tuple(_corners(f, k, d) for k, d in zip(FUZZY_INPUT_SETS, input_defaults,
+                                                          strict=True)),
+        output_range=(out_lo, out_hi),
+        output_points=f.integer("output_points", 241, minimum=3),
+        output_sets=tuple(_corners(f, k, d) for k, d in zip(FUZZY_OUTPUT_SETS, output_defaults,
+                                                           strict=True)),
+        r_min_factor=f.number("r_min_factor", 0.01, positive=True),
+        r_max_factor=f.number("r_max_factor", 100.0, positive=True),
+    )
+    f.finish()
+    return config
+
+
+def _read_estimators(f: Fields, lidar: LidarConfig) -> EstimatorsConfig:
+    names = f.value_list("run", list(ESTIMATOR_NAMES), choices=ESTIMATOR_NAMES)
+    in_loop = f.string("in_loop", "faukf", choices=ESTIMATOR_NAMES)
+    if in_loop not in names:
+        raise f.error("in_loop", f"{in_loop!r} must be one of the estimators that run "
+                      f"({', '.join(names)})")
+    sx, sy, sth = f.vector("initial_sigma", 3, [0.01, 0.01, 1.0])
+    for i, v in enumerate((sx, sy, sth)):
+        if v <= 0:
+            raise f.error(f"initial_sigma[{i}]", f"must be positive, not {v:g}")
+    noise = f.table("process_noise")
+    process = ProcessNoiseConfig(
+        model=noise.string("model", "speed_turn", choices=("speed_turn", "wheel")),
+        sigma_v=noise.number("sigma_v_m_s", 0.05, positive=True),
+        sigma_gamma=math.radians(noise.number("sigma_gamma_deg", 0.05, positive=True)),
+        wheel_k=noise.number("wheel_k", 0.002, positive=True),
+        wheel_floor=noise.number("wheel_floor_m", 1e-5, positive=True))
+    noise.finish()
+    sigma = f.table("sigma_points")
+    alpha = sigma.number("alpha", 1.0, positive=True)
+    beta = sigma.number("beta", 2.0)
+    kappa = sigma.number("kappa", 0.0)
+    sigma.finish()
+    if alpha**2 * (3 + kappa) <= 0:
+        raise sigma.error("kappa", "alpha^2 (3 + kappa) must be positive")
+    fuzzy = _read_fuzzy(f.table("faukf"))
+    sh = f.table("aukf")
+    sage_husa = SageHusaConfig(fading=sh.number("fading", 0.97, positive=True, maximum=0.9999),
+                               r_min_factor=sh.number("r_min_factor", 0.25, positive=True),
+                               r_max_factor=sh.number("r_max_factor", 100.0, positive=True))
+    sh.finish()
+    gate = f.number("gate_probability", 0.999, positive=True, maximum=1.0)
+    base = lidar.noise[0]
+    config = EstimatorsConfig(
+        names=tuple(names), in_loop=in_loop, initial_sigma=(sx, sy, math.radians(sth)),
+        range_sigma=f.number("range_sigma_m", base.range_sigma or 0.05, positive=True),
+        bearing_sigma=math.radians(f.number("bearing_sigma_deg",
+                                            math.degrees(base.bearing_sigma) or 0.05,
+                                            positive=True)),
+        gate_probability=None if gate >= 1.0 else gate, process_noise=process,
+        alpha=alpha, beta=beta, kappa=kappa, fuzzy=fuzzy, sage_husa=sage_husa)
+    f.finish()
+    return config
+
+
+def _read_reference(f: Fields) -> tuple[dict[str, dict[str, float]], str]:
+    source = f.string("source", "")
+    numbers: dict[str, dict[str, float]] = {}
+    for name in ESTIMATOR_NAMES:
+        if not f.has(name):
+            continue
+        row = f.table(name)
+        numbers[name] = {key: row.number(key) for key in
+                         ("mae_x", "mae_y", "mae_theta", "rmse_pos", "cpu_s") if row.has(key)}
+        row.finish()
+    f.finish()
+    return numbers, source
+
+
 def _check_place(f: Fields, key: str, world: World, xy: tuple[float, ...]) -> None:
     footprint = world.footprint()
     if not footprint.inside_bounds([xy[:2]])[0]:
@@ -191,14 +339,18 @@ def load_scenario(path: Path) -> Scenario:
     _check_place(root, "goal", world, goal)
     for i, point in enumerate(waypoints):
         _check_place(root, f"waypoints[{i}]", world, point)
+    lidar = _read_lidar(root.table("lidar"))
+    reference, reference_source = _read_reference(root.table("reference"))
     scenario = Scenario(
         name=name, description=description, path=path, world=world, seed=seed,
         duration_s=duration_s, start=(start[0], start[1], start[2]), goal=(goal[0], goal[1]),
         waypoints=waypoints,
         rates=_read_rates(root.table("rates")),
         robot=_read_robot(root.table("robot"), here),
-        lidar=_read_lidar(root.table("lidar")),
+        lidar=lidar,
         controller=_read_controller(root.table("controller")),
+        estimators=_read_estimators(root.table("estimators"), lidar),
+        reference=reference, reference_source=reference_source,
     )
     root.finish()
     return scenario

@@ -131,6 +131,20 @@ class Fields:
         return tuple(self._check_vector(f"{key}[{i}]", item, 2)  # type: ignore[misc]
                      for i, item in enumerate(value))
 
+    def value_list(self, key: str, default: Any = _REQUIRED, *,
+                   choices: tuple[str, ...]) -> list[str]:
+        """A non-empty array of distinct strings, each one of ``choices``."""
+        value = self._raw(key, default)
+        if not isinstance(value, list) or not value:
+            raise self.error(key, f"must be a non-empty array of names, not {value!r}")
+        for i, item in enumerate(value):
+            if item not in choices:
+                raise self.error(f"{key}[{i}]", f"must be one of {', '.join(choices)}, "
+                                 f"not {item!r}")
+        if len(set(value)) != len(value):
+            raise self.error(key, "names the same entry twice")
+        return list(value)
+
     def table(self, key: str, *, required: bool = False) -> Fields:
         """A sub-table; an absent optional one reads as empty, so every field takes its default."""
         value = self._raw(key, _REQUIRED if required else {})

@@ -1,24 +1,36 @@
-"""Dead reckoning: the midpoint motion model integrated alone, the worst baseline."""
+"""Dead reckoning: the midpoint motion model integrated alone (the worst baseline), with its
+covariance carried along as an EKF's would be."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from testbed.estimators.base import Estimator
+from testbed.estimators.common import (
+    Array,
+    MotionJacobians,
+    MotionModel,
+    ProcessCovariance,
+    sound_covariance,
+)
 
-import numpy as np
-from numpy.typing import NDArray
 
-MotionModel = Callable[[NDArray[np.float64], NDArray[np.float64], float], NDArray[np.float64]]
-
-
-class Odometry:
-    """Integrates wheel encoder increments ``u = [ds_l, ds_r]`` [m] with ``motion``."""
+class Odometry(Estimator):
+    """Integrates wheel encoder increments; landmark observations are ignored."""
 
     name = "odometry"
 
-    def __init__(self, x0: NDArray[np.float64], wheel_base: float, motion: MotionModel) -> None:
-        self.x = np.array(x0, dtype=float)
+    def __init__(self, x0: Array, P0: Array, wheel_base: float, motion: MotionModel,
+                 jacobians: MotionJacobians, process_cov: ProcessCovariance) -> None:
+        super().__init__(x0, P0)
         self.wheel_base = wheel_base
         self.motion = motion
+        self.jacobians = jacobians
+        self.process_cov = process_cov
 
-    def predict(self, u: NDArray[np.float64]) -> None:
+    def predict(self, u: Array) -> None:
+        F, _ = self.jacobians(self.x, u, self.wheel_base)
+        Q = self.process_cov(self.x, u)
         self.x = self.motion(self.x, u, self.wheel_base)
+        self.P = sound_covariance(F @ self.P @ F.T + Q)
+
+    def update(self, z: Array, landmarks: Array) -> None:
+        """Dead reckoning uses no observations."""

@@ -1,0 +1,110 @@
+"""Pieces every filter shares: noise models, innovation gating, keeping covariances sound."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.stats import chi2
+
+from testbed.models import wrap_angle
+
+Array = NDArray[np.float64]
+MotionModel = Callable[[Array, Array, float], Array]
+MotionJacobians = Callable[[Array, Array, float], tuple[Array, Array]]
+MeasurementModel = Callable[[Array, Array], Array]
+MeasurementJacobian = Callable[[Array, Array], Array]
+ProcessCovariance = Callable[[Array, Array], Array]  # (x, u) -> Q (3, 3)
+
+COVARIANCE_FLOOR = 1e-12  # smallest eigenvalue a covariance is allowed [state units^2]
+
+
+@dataclass(frozen=True)
+class SpeedTurnNoise:
+    """Noise on the distance and heading change of each tick, in the paper's terms: the speed
+    has standard deviation ``sigma_v`` [m/s] over the tick ``dt``, so ``sd(ds) = sigma_v dt``,
+    and the heading change ``sd(dtheta) = sigma_gamma`` [rad] per tick (the paper's steering
+    noise, read as heading change per control tick like its maximum steering angle)."""
+
+    sigma_v: float
+    sigma_gamma: float
+    dt: float
+    wheel_base: float
+
+    def input_covariance(self, u: Array) -> Array:
+        """Covariance (2, 2) of ``u = [ds_l, ds_r]``."""
+        half = 0.5 * self.wheel_base
+        to_wheels = np.array([[1.0, -half], [1.0, half]])  # [ds, dtheta] -> [ds_l, ds_r]
+        body = np.diag([(self.sigma_v * self.dt) ** 2, self.sigma_gamma**2])
+        return to_wheels @ body @ to_wheels.T
+
+
+@dataclass(frozen=True)
+class WheelNoise:
+    """Independent noise on each wheel's distance, its variance growing with the distance
+    rolled: ``var(ds_i) = floor^2 + k^2 |ds_i|`` (``k`` in sqrt(m), ``floor`` in m)."""
+
+    k: float
+    floor: float
+
+    def input_covariance(self, u: Array) -> Array:
+        return np.diag(self.floor**2 + self.k**2 * np.abs(np.asarray(u, dtype=float)))
+
+
+InputNoise = SpeedTurnNoise | WheelNoise
+
+
+def process_covariance(noise: InputNoise, jacobians: MotionJacobians,
+                       wheel_base: float) -> ProcessCovariance:
+    """``Q(x, u) = G Sigma_u G^T``: the input noise carried through the motion model."""
+
+    def q(x: Array, u: Array) -> Array:
+        _, G = jacobians(x, u, wheel_base)
+        return G @ noise.input_covariance(u) @ G.T
+
+    return q
+
+
+def gate_threshold(probability: float | None, dof: int = 2) -> float:
+    """Squared Mahalanobis distance below which an innovation is accepted (None: no gate)."""
+    return np.inf if probability is None else float(chi2.ppf(probability, dof))
+
+
+def residual(z: Array, predicted: Array) -> Array:
+    """``z - predicted`` for (..., 2) range-bearing arrays, bearings wrapped."""
+    e = np.asarray(z, dtype=float) - predicted
+    e[..., 1] = wrap_angle(e[..., 1])
+    return e
+
+
+def blocks(matrix: Array, m: int) -> Array:
+    """The m diagonal 2x2 blocks of a (2m, 2m) matrix: (m, 2, 2)."""
+    idx = np.arange(m)
+    return matrix.reshape(m, 2, m, 2)[idx, :, idx, :]
+
+
+def mahalanobis2(e: Array, S: Array) -> Array:
+    """``e_j^T S_j^-1 e_j`` for innovations (m, 2) and covariances (m, 2, 2)."""
+    return np.einsum("mi,mi->m", e, np.linalg.solve(S, e[..., None])[..., 0])
+
+
+def sound_covariance(P: Array) -> Array:
+    """Symmetric, with every eigenvalue at least COVARIANCE_FLOOR and all entries finite."""
+    P = 0.5 * (P + P.T)
+    try:
+        np.linalg.cholesky(P)
+        if np.all(np.diag(P) >= COVARIANCE_FLOOR):
+            return P
+    except np.linalg.LinAlgError:
+        pass
+    values, vectors = np.linalg.eigh(P)
+    values = np.clip(values, COVARIANCE_FLOOR, None)
+    return (vectors * values) @ vectors.T
+
+
+def flat_indices(accepted: NDArray[np.bool_]) -> NDArray[np.int64]:
+    """Rows of a flattened (2m,) measurement vector that belong to the accepted landmarks."""
+    rows = np.flatnonzero(accepted)
+    return np.stack([2 * rows, 2 * rows + 1], axis=1).ravel()

@@ -1,0 +1,166 @@
+"""The unscented Kalman filter, with scaled sigma points and angle-aware means and residuals.
+
+One implementation serves three estimators: the plain ``ukf``, and the adaptive ``faukf`` and
+``aukf``, which hand it an adaptation of the measurement noise R (``testbed.estimators.adapt``).
+
+Each update draws its sigma points afresh from the predicted mean and covariance (process
+noise included), as filterpy's ``UnscentedKalmanFilter`` does, so the two agree.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+from scipy.linalg import cho_factor, cho_solve
+
+from testbed.estimators.base import Estimator
+from testbed.estimators.common import (
+    Array,
+    MeasurementModel,
+    MotionModel,
+    ProcessCovariance,
+    blocks,
+    flat_indices,
+    gate_threshold,
+    mahalanobis2,
+    residual,
+    sound_covariance,
+)
+from testbed.models import circular_mean, wrap_angle
+
+
+@dataclass(frozen=True)
+class SigmaPoints:
+    """Van der Merwe's scaled sigma points for an n-dimensional state.
+
+    ``lambda = alpha^2 (n + kappa) - n``; points ``x`` and ``x +/- columns of
+    sqrt((n + lambda) P)``; mean weights ``lambda / (n + lambda)`` and ``1 / (2 (n + lambda))``,
+    covariance weights the same but the first, ``+ 1 - alpha^2 + beta``. The paper's scheme
+    (``w_0 = 1 - 1/a^2``, ``w_i = 1/(2 n a^2)``) is ``alpha = a, kappa = 0``.
+    """
+
+    n: int = 3
+    alpha: float = 1.0
+    beta: float = 2.0
+    kappa: float = 0.0
+    Wm: Array = field(init=False, repr=False)
+    Wc: Array = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        lam = self.alpha**2 * (self.n + self.kappa) - self.n
+        if self.n + lam <= 0:
+            raise ValueError("sigma points need alpha^2 (n + kappa) > 0")
+        wm = np.full(2 * self.n + 1, 0.5 / (self.n + lam))
+        wm[0] = lam / (self.n + lam)
+        wc = wm.copy()
+        wc[0] += 1.0 - self.alpha**2 + self.beta
+        object.__setattr__(self, "Wm", wm)
+        object.__setattr__(self, "Wc", wc)
+
+    @property
+    def scale(self) -> float:
+        """``n + lambda``."""
+        return self.alpha**2 * (self.n + self.kappa)
+
+    def points(self, x: Array, P: Array) -> Array:
+        """The 2n + 1 sigma points, rows of a (2n + 1, n) array."""
+        root = np.linalg.cholesky(self.scale * P).T  # rows: columns of the lower factor
+        return np.concatenate([x[None, :], x + root, x - root])
+
+
+def state_mean(points: Array, weights: Array) -> Array:
+    """Weighted mean of states (k, 3); the heading is a circular mean."""
+    mean = weights @ points
+    mean[2] = float(circular_mean(points[:, 2], weights))
+    return mean
+
+
+def measurement_mean(Z: Array, weights: Array) -> Array:
+    """Weighted mean of measurements (k, m, 2); bearings by circular mean."""
+    return np.stack([np.tensordot(weights, Z[..., 0], axes=1),
+                     circular_mean(Z[..., 1], weights, axis=0)], axis=-1)
+
+
+class Adaptation(Protocol):
+    """Re-estimates the per-landmark R from the innovations of one update."""
+
+    def adapt(self, R: Array, innovations: Array, S: Array, P_pred: Array) -> Array:
+        """New R (2, 2) from innovations (m, 2), their covariances S (m, 2, 2) under the current
+        R, and the predicted-measurement covariances without R, P_pred (m, 2, 2)."""
+        ...
+
+
+class UKF(Estimator):
+    """Unscented Kalman filter; with ``adaptation`` an adaptive one."""
+
+    name = "ukf"
+
+    def __init__(self, x0: Array, P0: Array, R: Array, wheel_base: float, motion: MotionModel,
+                 measure: MeasurementModel, process_cov: ProcessCovariance,
+                 sigma_points: SigmaPoints | None = None, gate_probability: float | None = 0.999,
+                 adaptation: Adaptation | None = None, name: str = "ukf") -> None:
+        super().__init__(x0, P0)
+        self.name = name
+        self.R = np.array(R, dtype=float)
+        self.wheel_base = wheel_base
+        self.motion = motion
+        self.measure = measure
+        self.process_cov = process_cov
+        self.sigma = sigma_points or SigmaPoints()
+        self.gate = gate_threshold(gate_probability)
+        self.adaptation = adaptation
+
+    @property
+    def measurement_noise(self) -> Array:
+        return self.R
+
+    def _points(self) -> Array:
+        try:
+            return self.sigma.points(self.x, self.P)
+        except np.linalg.LinAlgError:
+            self.P = sound_covariance(self.P)
+            return self.sigma.points(self.x, self.P)
+
+    def predict(self, u: Array) -> None:
+        Q = self.process_cov(self.x, u)
+        X = self.motion(self._points(), u, self.wheel_base)
+        x = state_mean(X, self.sigma.Wm)
+        d = X - x
+        d[:, 2] = wrap_angle(d[:, 2])
+        self.x = x
+        self.P = sound_covariance((d.T * self.sigma.Wc) @ d + Q)
+
+    def update(self, z: Array, landmarks: Array) -> None:
+        m = len(z)
+        self.innovation, self.innovation_cov = np.zeros(0), np.zeros((0, 0))
+        if m == 0:
+            return
+        X = self._points()
+        Z = self.measure(X, landmarks)  # (2n + 1, m, 2)
+        zbar = measurement_mean(Z, self.sigma.Wm)
+        dZ = residual(Z, zbar).reshape(len(X), 2 * m)
+        dX = X - self.x
+        dX[:, 2] = wrap_angle(dX[:, 2])
+        weighted = dZ.T * self.sigma.Wc
+        P_pred = weighted @ dZ  # predicted-measurement covariance, without R
+        P_xz = (dX.T * self.sigma.Wc) @ dZ
+        e = residual(z, zbar)
+        if self.adaptation is not None:
+            S_before = P_pred + np.kron(np.eye(m), self.R)
+            self.R = self.adaptation.adapt(self.R, e, blocks(S_before, m), blocks(P_pred, m))
+        S = P_pred + np.kron(np.eye(m), self.R)
+        accepted = mahalanobis2(e, blocks(S, m)) <= self.gate
+        self.rejected += int(m - accepted.sum())
+        self.updates += int(accepted.sum())
+        rows = flat_indices(accepted)
+        if len(rows) == 0:
+            return
+        S, P_xz, y = S[np.ix_(rows, rows)], P_xz[:, rows], e.ravel()[rows]
+        K = cho_solve(cho_factor(S), P_xz.T).T
+        x = self.x + K @ y
+        x[2] = float(wrap_angle(x[2]))
+        self.x = x
+        self.P = sound_covariance(self.P - K @ S @ K.T)
+        self.innovation, self.innovation_cov = y, S
