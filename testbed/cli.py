@@ -51,7 +51,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     finally:
         if progress is not None:
             _clear_progress()
-    print(summary_table(result.summary))
+    print(summary_table(result.summary, result.scenario.reference,
+                        result.scenario.reference_source))
     written = [f"results {json_path}"]
     if args.tum:
         written.append(f"trajectories {args.tum}/")

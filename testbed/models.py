@@ -17,18 +17,19 @@ Array = NDArray[np.float64]
 
 def wrap_angle(angle: ArrayLike) -> Array:
     """Wrap angles [rad] to (-pi, pi]."""
-    a = np.asarray(angle, dtype=float)
-    wrapped = np.mod(a + np.pi, 2.0 * np.pi) - np.pi
-    return np.where(wrapped == -np.pi, np.pi, wrapped)
+    wrapped = np.mod(np.asarray(angle, dtype=float) + np.pi, 2.0 * np.pi) - np.pi
+    if wrapped.ndim == 0:
+        return np.float64(np.pi) if wrapped == -np.pi else wrapped
+    wrapped[wrapped == -np.pi] = np.pi
+    return wrapped
 
 
-def circular_mean(angles: ArrayLike, weights: ArrayLike, axis: int = 0) -> Array:
-    """Weighted mean of angles [rad] along ``axis``: the direction of the weighted sum of their
-    unit vectors (weights may be negative, as a UKF's centre weight can be)."""
+def circular_mean(angles: ArrayLike, weights: ArrayLike) -> Array:
+    """Weighted mean of angles [rad] over their first axis: the direction of the weighted sum
+    of their unit vectors (weights may be negative, as a UKF's centre weight can be)."""
     a = np.asarray(angles, dtype=float)
-    w = np.expand_dims(np.asarray(weights, dtype=float),
-                       tuple(i for i in range(a.ndim) if i != axis % a.ndim))
-    return np.arctan2(np.sum(w * np.sin(a), axis=axis), np.sum(w * np.cos(a), axis=axis))
+    w = np.asarray(weights, dtype=float)
+    return np.arctan2(np.tensordot(w, np.sin(a), axes=1), np.tensordot(w, np.cos(a), axes=1))
 
 
 def motion(x: Array, u: Array, wheel_base: float) -> Array:
@@ -41,8 +42,11 @@ def motion(x: Array, u: Array, wheel_base: float) -> Array:
     ds = 0.5 * (u[0] + u[1])
     dtheta = (u[1] - u[0]) / wheel_base
     mid = x[..., 2] + 0.5 * dtheta
-    return np.stack([x[..., 0] + ds * np.cos(mid), x[..., 1] + ds * np.sin(mid),
-                     wrap_angle(x[..., 2] + dtheta)], axis=-1)
+    moved = np.empty(np.shape(x))
+    moved[..., 0] = x[..., 0] + ds * np.cos(mid)
+    moved[..., 1] = x[..., 1] + ds * np.sin(mid)
+    moved[..., 2] = wrap_angle(x[..., 2] + dtheta)
+    return moved
 
 
 def motion_jacobians(x: Array, u: Array, wheel_base: float) -> tuple[Array, Array]:

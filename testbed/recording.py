@@ -21,6 +21,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from testbed.export import atomic_path
+from testbed.metrics import nees, pose_errors
 from testbed.run import RunResult
 from testbed.world import World
 
@@ -51,6 +52,17 @@ def _yaw_quaternions(yaws: np.ndarray) -> np.ndarray:
 
 def _flat(points: np.ndarray, z: float) -> np.ndarray:
     return np.column_stack([points[:, :2], np.full(len(points), z)])
+
+
+def covariance_ellipses(covariances: np.ndarray, sigmas: float = 2.0) -> tuple[np.ndarray,
+                                                                              np.ndarray]:
+    """Half sizes (k, 3) and quaternions (k, 4) of the ``sigmas``-sigma ellipses of the
+    position covariances in (k, 3, 3), flat ellipsoids for the 3-D view."""
+    values, vectors = np.linalg.eigh(covariances[:, :2, :2])
+    half = sigmas * np.sqrt(np.clip(values, 0.0, None))
+    yaw = np.arctan2(vectors[:, 1, 1], vectors[:, 0, 1])  # direction of the major axis
+    half_sizes = np.column_stack([half[:, 1], half[:, 0], np.full(len(half), 1e-4)])
+    return half_sizes, _yaw_quaternions(yaw)
 
 
 def log_world(rec: rr.RecordingStream, world: World) -> None:
@@ -132,8 +144,22 @@ def log_run(rec: rr.RecordingStream, result: RunResult) -> None:
         rec.send_columns(f"world/{name}/pose", indexes=index, columns=rr.Points3D.columns(
             positions=_flat(estimate, PATH_Z), colors=np.tile(colour, (len(t), 1)),
             radii=np.full(len(t), 0.01)))
-        error = np.hypot(*(estimate[:, :2] - result.truth[:, :2]).T)
-        _scalars(rec, f"errors/position/{name}", t, error)
+        half_sizes, quaternions = covariance_ellipses(result.covariances[name])
+        rec.send_columns(f"world/{name}/covariance", indexes=index,
+                         columns=rr.Ellipsoids3D.columns(
+                             centers=_flat(estimate, PATH_Z), half_sizes=half_sizes,
+                             quaternions=quaternions, colors=np.tile(colour, (len(t), 1)),
+                             line_radii=np.full(len(t), 0.001)))
+        errors = pose_errors(result.truth, estimate)
+        _scalars(rec, f"errors/position/{name}", t, np.hypot(errors[:, 0], errors[:, 1]))
+        _scalars(rec, f"errors/heading/{name}", t, errors[:, 2])
+        _scalars(rec, f"nees/{name}", t, nees(result.truth, estimate, result.covariances[name], 2))
+    for name, trace in result.adaptation.items():
+        at = np.asarray(trace.times)
+        _scalars(rec, f"adaptation/{name}/trace_R", at, trace.r_trace)
+        if trace.dom:
+            _scalars(rec, f"adaptation/{name}/dom", at, trace.dom)
+            _scalars(rec, f"adaptation/{name}/alpha", at, trace.alpha)
     _scalars(rec, "encoders/ds_l", t, result.encoders[:, 0])
     _scalars(rec, "encoders/ds_r", t, result.encoders[:, 1])
     for i, side in enumerate(("left", "right")):
@@ -160,12 +186,14 @@ def summary_markdown(summary: dict[str, Any]) -> str:
     """The run's summary as a Markdown table, for the recording's text panel."""
     lines = [f"# {summary['scenario']} (world {summary['world']}, seed {summary['seed']})", "",
              f"{summary['sim_s']:.2f} s simulated, {summary['distance_m']:.2f} m driven, "
-             f"goal reached: {summary['goal_reached']}, collisions: {summary['collisions']}", "",
+             f"goal reached: {summary['goal_reached']}, collisions: {summary['collisions']}, "
+             f"in the loop: {summary['estimator_in_loop']}", "",
              "| estimator | rmse x [m] | rmse y [m] | rmse theta [rad] | rmse pos [m] "
-             "| final error [m] |", "|---|---|---|---|---|---|"]
+             "| final error [m] | NEES |", "|---|---|---|---|---|---|---|"]
     for name, e in summary["estimators"].items():
         lines.append(f"| {name} | {e['rmse_x']:.4f} | {e['rmse_y']:.4f} | "
-                     f"{e['rmse_theta']:.4f} | {e['rmse_pos']:.4f} | {e['final_error_m']:.4f} |")
+                     f"{e['rmse_theta']:.4f} | {e['rmse_pos']:.4f} | {e['final_error_m']:.4f} "
+                     f"| {e['nees_mean']:.2f} |")
     return "\n".join(lines)
 
 
@@ -184,9 +212,10 @@ def blueprint(world: World, with_run: bool) -> rrb.Blueprint:
     side = rrb.Vertical(
         rrb.TextDocumentView(origin="summary", name="summary"),
         rrb.TimeSeriesView(origin="errors/position", name="position error [m]"),
+        rrb.TimeSeriesView(origin="adaptation", name="adaptation of R: DOM, alpha, tr(R)"),
         rrb.TimeSeriesView(origin="wheels", name="wheel rim speeds [m/s]"),
         rrb.TimeSeriesView(origin="encoders", name="encoder increments [m]"),
-        row_shares=[1.2, 1, 1, 1])
+        row_shares=[1.2, 1, 1, 1, 1])
     return rrb.Blueprint(rrb.Horizontal(world_view, side, column_shares=[2, 1]),
                          collapse_panels=True)
 

@@ -4,9 +4,25 @@ from __future__ import annotations
 
 from typing import Any
 
+TABLE_COLUMNS = (("mae_x", "mae x"), ("mae_y", "mae y"), ("mae_theta", "mae th"),
+                 ("rmse_pos", "rmse pos"), ("cpu_s", "cpu s"))
+EXTRA_COLUMNS = (("final_error_m", "final"), ("nees_mean", "nees"), ("nees3_mean", "nees3"))
 
-def summary_table(summary: dict[str, Any]) -> str:
-    """The run's headline numbers and one row of errors per estimator."""
+
+def _table(rows: list[tuple[str, ...]]) -> list[str]:
+    widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
+    lines = ["  ".join(cell.rjust(w) if i else cell.ljust(w)
+                       for i, (cell, w) in enumerate(zip(row, widths, strict=True)))
+             for row in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return lines
+
+
+def summary_table(summary: dict[str, Any], reference: dict[str, dict[str, float]] | None = None,
+                  reference_source: str = "") -> str:
+    """The run's headline numbers, then one row per estimator in the layout of the paper's
+    Table 1 (mean absolute error per axis, position RMSE, CPU time), with NEES and the gate's
+    count, and the published numbers beside ours where the scenario carries them."""
     lidar = summary["lidar"]
     head = [
         f"scenario {summary['scenario']} (world {summary['world']}, seed {summary['seed']}): "
@@ -19,16 +35,25 @@ def summary_table(summary: dict[str, Any]) -> str:
         f"longest stretch without one {lidar['longest_blind_s']:.1f} s",
         "",
     ]
-    columns = ("rmse_x", "rmse_y", "rmse_theta", "rmse_pos", "mae_x", "mae_y", "mae_theta",
-               "final_error_m", "cpu_s")
-    titles = ("estimator", "rmse x", "rmse y", "rmse th", "rmse pos", "mae x", "mae y",
-              "mae th", "final", "cpu s")
-    rows = [titles] + [(name, *(f"{e[c]:.4f}" for c in columns))
-                       for name, e in summary["estimators"].items()]
-    widths = [max(len(row[i]) for row in rows) for i in range(len(titles))]
-    lines = ["  ".join(cell.rjust(w) if i else cell.ljust(w)
-                       for i, (cell, w) in enumerate(zip(row, widths, strict=True)))
-             for row in rows]
-    lines.insert(1, "  ".join("-" * w for w in widths))
-    units = "errors in m and rad; final: position error at the end [m]; cpu s: estimator time"
-    return "\n".join(head + lines + ["", units])
+    reference = reference or {}
+    titles = ["estimator", *(t for _, t in TABLE_COLUMNS), *(t for _, t in EXTRA_COLUMNS),
+              "used", "gated"]
+    if reference:
+        titles += ["|", *(f"paper {t}" for _, t in TABLE_COLUMNS)]
+    rows: list[tuple[str, ...]] = [tuple(titles)]
+    for name, e in summary["estimators"].items():
+        row = [name, *(f"{e[k]:.4f}" for k, _ in TABLE_COLUMNS),
+               *(f"{e[k]:.4f}" if k == "final_error_m" else f"{e[k]:.2f}"
+                 for k, _ in EXTRA_COLUMNS), str(e["updates"]), str(e["rejected"])]
+        if reference:
+            published = reference.get(name, {})
+            row += ["|", *(f"{published[k]:g}" if k in published else "-"
+                           for k, _ in TABLE_COLUMNS)]
+        rows.append(tuple(row))
+    notes = ["", "errors in m and rad; cpu s: process time in the estimator; final: position "
+             "error at the end [m];",
+             "nees/nees3: mean NEES of the position (expected 2) and the pose (expected 3); "
+             "used/gated: landmark observations used and rejected by the gate"]
+    if reference:
+        notes.append(f"paper: {reference_source}" if reference_source else "paper: published")
+    return "\n".join(head + _table(rows) + notes)

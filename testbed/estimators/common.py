@@ -93,12 +93,15 @@ def mahalanobis2(e: Array, S: Array) -> Array:
 def sound_covariance(P: Array) -> Array:
     """Symmetric, with every eigenvalue at least COVARIANCE_FLOOR and all entries finite."""
     P = 0.5 * (P + P.T)
-    try:
-        np.linalg.cholesky(P)
-        if np.all(np.diag(P) >= COVARIANCE_FLOOR):
-            return P
-    except np.linalg.LinAlgError:
-        pass
+    if np.all(np.isfinite(P)):
+        try:
+            np.linalg.cholesky(P)
+            if P.diagonal().min() >= COVARIANCE_FLOOR:
+                return P
+        except np.linalg.LinAlgError:
+            pass
+    else:
+        raise FloatingPointError("a covariance became infinite or NaN")
     values, vectors = np.linalg.eigh(P)
     values = np.clip(values, COVARIANCE_FLOOR, None)
     return (vectors * values) @ vectors.T

@@ -9,6 +9,7 @@ noise included), as filterpy's ``UnscentedKalmanFilter`` does, so the two agree.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -73,14 +74,25 @@ class SigmaPoints:
 def state_mean(points: Array, weights: Array) -> Array:
     """Weighted mean of states (k, 3); the heading is a circular mean."""
     mean = weights @ points
-    mean[2] = float(circular_mean(points[:, 2], weights))
+    mean[2] = circular_mean(points[:, 2], weights)
     return mean
+
+
+def state_residual(a: Array, b: Array) -> Array:
+    """``a - b`` for states (..., 3), the heading wrapped."""
+    d = a - b
+    d[..., 2] = wrap_angle(d[..., 2])
+    return d
 
 
 def measurement_mean(Z: Array, weights: Array) -> Array:
     """Weighted mean of measurements (k, m, 2); bearings by circular mean."""
     return np.stack([np.tensordot(weights, Z[..., 0], axes=1),
-                     circular_mean(Z[..., 1], weights, axis=0)], axis=-1)
+                     circular_mean(Z[..., 1], weights)], axis=-1)
+
+
+Mean = Callable[[Array, Array], Array]  # (points, weights) -> mean
+Residual = Callable[[Array, Array], Array]  # (a, b) -> a - b
 
 
 class Adaptation(Protocol):
@@ -100,7 +112,9 @@ class UKF(Estimator):
     def __init__(self, x0: Array, P0: Array, R: Array, wheel_base: float, motion: MotionModel,
                  measure: MeasurementModel, process_cov: ProcessCovariance,
                  sigma_points: SigmaPoints | None = None, gate_probability: float | None = 0.999,
-                 adaptation: Adaptation | None = None, name: str = "ukf") -> None:
+                 adaptation: Adaptation | None = None, name: str = "ukf",
+                 x_mean: Mean = state_mean, x_residual: Residual = state_residual,
+                 z_mean: Mean = measurement_mean, z_residual: Residual = residual) -> None:
         super().__init__(x0, P0)
         self.name = name
         self.R = np.array(R, dtype=float)
@@ -111,6 +125,8 @@ class UKF(Estimator):
         self.sigma = sigma_points or SigmaPoints()
         self.gate = gate_threshold(gate_probability)
         self.adaptation = adaptation
+        self.x_mean, self.x_residual = x_mean, x_residual
+        self.z_mean, self.z_residual = z_mean, z_residual
 
     @property
     def measurement_noise(self) -> Array:
@@ -126,9 +142,8 @@ class UKF(Estimator):
     def predict(self, u: Array) -> None:
         Q = self.process_cov(self.x, u)
         X = self.motion(self._points(), u, self.wheel_base)
-        x = state_mean(X, self.sigma.Wm)
-        d = X - x
-        d[:, 2] = wrap_angle(d[:, 2])
+        x = self.x_mean(X, self.sigma.Wm)
+        d = self.x_residual(X, x)
         self.x = x
         self.P = sound_covariance((d.T * self.sigma.Wc) @ d + Q)
 
@@ -139,14 +154,13 @@ class UKF(Estimator):
             return
         X = self._points()
         Z = self.measure(X, landmarks)  # (2n + 1, m, 2)
-        zbar = measurement_mean(Z, self.sigma.Wm)
-        dZ = residual(Z, zbar).reshape(len(X), 2 * m)
-        dX = X - self.x
-        dX[:, 2] = wrap_angle(dX[:, 2])
+        zbar = self.z_mean(Z, self.sigma.Wm)
+        dZ = self.z_residual(Z, zbar).reshape(len(X), 2 * m)
+        dX = self.x_residual(X, self.x)
         weighted = dZ.T * self.sigma.Wc
         P_pred = weighted @ dZ  # predicted-measurement covariance, without R
         P_xz = (dX.T * self.sigma.Wc) @ dZ
-        e = residual(z, zbar)
+        e = self.z_residual(z, zbar)
         if self.adaptation is not None:
             S_before = P_pred + np.kron(np.eye(m), self.R)
             self.R = self.adaptation.adapt(self.R, e, blocks(S_before, m), blocks(P_pred, m))
@@ -159,8 +173,6 @@ class UKF(Estimator):
             return
         S, P_xz, y = S[np.ix_(rows, rows)], P_xz[:, rows], e.ravel()[rows]
         K = cho_solve(cho_factor(S), P_xz.T).T
-        x = self.x + K @ y
-        x[2] = float(wrap_angle(x[2]))
-        self.x = x
+        self.x = self.x_residual(self.x + K @ y, np.zeros(3))  # heading back in (-pi, pi]
         self.P = sound_covariance(self.P - K @ S @ K.T)
         self.innovation, self.innovation_cov = y, S
