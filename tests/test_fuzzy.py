@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -69,13 +70,12 @@ def test_trapezoid_corners_and_shoulders():
 def _adapt(r_scale: float, dom: str, seconds: float = 60.0):
     """Run an FAUKF whose R is ``r_scale`` times the true measurement noise's on a synthetic
     stream with exact odometry; returns its DOM history and tr(R) / tr(R_0)."""
-    import dataclasses
-
     config = load_scenario(find_scenario("paper")).estimators
     sigma_r, sigma_b = 0.03, math.radians(0.5)
     config = dataclasses.replace(
         config, names=("faukf",), in_loop="faukf", range_sigma=sigma_r * math.sqrt(r_scale),
-        bearing_sigma=sigma_b * math.sqrt(r_scale), fuzzy=dataclasses.replace(config.fuzzy, dom=dom))
+        bearing_sigma=sigma_b * math.sqrt(r_scale),
+        fuzzy=dataclasses.replace(config.fuzzy, dom=dom))
     x = np.array([0.0, 0.0, 0.0])
     (faukf,) = build_estimators(config, x, L, DT)
     trace0 = np.trace(faukf.R)
@@ -109,4 +109,4 @@ def test_fuzzy_adaptation_moves_r_towards_the_truth(dom):
     # R right: it stays near where it started
     doms, traces = _adapt(1.0, dom)
     assert 0.5 < np.nanmedian(doms) < 1.5
-    assert 0.5 < traces.min() and traces.max() < 2.0
+    assert traces.min() > 0.5 and traces.max() < 2.0
