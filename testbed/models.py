@@ -29,7 +29,9 @@ def circular_mean(angles: ArrayLike, weights: ArrayLike) -> Array:
     of their unit vectors (weights may be negative, as a UKF's centre weight can be)."""
     a = np.asarray(angles, dtype=float)
     w = np.asarray(weights, dtype=float)
-    return np.arctan2(np.tensordot(w, np.sin(a), axes=1), np.tensordot(w, np.cos(a), axes=1))
+    if a.ndim > 2:
+        return np.arctan2(np.tensordot(w, np.sin(a), axes=1), np.tensordot(w, np.cos(a), axes=1))
+    return np.arctan2(w @ np.sin(a), w @ np.cos(a))
 
 
 def motion(x: Array, u: Array, wheel_base: float) -> Array:

@@ -53,7 +53,7 @@ class FuzzyAdaptation:
         e = np.array(self._e)
         S_w = np.array(self._S)
         if self.dom_kind == "trace":
-            self.dom = float(np.sum(e * e) / np.trace(S_w, axis1=1, axis2=2).sum())
+            self.dom = float(np.sum(e * e) / (S_w[:, 0, 0].sum() + S_w[:, 1, 1].sum()))
         else:
             nis = np.einsum("ki,ki->k", e, np.linalg.solve(S_w, e[..., None])[..., 0])
             self.dom = float(np.mean(nis) / 2.0)

@@ -33,12 +33,15 @@ class SpeedTurnNoise:
     dt: float
     wheel_base: float
 
-    def input_covariance(self, u: Array) -> Array:
-        """Covariance (2, 2) of ``u = [ds_l, ds_r]``."""
+    def __post_init__(self) -> None:
         half = 0.5 * self.wheel_base
         to_wheels = np.array([[1.0, -half], [1.0, half]])  # [ds, dtheta] -> [ds_l, ds_r]
         body = np.diag([(self.sigma_v * self.dt) ** 2, self.sigma_gamma**2])
-        return to_wheels @ body @ to_wheels.T
+        object.__setattr__(self, "_covariance", to_wheels @ body @ to_wheels.T)
+
+    def input_covariance(self, u: Array) -> Array:
+        """Covariance (2, 2) of ``u = [ds_l, ds_r]`` (the same for every tick)."""
+        return self._covariance  # type: ignore[attr-defined, no-any-return]
 
 
 @dataclass(frozen=True)
@@ -90,18 +93,29 @@ def mahalanobis2(e: Array, S: Array) -> Array:
     return np.einsum("mi,mi->m", e, np.linalg.solve(S, e[..., None])[..., 0])
 
 
+def _clearly_positive_definite(P: Array) -> bool:
+    """Sylvester's criterion with a margin, written out for the 3x3 case that runs every tick
+    (numpy's Cholesky costs more in its call overhead than in the arithmetic)."""
+    if P.shape != (3, 3):
+        try:
+            np.linalg.cholesky(P)
+        except np.linalg.LinAlgError:
+            return False
+        return bool(P.diagonal().min() >= COVARIANCE_FLOOR)
+    (a, b, c), (_, d, e), (_, _, f) = P.tolist()
+    minor2 = a * d - b * b
+    det = a * (d * f - e * e) - b * (b * f - e * c) + c * (b * e - d * c)
+    return a >= COVARIANCE_FLOOR and d >= COVARIANCE_FLOOR and f >= COVARIANCE_FLOOR and (
+        minor2 > 0.0 and det > 0.0)
+
+
 def sound_covariance(P: Array) -> Array:
     """Symmetric, with every eigenvalue at least COVARIANCE_FLOOR and all entries finite."""
     P = 0.5 * (P + P.T)
-    if np.all(np.isfinite(P)):
-        try:
-            np.linalg.cholesky(P)
-            if P.diagonal().min() >= COVARIANCE_FLOOR:
-                return P
-        except np.linalg.LinAlgError:
-            pass
-    else:
+    if not np.isfinite(P).all():
         raise FloatingPointError("a covariance became infinite or NaN")
+    if _clearly_positive_definite(P):
+        return P
     values, vectors = np.linalg.eigh(P)
     values = np.clip(values, COVARIANCE_FLOOR, None)
     return (vectors * values) @ vectors.T

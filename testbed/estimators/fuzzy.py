@@ -62,30 +62,39 @@ class MamdaniFIS:
         self._samples = np.stack([s(self.universe) for s in self.output_sets])  # (k, n)
         self._x0, self._x1 = self.universe[:-1], self.universe[1:]
         self._y0, self._y1 = self._samples[:, :-1], self._samples[:, 1:]
+        corners = np.array([[s.a, s.b, s.c, s.d] for s in self.input_sets])
+        self._a, self._b, self._c, self._d = corners.T
+        self._rise = np.where(self._b > self._a, self._b - self._a, np.inf)  # inf: a wall
+        self._fall = np.where(self._d > self._c, self._d - self._c, np.inf)
 
     def memberships(self, value: float) -> Array:
         """Membership of ``value`` (clamped to the input range) in each input set."""
         v = min(max(value, self.input_range[0]), self.input_range[1])
-        return np.array([float(s(v)) for s in self.input_sets])
+        up = np.where(v >= self._b, 1.0, (v - self._a) / self._rise)
+        down = np.where(v <= self._c, 1.0, (self._d - v) / self._fall)
+        inside = (v >= self._a) & (v <= self._d)
+        return np.where(inside, np.clip(np.minimum(up, down), 0.0, 1.0), 0.0)
 
     def __call__(self, value: float) -> float:
         cuts = self.memberships(value)
-        # where each sampled output set crosses its clip level, between two samples
-        level = cuts[:, None]
-        above0 = np.where(level > 0, self._y0 >= level, self._y0 > 0)  # a zero cut marks
-        above1 = np.where(level > 0, self._y1 >= level, self._y1 > 0)  # where the set starts
-        crossing = above0 != above1
-        rows, cols = np.nonzero(crossing)
-        y0, y1 = self._y0[rows, cols], self._y1[rows, cols]
-        x0, x1 = self._x0[cols], self._x1[cols]
-        points = x0 + (cuts[rows] - y0) * (x1 - x0) / (y1 - y0)
-        xs = np.union1d(self.universe, points)
-        mf = np.max(np.minimum(cuts[:, None], np.stack(
-            [np.interp(xs, self.universe, s) for s in self._samples])), axis=0)
+        active = np.flatnonzero(cuts > 0.0)  # a set clipped at zero adds nothing
+        if active.size == 0:
+            return 0.0
+        level = cuts[active][:, None]
+        y0, y1 = self._y0[active], self._y1[active]
+        # where each active sampled output set crosses its clip level, between two samples
+        rows, cols = np.nonzero((y0 >= level) != (y1 >= level))
+        x0 = self._x0[cols]
+        a, b = y0[rows, cols], y1[rows, cols]
+        points = x0 + (level[rows, 0] - a) * (self._x1[cols] - x0) / (b - a)
+        xs = np.sort(np.concatenate([self.universe, points]))
+        clipped = [np.minimum(cut, np.interp(xs, self.universe, self._samples[i]))
+                   for i, cut in zip(active, cuts[active], strict=True)]
+        mf = clipped[0] if len(clipped) == 1 else np.max(clipped, axis=0)
         dx = np.diff(xs)
-        area = dx * (mf[:-1] + mf[1:]) / 2.0
-        total = float(area.sum())
+        m0, m1 = mf[:-1], mf[1:]
+        total = float(dx @ (m0 + m1)) / 2.0
         if total <= 0.0:
             return 0.0
-        moment = dx / 6.0 * (xs[:-1] * (2 * mf[:-1] + mf[1:]) + xs[1:] * (mf[:-1] + 2 * mf[1:]))
-        return float(moment.sum() / total)
+        moment = float(dx @ (xs[:-1] * (2 * m0 + m1) + xs[1:] * (m0 + 2 * m1))) / 6.0
+        return moment / total

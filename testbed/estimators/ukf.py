@@ -87,8 +87,7 @@ def state_residual(a: Array, b: Array) -> Array:
 
 def measurement_mean(Z: Array, weights: Array) -> Array:
     """Weighted mean of measurements (k, m, 2); bearings by circular mean."""
-    return np.stack([np.tensordot(weights, Z[..., 0], axes=1),
-                     circular_mean(Z[..., 1], weights)], axis=-1)
+    return np.stack([weights @ Z[..., 0], circular_mean(Z[..., 1], weights)], axis=-1)
 
 
 Mean = Callable[[Array, Array], Array]  # (points, weights) -> mean

@@ -1,0 +1,134 @@
+"""What each estimator costs per predict and per update, replaying one recorded sensor stream.
+
+Run on demand: ``python benchmarks/estimators.py``. One run of the ``paper`` scenario records
+the stream (encoder increments every tick, landmark observations every scan); each estimator
+then replays it several times and the median is printed. Also: the FAUKF's cost against the
+UKF's (budget: at most 1.15 times), and our UKF's predict-update cycle against filterpy's
+``UnscentedKalmanFilter`` on the same stream with the same sigma points (goal: at least 3
+times cheaper). All figures come from this one run, side by side.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+import numpy as np
+from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
+
+from testbed import models
+from testbed.estimators import build_estimators
+from testbed.estimators.common import residual
+from testbed.estimators.ukf import measurement_mean, state_mean
+from testbed.run import run_scenario
+from testbed.scenario import find_scenario, load_scenario
+
+REPEATS = 7
+
+
+def record_stream(scenario):
+    result = run_scenario(scenario)
+    landmarks = {m.id: m.position for m in scenario.world.landmarks}
+    ticks_per_scan = scenario.rates.ticks_per_scan
+    scans = {round(r.t * scenario.rates.control_hz): r.observations for r in result.scans}
+    stream = []
+    for k, u in enumerate(result.encoders):
+        obs = scans.get(k)
+        if obs is None:
+            stream.append((u, None, None))
+            continue
+        z = np.column_stack([obs.ranges, obs.bearings])
+        at = np.array([landmarks[int(i)] for i in obs.ids]).reshape(-1, 2)
+        stream.append((u, z, at))
+    assert sum(s[1] is not None for s in stream) == len(result.scans)
+    del ticks_per_scan
+    return stream
+
+
+def replay(make, stream) -> tuple[float, float, int, int]:
+    """Median seconds spent in predict and in update over the stream, and the call counts."""
+    predict_s, update_s = [], []
+    for _ in range(REPEATS):
+        estimator = make()
+        p_time = u_time = 0.0
+        predicts = updates = 0
+        for k, (u, z, at) in enumerate(stream):
+            if k > 0:
+                began = time.perf_counter()
+                estimator.predict(u)
+                p_time += time.perf_counter() - began
+                predicts += 1
+            if z is not None:
+                began = time.perf_counter()
+                estimator.update(z, at)
+                u_time += time.perf_counter() - began
+                updates += 1
+        predict_s.append(p_time)
+        update_s.append(u_time)
+    return statistics.median(predict_s), statistics.median(update_s), predicts, updates
+
+
+class FilterpyUKF:
+    """filterpy's UKF set up as ours: same models, sigma points, means and residuals."""
+
+    def __init__(self, ours) -> None:
+        sigma = ours.sigma
+        self.q = ours.process_cov
+        self.R = ours.R
+
+        def x_residual(a, b):
+            d = a - b
+            d[2] = models.wrap_angle(d[2])
+            return d
+
+        self.kf = UnscentedKalmanFilter(
+            dim_x=3, dim_z=2, dt=0.02, fx=lambda x, dt, u: models.motion(x, u, ours.wheel_base),
+            hx=lambda x, at: models.measure(x, at).ravel(),
+            points=MerweScaledSigmaPoints(3, sigma.alpha, sigma.beta, sigma.kappa,
+                                          subtract=x_residual),
+            x_mean_fn=state_mean,
+            z_mean_fn=lambda s, w: measurement_mean(s.reshape(len(s), -1, 2), w).ravel(),
+            residual_x=x_residual,
+            residual_z=lambda a, b: residual(a.reshape(-1, 2), b.reshape(-1, 2)).ravel())
+        self.kf.x, self.kf.P = ours.x.copy(), ours.P.copy()
+
+    def predict(self, u) -> None:
+        self.kf.Q = self.q(self.kf.x, u)
+        self.kf.predict(u=u)
+
+    def update(self, z, at) -> None:
+        if len(z):
+            self.kf.update(z.ravel(), R=np.kron(np.eye(len(z)), self.R), at=at)
+
+
+def main() -> None:
+    scenario = load_scenario(find_scenario("paper"))
+    stream = record_stream(scenario)
+    config = scenario.estimators
+    start = np.array(scenario.start)
+
+    def make(name):
+        return lambda: next(e for e in build_estimators(config, start, 0.05, 0.02)
+                            if e.name == name)
+
+    print(f"stream: {len(stream)} ticks, {sum(z is not None for _, z, _ in stream)} scans, "
+          f"{sum(len(z) for _, z, _ in stream if z is not None)} landmark observations; "
+          f"median of {REPEATS} replays")
+    print(f"{'estimator':<10} {'us/predict':>10} {'us/update':>10} {'total ms':>9}")
+    totals = {}
+    for name in config.names:
+        p, u, n_p, n_u = replay(make(name), stream)
+        totals[name] = p + u
+        print(f"{name:<10} {p / n_p * 1e6:>10.1f} {u / n_u * 1e6:>10.1f} {(p + u) * 1e3:>9.2f}")
+    p, u, n_p, n_u = replay(lambda: FilterpyUKF(make("ukf")()), stream)
+    print(f"{'filterpy':<10} {p / n_p * 1e6:>10.1f} {u / n_u * 1e6:>10.1f} {(p + u) * 1e3:>9.2f}")
+    ratio = totals["faukf"] / totals["ukf"]
+    print(f"\nFAUKF / UKF time: {ratio:.3f} (budget 1.15: {'ok' if ratio <= 1.15 else 'OVER'}; "
+          f"the paper's was 4.4)")
+    speedup = (p + u) / totals["ukf"]
+    print(f"filterpy UKF / our UKF time: {speedup:.2f} (goal >= 3: "
+          f"{'ok' if speedup >= 3 else 'SHORT'})")
+
+
+if __name__ == "__main__":
+    main()
