@@ -28,7 +28,7 @@ from testbed.world import World
 TIMELINE = "sim_time"
 FLOOR_Z = 0.001  # [m] flat things sit just above the floor so that they stay visible
 PATH_Z = 0.05  # [m] trajectories are drawn at lidar height
-COLOURS = {
+COLOURS = {  # the same colour for an estimator in every view
     "truth": (40, 200, 60),
     "odometry": (235, 235, 235),
     "ekf": (230, 140, 20),
@@ -150,6 +150,9 @@ def log_run(rec: rr.RecordingStream, result: RunResult) -> None:
                              centers=_flat(estimate, PATH_Z), half_sizes=half_sizes,
                              quaternions=quaternions, colors=np.tile(colour, (len(t), 1)),
                              line_radii=np.full(len(t), 0.001)))
+        for series in ("errors/position", "errors/heading", "nees"):
+            rec.log(f"{series}/{name}", rr.SeriesLines(colors=[colour], names=[name]),
+                    static=True)
         errors = pose_errors(result.truth, estimate)
         _scalars(rec, f"errors/position/{name}", t, np.hypot(errors[:, 0], errors[:, 1]))
         _scalars(rec, f"errors/heading/{name}", t, errors[:, 2])
@@ -197,7 +200,7 @@ def summary_markdown(summary: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def blueprint(world: World, with_run: bool) -> rrb.Blueprint:
+def blueprint(world: World, with_run: bool, adaptive: tuple[str, ...] = ()) -> rrb.Blueprint:
     """The layout a recording opens with: the world large on the left, looked at from above
     and behind its lower edge; the summary and the time series on the right."""
     (x0, y0), (x1, y1) = world.bounds_min, world.bounds_max
@@ -212,10 +215,13 @@ def blueprint(world: World, with_run: bool) -> rrb.Blueprint:
     side = rrb.Vertical(
         rrb.TextDocumentView(origin="summary", name="summary"),
         rrb.TimeSeriesView(origin="errors/position", name="position error [m]"),
-        rrb.TimeSeriesView(origin="adaptation", name="adaptation of R: DOM, alpha, tr(R)"),
+        rrb.TimeSeriesView(origin="adaptation", name="FAUKF: DOM and alpha",
+                           contents=["+ $origin/faukf/dom", "+ $origin/faukf/alpha"]),
+        rrb.TimeSeriesView(origin="adaptation", name="adaptive filters: tr(R)",
+                           contents=[f"+ $origin/{name}/trace_R" for name in adaptive]),
         rrb.TimeSeriesView(origin="wheels", name="wheel rim speeds [m/s]"),
         rrb.TimeSeriesView(origin="encoders", name="encoder increments [m]"),
-        row_shares=[1.2, 1, 1, 1, 1])
+        row_shares=[1.2, 1, 1, 1, 1, 1])
     return rrb.Blueprint(rrb.Horizontal(world_view, side, column_shares=[2, 1]),
                          collapse_panels=True)
 
@@ -232,7 +238,8 @@ def _write(target: Path, recording_id: str, layout: rrb.Blueprint, fill: Any) ->
 def write_run_recording(target: Path, result: RunResult) -> None:
     """Write the recording of one run to ``target`` (an ``.rrd`` file)."""
     _write(target, f"{result.scenario.name}-seed{result.seed}",
-           blueprint(result.scenario.world, with_run=True), lambda rec: log_run(rec, result))
+           blueprint(result.scenario.world, with_run=True, adaptive=tuple(result.adaptation)),
+           lambda rec: log_run(rec, result))
 
 
 def write_world_recording(target: Path, world: World) -> None:

@@ -22,11 +22,15 @@ RERUN = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
 
 
 def recording_entities(path: Path) -> dict[str, int]:
-    """Entity path -> number of rows, as ``rerun rrd print`` reads the file back."""
+    """Entity path -> number of rows of data (styling such as series colours aside), as
+    ``rerun rrd print`` reads the file back."""
     listing = subprocess.run([RERUN, "rrd", "print", str(path)], capture_output=True, text=True,
                              timeout=120, check=True).stdout
     rows: dict[str, int] = {}
-    for match in re.finditer(r"with (\d+) rows \([^)]*\) - (/\S*) - data columns", listing):
+    pattern = r"with (\d+) rows \([^)]*\) - (/\S*) - data columns: \[([^\]]*)\]"
+    for match in re.finditer(pattern, listing):
+        if match.group(3).startswith("SeriesLines:"):
+            continue
         rows[match.group(2)] = rows.get(match.group(2), 0) + int(match.group(1))
     return rows
 
@@ -51,11 +55,19 @@ def test_run_writes_results_json_with_the_documented_fields(short_run):
     assert result["goal_reached"] is True and result["collisions"] == 0
     assert result["physics_steps"] == round(result["sim_s"] * 250)
     assert 1.5 < result["distance_m"] < 2.0
-    odometry = result["estimators"]["odometry"]
-    for key in ("rmse_x", "rmse_y", "rmse_theta", "rmse_pos", "mae_x", "mae_y", "mae_theta",
-                "final_error_m", "cpu_s"):
-        assert np.isfinite(odometry[key])
-    assert 0 < odometry["rmse_pos"] < 0.05
+    assert list(result["estimators"]) == ["odometry", "ekf", "ukf", "faukf", "aukf"]
+    assert result["estimator_in_loop"] == "faukf"
+    for name, e in result["estimators"].items():
+        for key in ("rmse_x", "rmse_y", "rmse_theta", "rmse_pos", "mae_x", "mae_y", "mae_theta",
+                    "final_error_m", "cpu_s", "nees_mean", "nees3_mean"):
+            assert np.isfinite(e[key]), (name, key)
+        assert 0 < e["rmse_pos"] < 0.05
+        assert e["cpu_s"] > 0
+        assert e["updates"] + e["rejected"] == (0 if name == "odometry"
+                                                else result["lidar"]["observations"])
+    for name in ("faukf", "aukf"):
+        assert result["estimators"][name]["r_trace_final"] > 0
+        assert result["estimators"][name]["r_trace_mean"] > 0
 
 
 def test_tum_files_hold_exactly_the_ticks_the_errors_were_computed_over(short_run):
@@ -82,11 +94,19 @@ def test_recording_verifies_and_holds_the_run(short_run):
     result = json.loads((out / "r.json").read_text())
     ticks = round(result["sim_s"] * 50) + 1
     for static in ("/world/map/walls", "/world/map/boxes", "/world/map/landmarks",
-                   "/world/truth/path", "/world/odometry/path", "/world/route"):
+                   "/world/truth/path", "/world/route", "/summary"):
         assert rows.get(static) == 1, static
-    for series in ("/world/robot", "/world/odometry/pose", "/encoders/ds_l", "/encoders/ds_r",
-                   "/errors/position/odometry", "/wheels/left/commanded"):
+    for series in ("/world/robot", "/encoders/ds_l", "/encoders/ds_r", "/wheels/left/commanded"):
         assert rows.get(series) == ticks, series
+    for name in ("odometry", "ekf", "ukf", "faukf", "aukf"):
+        assert rows.get(f"/world/{name}/path") == 1, name
+        for series in (f"/world/{name}/pose", f"/world/{name}/covariance",
+                       f"/errors/position/{name}", f"/errors/heading/{name}", f"/nees/{name}"):
+            assert rows.get(series) == ticks, series
+    updates = result["lidar"]["scans_with_landmark"]  # the adaptive filters log each one
+    for series in ("/adaptation/faukf/dom", "/adaptation/faukf/alpha",
+                   "/adaptation/faukf/trace_R", "/adaptation/aukf/trace_R"):
+        assert rows.get(series) == updates, series
     scans = result["lidar"]["scans"]
     assert rows.get("/world/lidar/rays") == scans
     assert rows.get("/world/robot/observations") == scans
