@@ -19,6 +19,7 @@ from testbed.scenario import ControllerConfig
 PASS_RADIUS_FACTOR = 4.0  # a waypoint already behind the robot counts as passed this close
 LOOKAHEAD = 0.25  # [m] the robot steers for a point this far ahead along the current segment
 ARRIVAL_FRACTION = 0.5  # stop once this fraction of the goal tolerance away: braking takes the rest
+CORNER_SWING = 0.02  # [m] how far the robot may swing wide of the route after a corner
 TURN_ON_SPOT_SPEED = 0.05  # [m/s] below this forward speed a turn on the spot may begin
 
 
@@ -43,6 +44,7 @@ class WaypointFollower:
         self.w = 0.0  # [rad/s] commanded turn rate
         self.arrived = False
         self.turning = False  # turning on the spot
+        self.aim = np.asarray(route[0], dtype=float)  # [m] the point steered for last
 
     @property
     def target(self) -> tuple[float, float]:
@@ -56,7 +58,11 @@ class WaypointFollower:
                                     - _heading(self.target, self.route[self.index + 1]))))
         if turn >= self.config.turn_in_place:
             return 0.0
-        return self.config.speed * math.cos(turn)
+        # the robot starts turning at the waypoint, on an arc of radius v / max_turn_rate, and
+        # swings r (1 - cos(turn)) wide of the next segment; keep that within CORNER_SWING
+        swing_per_radius = 1.0 - math.cos(turn)
+        radius = CORNER_SWING / swing_per_radius if swing_per_radius > 0 else math.inf
+        return min(self.config.speed, self.config.max_turn_rate * radius)
 
     def _advance(self, position: NDArray[np.float64]) -> float:
         """Move on past reached waypoints; returns the distance [m] to the current target."""
@@ -96,6 +102,7 @@ class WaypointFollower:
             v_goal, w_goal = 0.0, 0.0
         else:
             aim = self.carrot(pose[:2])
+            self.aim = aim
             error = float(wrap_angle(math.atan2(aim[1] - pose[1], aim[0] - pose[0]) - pose[2]))
             w_goal = float(np.clip(c.heading_gain * error, -c.max_turn_rate, c.max_turn_rate))
             # turn on the spot once the heading is off by more than turn_in_place, and keep
@@ -115,11 +122,33 @@ class WaypointFollower:
                 # the tightest circle the turn-rate limit allows must still reach the target
                 reachable = c.max_turn_rate * distance / max(2.0 * abs(math.sin(error)), 1e-9)
                 v_goal = min(c.speed * math.cos(error), braking, reachable)
-        self.v += float(np.clip(v_goal - self.v, -c.max_accel * self.dt, c.max_accel * self.dt))
+        # speeding up while turning asks the tyres for both at once and makes them slip, so
+        # the robot accelerates the less the faster it turns (braking is never limited so)
+        speed_up = c.max_accel * max(0.2, 1.0 - abs(self.w) / c.max_turn_rate)
+        self.v += float(np.clip(v_goal - self.v, -c.max_accel * self.dt, speed_up * self.dt))
         self.w += float(np.clip(w_goal - self.w, -c.max_turn_accel * self.dt,
                                 c.max_turn_accel * self.dt))
         half = 0.5 * self.w * self.wheel_base
         return self.v - half, self.v + half
+
+    def replace_route(self, route: tuple[tuple[float, float], ...],
+                      start: tuple[float, float]) -> None:
+        """Follow a new route (a replan) from ``start``, keeping the current speeds."""
+        if not route:
+            raise ValueError("a route needs at least the goal")
+        self.route = route
+        self.previous = start
+        self.index = 0
+        self.turning = False
+
+    def distance_to_route(self, position: NDArray[np.float64]) -> float:
+        """Distance [m] from ``position`` to the rest of the route (the current segment on)."""
+        points = np.array([self.previous, *self.route[self.index:]])
+        a, b = points[:-1], points[1:]
+        along = b - a
+        lengths = np.maximum(np.sum(along**2, axis=1), 1e-12)
+        t = np.clip(np.sum((position - a) * along, axis=1) / lengths, 0.0, 1.0)
+        return float(np.min(np.linalg.norm(a + t[:, None] * along - position, axis=1)))
 
     @property
     def stopped(self) -> bool:

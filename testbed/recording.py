@@ -22,6 +22,7 @@ import rerun.blueprint as rrb
 
 from testbed.export import atomic_path
 from testbed.metrics import nees, pose_errors
+from testbed.planning import inflated_outlines
 from testbed.run import RunResult
 from testbed.world import World
 
@@ -132,9 +133,24 @@ def log_run(rec: rr.RecordingStream, result: RunResult) -> None:
                                                 colors=[COLOURS["truth"]], radii=0.004),
             static=True)
     goal = np.array([[*scenario.goal, FLOOR_Z]])
-    rec.log("world/route", rr.LineStrips3D(
-        [_flat(np.array([scenario.start[:2], *scenario.route]), FLOOR_Z)],
-        colors=[(220, 60, 60)], radii=0.003), static=True)
+    if result.cspace is not None:
+        rec.log("world/plan/footprint", rr.LineStrips3D(
+            [_flat(o, FLOOR_Z) for o in inflated_outlines(result.cspace)],
+            colors=[(255, 120, 60, 160)], radii=0.0015), static=True)
+    for record in result.plans:  # the first plan and each replan, at the time it was made
+        rec.set_time(TIMELINE, duration=record.t)
+        rec.log("world/plan/tree", rr.LineStrips3D(
+            [_flat(edge, FLOOR_Z) for edge in record.plan.tree], colors=[(120, 120, 160, 90)],
+            radii=0.0006))
+        rec.log("world/route", rr.LineStrips3D([_flat(record.plan.path, FLOOR_Z)],
+                                               colors=[(220, 60, 60)], radii=0.003))
+    if not result.plans:
+        rec.log("world/route", rr.LineStrips3D(
+            [_flat(np.array([scenario.start[:2], *scenario.route]), FLOOR_Z)],
+            colors=[(220, 60, 60)], radii=0.003), static=True)
+    rec.send_columns("world/controller/target", indexes=index, columns=rr.Points3D.columns(
+        positions=_flat(result.targets, PATH_Z), colors=np.tile((255, 60, 60), (len(t), 1)),
+        radii=np.full(len(t), 0.008)))
     rec.log("world/goal", rr.Points3D(goal, radii=scenario.controller.goal_tolerance,
                                       colors=[(220, 60, 60)], labels=["goal"]), static=True)
     for name, estimate in result.estimates.items():

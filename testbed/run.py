@@ -21,11 +21,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from testbed.control import WaypointFollower
+from testbed.cspace import ConfigurationSpace
+from testbed.errors import ConfigError
 from testbed.estimators import build_estimators
 from testbed.estimators.adapt import FuzzyAdaptation
 from testbed.estimators.ukf import UKF
 from testbed.lidar import Observations, Scan
 from testbed.metrics import error_summary, nees, path_length
+from testbed.planning import Plan, plan_seed
+from testbed.planning import plan as plan_path
 from testbed.scenario import Scenario
 from testbed.sim import Simulation
 
@@ -49,6 +53,12 @@ class AdaptationTrace:
     alpha: list[float] = field(default_factory=list)
 
 
+@dataclass(frozen=True)
+class PlanRecord:
+    t: float  # [s] sim time at which the plan was made
+    plan: Plan
+
+
 @dataclass
 class RunResult:
     """Everything one run produced: per-tick trajectories, the scans and the summary."""
@@ -65,7 +75,36 @@ class RunResult:
     wheel_commands: NDArray[np.float64]  # (k, 2) [m/s] rim speeds commanded at each tick
     wheel_speeds: NDArray[np.float64]  # (k, 2) [m/s] rim speeds measured at each tick
     scans: list[ScanRecord]
+    targets: NDArray[np.float64]  # (k, 2) [m] the point the controller steered for at each tick
+    plans: list[PlanRecord]  # the first plan and every replan; empty for a fixed route
+    cspace: ConfigurationSpace | None  # what the plans were made in
     summary: dict[str, Any] = field(default_factory=dict)
+
+
+def configuration_space(scenario: Scenario, robot_radius: float) -> ConfigurationSpace:
+    """The world's footprint inflated by the robot's radius and the planner's margin."""
+    return ConfigurationSpace(scenario.world.footprint(),
+                              robot_radius + scenario.planner.margin)
+
+
+def initial_plan(scenario: Scenario, cspace: ConfigurationSpace, seed: int) -> Plan:
+    """Plan from the scenario's start to its goal, or say in one line why that cannot be."""
+    for key, xy in (("start", scenario.start[:2]), ("goal", scenario.goal)):
+        spare = cspace.clearance_at(*xy)
+        if not cspace.is_free(*xy):
+            raise ConfigError(scenario.path, key, f"{[round(v, 4) for v in xy]} is too close to "
+                              f"an obstacle or the edge for the robot: clearance {spare:.3f} m, "
+                              f"needs more than {cspace.inflation + cspace.margin:.3f} m (the "
+                              f"robot's radius plus planner.margin_m)")
+    if not cspace.connected(scenario.start[:2], scenario.goal):
+        raise ConfigError(scenario.path, "goal", "cannot be reached from the start: no free "
+                          "passage wide enough for the robot joins them")
+    plan = plan_path(cspace, scenario.start[:2], scenario.goal, scenario.planner,
+                     plan_seed(seed, 0))
+    if not plan.exact:
+        raise ConfigError(scenario.path, "planner.iterations", f"{scenario.planner.name} found "
+                          f"no path to the goal in {scenario.planner.iterations} iterations")
+    return plan
 
 
 def run_scenario(scenario: Scenario, seed: int | None = None,
@@ -86,8 +125,19 @@ def run_scenario(scenario: Scenario, seed: int | None = None,
         cpu = {e.name: 0.0 for e in estimators}
         adaptive = {e.name: AdaptationTrace() for e in estimators
                     if isinstance(e, UKF) and e.adaptation is not None}
-        controller = WaypointFollower(scenario.route, scenario.start[:2], scenario.controller,
+        cspace: ConfigurationSpace | None = None
+        plans: list[PlanRecord] = []
+        if scenario.waypoints:
+            route = scenario.route
+        else:
+            cspace = configuration_space(scenario, robot.geometry.radius)
+            plans.append(PlanRecord(0.0, initial_plan(scenario, cspace, seed)))
+            route = tuple(map(tuple, plans[0].plan.path[1:]))
+        controller = WaypointFollower(route, scenario.start[:2], scenario.controller,
                                       wheel_base, dt)
+        targets: list[NDArray[np.float64]] = []
+        replan = scenario.replan
+        best_to_goal, best_at, arrived_at = np.inf, 0.0, None
         solid = sim.scene.solid
         times: list[float] = []
         truth: list[NDArray[np.float64]] = []
@@ -136,10 +186,28 @@ def run_scenario(scenario: Scenario, seed: int | None = None,
             max_tilt = max(max_tilt, robot.tilt())
             if progress is not None:
                 progress(t, scenario.duration_s)
+            if controller.arrived and arrived_at is None:
+                arrived_at = t
             if controller.stopped or k == ticks:
                 commands.append((0.0, 0.0))
+                targets.append(controller.aim.copy())
                 break
+            if cspace is not None and not controller.arrived and len(plans) <= replan.max_replans:
+                to_goal = float(np.hypot(*(in_loop.x[:2] - np.asarray(scenario.goal))))
+                if to_goal < best_to_goal - 0.05:
+                    best_to_goal, best_at = to_goal, t
+                strayed = controller.distance_to_route(in_loop.x[:2]) > replan.stray
+                stalled = t - best_at > replan.stall_s
+                here = (float(in_loop.x[0]), float(in_loop.x[1]))
+                if (strayed or stalled) and cspace.is_free(*here):
+                    fresh = plan_path(cspace, here, scenario.goal, scenario.planner,
+                                      plan_seed(seed, len(plans)))
+                    if fresh.exact:
+                        plans.append(PlanRecord(t, fresh))
+                        controller.replace_route(tuple(map(tuple, fresh.path[1:])), here)
+                    best_to_goal, best_at = to_goal, t
             commands.append(robot.command(*controller.step(in_loop.x)))
+            targets.append(controller.aim.copy())
             sim.step(rates.substeps)
         steps = sim.steps
     wall_s = time.perf_counter() - wall_start
@@ -149,9 +217,21 @@ def run_scenario(scenario: Scenario, seed: int | None = None,
         estimates={name: np.array(rows) for name, rows in estimates.items()},
         covariances={name: np.array(rows) for name, rows in covariances.items()},
         adaptation=adaptive, encoders=np.array(encoders), wheel_commands=np.array(commands),
-        wheel_speeds=np.array(speeds), scans=scans)
+        wheel_speeds=np.array(speeds), scans=scans, targets=np.array(targets).reshape(-1, 2),
+        plans=plans, cspace=cspace)
     result.summary = _summary(result, wall_s, steps, collisions, max_tilt, controller.arrived,
                               in_loop.name, cpu, {e.name: e for e in estimators})
+    first = plans[0].plan if plans else None
+    result.summary.update({
+        "time_to_goal_s": arrived_at,
+        "planner": first.planner if first else None,
+        "path_length_m": first.length if first else path_length(np.array(
+            [scenario.start[:2], *scenario.route])),
+        "path_length_raw_m": first.raw_length if first else None,
+        "planning_s": float(sum(r.plan.planning_s for r in plans)),
+        "replans": max(len(plans) - 1, 0),
+        "min_clearance_m": float(np.min(scenario.world.footprint().distance(result.truth[:, :2]))),
+    })
     return result
 
 

@@ -10,8 +10,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from testbed import resources
+from testbed.errors import ConfigError
+from testbed.planning import PLANNERS, PlannerConfig
 from testbed.tomlfields import Fields, load_toml
 from testbed.world import World, load_world
 
@@ -133,6 +136,13 @@ class EstimatorsConfig:
 
 
 @dataclass(frozen=True)
+class ReplanConfig:
+    stray: float  # [m] replan when the estimate is this far from the path
+    stall_s: float  # [s] replan when the robot has come no closer to the goal for this long
+    max_replans: int
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     description: str
@@ -142,12 +152,15 @@ class Scenario:
     duration_s: float  # [s] time limit
     start: tuple[float, float, float]  # [m, m, rad]
     goal: tuple[float, float]  # [m]
-    waypoints: tuple[tuple[float, float], ...]  # [m] the route, goal excluded
+    waypoints: tuple[tuple[float, float], ...]  # [m] a fixed route instead of a plan, goal
+    # excluded; empty: plan from start to goal
     rates: Rates
     robot: RobotConfig
     lidar: LidarConfig
     controller: ControllerConfig
     estimators: EstimatorsConfig
+    planner: PlannerConfig
+    replan: ReplanConfig
     reference: dict[str, dict[str, float]]  # published numbers to print beside ours
     reference_source: str
 
@@ -298,6 +311,21 @@ def _read_estimators(f: Fields, lidar: LidarConfig) -> EstimatorsConfig:
     return config
 
 
+def _read_planner(f: Fields) -> tuple[PlannerConfig, ReplanConfig]:
+    time_s = f.number("time_s", 0.0, minimum=0.0)
+    range_m = f.number("range_m", 1.0, minimum=0.0)
+    config = PlannerConfig(
+        name=f.string("name", "rrtstar", choices=tuple(PLANNERS)),
+        iterations=f.integer("iterations", 4000, minimum=1),
+        time_s=time_s or None, simplify=f.boolean("simplify", True),
+        margin=f.number("margin_m", 0.08, minimum=0.0), range=range_m or None)
+    replan = ReplanConfig(stray=f.number("replan_stray_m", 0.25, positive=True),
+                          stall_s=f.number("replan_stall_s", 6.0, positive=True),
+                          max_replans=f.integer("max_replans", 5, minimum=0))
+    f.finish()
+    return config, replan
+
+
 def _read_reference(f: Fields) -> tuple[dict[str, dict[str, float]], str]:
     source = f.string("source", "")
     numbers: dict[str, dict[str, float]] = {}
@@ -322,9 +350,39 @@ def _check_place(f: Fields, key: str, world: World, xy: tuple[float, ...]) -> No
                       f"{world.name!r}")
 
 
+def _merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
+    """``base`` with ``override`` laid over it, tables merged key by key."""
+    merged = dict(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = _merge(merged[key], value)
+        else:
+            merged[key] = value
+    return merged
+
+
+def _scenario_data(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """A scenario file's table, with the scenario it ``extends`` (if any) laid under it."""
+    data = load_toml(path)
+    if "extends" not in data:
+        return data
+    parent = data.pop("extends")
+    if not isinstance(parent, str):
+        raise ConfigError(path, "extends", f"must be a scenario name or path, not {parent!r}")
+    base = resources.resolve("scenario", parent, path.parent, (path, "extends"))
+    if base.resolve() in seen or base.resolve() == path.resolve():
+        raise ConfigError(path, "extends", f"{parent!r} extends this file again (a cycle)")
+    inherited = _scenario_data(base, (*seen, path.resolve()))
+    inherited.pop("name", None)
+    inherited.pop("description", None)
+    return _merge(inherited, data)
+
+
 def load_scenario(path: Path) -> Scenario:
-    """Read and validate a scenario file (and the world it names)."""
-    root = Fields(load_toml(path), path)
+    """Read and validate a scenario file (and the world it names). A scenario may say
+    ``extends = "other"`` to start from another scenario's settings and change some; its own
+    name and description are never inherited, and paths are taken relative to this file."""
+    root = Fields(_scenario_data(path), path)
     here = path.parent
     name = root.string("name", path.stem)
     description = root.string("description", "")
@@ -341,6 +399,7 @@ def load_scenario(path: Path) -> Scenario:
         _check_place(root, f"waypoints[{i}]", world, point)
     lidar = _read_lidar(root.table("lidar"))
     reference, reference_source = _read_reference(root.table("reference"))
+    planner, replan = _read_planner(root.table("planner"))
     scenario = Scenario(
         name=name, description=description, path=path, world=world, seed=seed,
         duration_s=duration_s, start=(start[0], start[1], start[2]), goal=(goal[0], goal[1]),
@@ -350,6 +409,7 @@ def load_scenario(path: Path) -> Scenario:
         lidar=lidar,
         controller=_read_controller(root.table("controller")),
         estimators=_read_estimators(root.table("estimators"), lidar),
+        planner=planner, replan=replan,
         reference=reference, reference_source=reference_source,
     )
     root.finish()

@@ -1,0 +1,115 @@
+"""The configuration space of a disc-shaped robot: the world's footprint inflated by a radius.
+
+A :class:`ConfigurationSpace` holds the exact signed clearance (distance to the nearest
+obstacle or to the edge of the bounds) sampled on a grid, and answers "is this point free" and
+"how far is the nearest obstacle" by bilinear interpolation, with a margin for the
+interpolation's error: clearance is 1-Lipschitz, so on a grid of spacing h the interpolated
+value is within ``h / sqrt(2)`` of the true one, and a point counts as free only when the
+interpolated clearance exceeds the inflation by that much. Segments are checked by stepping
+along them by the clearance to spare (sphere tracing: nothing lies closer than that), never by
+less than MIN_STEP, so a segment that grazes an obstacle is sampled every millimetre, far finer
+than the thinnest wall, and one in open space in a few steps.
+Validity is never checked by stepping the physics.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import ndimage
+
+from testbed.footprint import Footprint, circle_distance, rectangle_distance
+
+Array = NDArray[np.float64]
+REACH = 0.5  # [m] clearances are exact up to this distance from the obstacles, capped beyond
+MIN_STEP = 0.001  # [m] the finest step along a segment
+
+
+class ConfigurationSpace:
+    """Free space for a disc of radius ``inflation`` [m] (the robot's radius plus a margin)."""
+
+    def __init__(self, footprint: Footprint, inflation: float,
+                 resolution: float = 0.01) -> None:
+        self.footprint = footprint
+        self.inflation = inflation
+        self.resolution = resolution
+        self.margin = resolution / math.sqrt(2.0)
+        (x0, y0), (x1, y1) = footprint.bounds_min, footprint.bounds_max
+        self.origin = np.array([x0, y0])
+        nx = math.ceil((x1 - x0) / resolution) + 1
+        ny = math.ceil((y1 - y0) / resolution) + 1
+        xs = x0 + resolution * np.arange(nx)
+        ys = y0 + resolution * np.arange(ny)
+        edge = np.minimum.outer(np.minimum(xs - x0, x1 - xs), np.minimum(ys - y0, y1 - ys))
+        self.grid = np.minimum(edge, REACH)
+        for shape in (*footprint.rectangles, *footprint.circles):
+            self._carve(shape, xs, ys)
+
+    def _carve(self, shape: object, xs: Array, ys: Array) -> None:
+        """Lower the grid to the shape's signed distance within REACH of it."""
+        if hasattr(shape, "half_extents"):
+            corners = shape.corners()  # type: ignore[attr-defined]
+            lo, hi = corners.min(axis=0) - REACH, corners.max(axis=0) + REACH
+            distance = rectangle_distance
+        else:
+            c, r = np.asarray(shape.center), shape.radius  # type: ignore[attr-defined]
+            lo, hi = c - r - REACH, c + r + REACH
+            distance = circle_distance
+        i0, i1 = np.searchsorted(xs, [lo[0], hi[0]])
+        j0, j1 = np.searchsorted(ys, [lo[1], hi[1]])
+        if i0 >= i1 or j0 >= j1:
+            return
+        gx, gy = np.meshgrid(xs[i0:i1], ys[j0:j1], indexing="ij")
+        d = distance(shape, np.column_stack([gx.ravel(), gy.ravel()]))  # type: ignore[arg-type]
+        block = self.grid[i0:i1, j0:j1]
+        np.minimum(block, d.reshape(block.shape), out=block)
+
+    def clearance(self, points: ArrayLike) -> Array:
+        """Interpolated distance [m] from each point (n, 2) to the nearest obstacle or edge of
+        the bounds (negative inside; capped at REACH)."""
+        p = (np.atleast_2d(np.asarray(points, dtype=float)) - self.origin) / self.resolution
+        return ndimage.map_coordinates(self.grid, p.T, order=1, mode="nearest")
+
+    def clearance_at(self, x: float, y: float) -> float:
+        """:meth:`clearance` of one point, in plain Python (a planner calls it very often)."""
+        gx = (x - self.origin[0]) / self.resolution
+        gy = (y - self.origin[1]) / self.resolution
+        nx, ny = self.grid.shape
+        if not (0.0 <= gx <= nx - 1 and 0.0 <= gy <= ny - 1):
+            return -1.0
+        i, j = min(int(gx), nx - 2), min(int(gy), ny - 2)
+        fx, fy = gx - i, gy - j
+        g = self.grid
+        return float((1 - fx) * ((1 - fy) * g[i, j] + fy * g[i, j + 1])
+                     + fx * ((1 - fy) * g[i + 1, j] + fy * g[i + 1, j + 1]))
+
+    def is_free(self, x: float, y: float) -> bool:
+        return self.clearance_at(x, y) > self.inflation + self.margin
+
+    def segment_free(self, a: tuple[float, float], b: tuple[float, float]) -> bool:
+        """Whether the whole segment from ``a`` to ``b`` is free."""
+        length = math.hypot(b[0] - a[0], b[1] - a[1])
+        need = self.inflation + self.margin
+        s = 0.0
+        while True:
+            t = min(s / length, 1.0) if length > 0 else 1.0
+            spare = self.clearance_at(a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])) - need
+            if spare <= 0.0:
+                return False
+            if t >= 1.0:
+                return True
+            s += max(spare, MIN_STEP)
+
+    def free_mask(self) -> NDArray[np.bool_]:
+        """Grid cells whose centre is free."""
+        return self.grid > self.inflation + self.margin
+
+    def connected(self, a: tuple[float, float], b: tuple[float, float]) -> bool:
+        """Whether two free points lie in the same connected region of free space."""
+        labels, _ = ndimage.label(self.free_mask())
+        ia = np.round((np.asarray(a) - self.origin) / self.resolution).astype(int)
+        ib = np.round((np.asarray(b) - self.origin) / self.resolution).astype(int)
+        la, lb = labels[tuple(ia)], labels[tuple(ib)]
+        return bool(la != 0 and la == lb)
