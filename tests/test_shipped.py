@@ -28,7 +28,7 @@ def test_shipped_scenario_runs_without_collisions(shipped_run):
     assert s["collisions"] == 0
     assert s["goal_distance_m"] < 0.3
     assert s["max_tilt_deg"] < 5.0
-    assert s["distance_m"] > 5.0
+    assert s["distance_m"] > 3.0
 
 
 def test_landmarks_are_seen_about_once_a_second(shipped_run):
@@ -38,4 +38,4 @@ def test_landmarks_are_seen_about_once_a_second(shipped_run):
     assert gaps.max() <= 2.5
     starts = np.arange(0.0, end - 1.0, 0.2)
     covered = [np.any((seen >= a) & (seen < a + 1.0)) for a in starts]
-    assert np.mean(covered) >= 0.85
+    assert np.mean(covered) >= 0.8

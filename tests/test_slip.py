@@ -31,14 +31,15 @@ def test_dead_reckoning_drifts_a_realistic_amount_on_a_straight_line():
     assert 0.002 <= _drift(result) <= 0.05
 
 
-def test_dead_reckoning_drifts_a_realistic_amount_with_turns(paper_run):
-    assert paper_run.summary["distance_m"] > 6.0
-    assert np.ptp(np.unwrap(paper_run.truth[:, 2])) > 1.5  # it turned through 90 degrees
-    assert 0.002 <= _drift(paper_run) <= 0.05
+def test_dead_reckoning_drifts_a_realistic_amount_with_turns():
+    result = run_scenario(load_scenario(DATA / "turns.toml"))
+    assert result.summary["distance_m"] > 6.0
+    assert np.ptp(np.unwrap(result.truth[:, 2])) > 1.5  # it turned through 90 degrees
+    assert 0.002 <= _drift(result) <= 0.05
 
 
 def test_a_low_friction_zone_makes_dead_reckoning_drift_more():
-    wet = load_scenario(find_scenario("slippery"))
+    wet = load_scenario(DATA / "wet_corner.toml")
     assert wet.world.zones and wet.world.zones[0].friction < wet.world.floor_friction
     dry = dataclasses.replace(wet, world=dataclasses.replace(wet.world, zones=()))
     wet_result, dry_result = run_scenario(wet), run_scenario(dry)
