@@ -32,6 +32,9 @@ from testbed.errors import TestbedError
 Array = NDArray[np.float64]
 PLANNERS = {"rrtstar": "RRTstar", "informed_rrtstar": "InformedRRTstar", "bitstar": "BITstar",
             "prmstar": "PRMstar"}
+PRM_CONNECT_S = 1.0  # [s] PRM* may grow its roadmap this much longer if start and goal are
+# not yet connected when its iteration budget runs out (then it is not reproducible)
+PLAN_TIMEOUT_S = 600.0  # [s] a planning process that has not answered by then is stopped
 
 
 @dataclass(frozen=True)
@@ -125,10 +128,18 @@ def _plan_here(cspace: ConfigurationSpace, start: tuple[float, float],
         count[0] += 1
         return count[0] > config.iterations
 
-    if config.time_s is not None:
-        status = planner.solve(config.time_s)
+    budget = (ob.timedPlannerTerminationCondition(config.time_s) if config.time_s is not None
+              else ob.PlannerTerminationCondition(done))
+    if config.name == "prmstar":
+        # PRM's solve checks for a solution in a thread of its own, which would wait forever
+        # for the GIL to call a Python termination condition: grow the roadmap here, then let
+        # solve only connect start and goal, under conditions that live in C++
+        planner.constructRoadmap(budget)
+        status = planner.solve(ob.plannerOrTerminationCondition(
+            ob.exactSolnPlannerTerminationCondition(problem),
+            ob.timedPlannerTerminationCondition(PRM_CONNECT_S)))
     else:
-        status = planner.solve(ob.PlannerTerminationCondition(done))
+        status = planner.solve(budget)
     found = problem.hasSolution()
     exact = found and not problem.hasApproximateSolution()
     raw: list[tuple[float, float]] = []
@@ -182,8 +193,13 @@ def plan(cspace: ConfigurationSpace, start: tuple[float, float], goal: tuple[flo
                             daemon=True)
     child.start()
     send.close()
+    wait = PLAN_TIMEOUT_S + (config.time_s or 0.0)
     try:
-        status, payload = receive.recv()
+        if receive.poll(wait):
+            status, payload = receive.recv()
+        else:
+            child.kill()
+            status, payload = "error", f"no answer from the planning process in {wait:.0f} s"
     except EOFError:
         status, payload = "error", f"the planning process died (exit code {child.exitcode})"
     child.join()

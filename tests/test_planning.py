@@ -1,0 +1,131 @@
+"""Planning: paths that keep clear of the inflated footprint, reproducible from the seed, and
+start/goal problems reported before anything moves."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from testbed import resources
+from testbed.cli import main
+from testbed.planning import PLANNERS, plan, plan_seed
+from testbed.run import configuration_space, run_scenario
+from testbed.scenario import find_scenario, load_scenario
+
+from .test_cli import recording_entities
+
+ROBOT_RADIUS = 0.0427  # [m] what PyBullet reports for diffbot (tests/test_robot.py)
+
+
+def _sample(path: np.ndarray, step: float = 0.001) -> np.ndarray:
+    points = [path[:1]]
+    for a, b in itertools.pairwise(path):
+        n = max(int(np.ceil(np.linalg.norm(b - a) / step)), 1)
+        points.append(a + np.linspace(0, 1, n + 1)[1:, None] * (b - a))
+    return np.concatenate(points)
+
+
+@pytest.mark.parametrize("name", resources.shipped_names("scenario"))
+def test_planned_paths_keep_out_of_the_inflated_footprint(name):
+    scenario = load_scenario(find_scenario(name))
+    cspace = configuration_space(scenario, ROBOT_RADIUS)
+    result = plan(cspace, scenario.start[:2], scenario.goal, scenario.planner, plan_seed(0, 0))
+    assert result.exact
+    np.testing.assert_allclose(result.path[0], scenario.start[:2])
+    np.testing.assert_allclose(result.path[-1], scenario.goal)
+    points = _sample(result.path)  # every millimetre along the path
+    footprint = scenario.world.footprint()
+    assert footprint.distance(points).min() > cspace.inflation
+    assert footprint.inside_bounds(points, cspace.inflation).all()
+    assert result.length <= result.raw_length + 1e-9
+    assert len(result.tree) > 100
+
+
+def test_the_same_seed_gives_the_same_path_and_another_seed_another():
+    scenario = load_scenario(find_scenario("paper"))
+    cspace = configuration_space(scenario, ROBOT_RADIUS)
+    runs = [plan(cspace, scenario.start[:2], scenario.goal, scenario.planner, seed)
+            for seed in (plan_seed(3, 0), plan_seed(3, 0), plan_seed(4, 0))]
+    np.testing.assert_array_equal(runs[0].path, runs[1].path)
+    np.testing.assert_array_equal(runs[0].tree, runs[1].tree)
+    assert runs[0].path.shape != runs[2].path.shape or not np.allclose(runs[0].path, runs[2].path)
+
+
+@pytest.mark.parametrize("name", sorted(PLANNERS))
+def test_every_registered_planner_finds_a_clear_path(name):
+    scenario = load_scenario(find_scenario("paper_route4"))
+    config = dataclasses.replace(scenario.planner, name=name, iterations=1500)
+    cspace = configuration_space(scenario, ROBOT_RADIUS)
+    result = plan(cspace, scenario.start[:2], scenario.goal, config, plan_seed(1, 0))
+    assert result.exact and result.planner == name
+    assert scenario.world.footprint().distance(_sample(result.path)).min() > cspace.inflation
+    straight = float(np.linalg.norm(np.subtract(scenario.goal, scenario.start[:2])))
+    assert straight <= result.length < 2.0 * straight  # quality is benchmarks/planning.py's
+
+
+DIVIDED = """
+[bounds]
+min = [0.0, 0.0]
+max = [2.0, 1.0]
+[[walls]]
+from = [1.0, 0.0]
+to = [1.0, 1.0]
+[[landmarks]]
+id = 1
+position = [0.5, 0.8]
+"""
+
+
+@pytest.mark.parametrize("start, goal, field, problem", [
+    ([0.5, 0.5, 0.0], [1.5, 0.5], "goal", "cannot be reached from the start"),
+    ([0.95, 0.5, 0.0], [0.3, 0.3], "start", "does not fit there"),  # touches the wall
+    ([0.9, 0.5, 0.0], [0.3, 0.3], "start", "too close to an obstacle or the edge"),  # margin
+    ([0.5, 0.5, 0.0], [0.85, 0.5], "goal", "too close to an obstacle or the edge"),
+])
+def test_start_and_goal_problems_are_one_line_before_anything_moves(write, capsys, start, goal,
+                                                                       field, problem):
+    write("world.toml", DIVIDED)
+    scenario = write("scenario.toml", f'world = "world.toml"\nduration_s = 5.0\n'
+                                      f"start = {start}\ngoal = {goal}\n")
+    code = main(["run", str(scenario), "--quiet", "--json", str(scenario.parent / "r.json")])
+    out, err = capsys.readouterr()
+    assert code == 2 and out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"testbed: error: {scenario}: {field}: ")
+    assert problem in lines[0]
+    assert not (scenario.parent / "r.json").exists()
+
+
+def test_a_planned_run_reports_the_plan_and_records_it(tmp_path):
+    out = tmp_path
+    done = subprocess.run([sys.executable, "-m", "testbed", "run", "paper_route3", "--quiet",
+                           "--json", str(out / "r.json"), "--record", str(out / "r.rrd")],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stderr == ""  # no OMPL log lines, no nanobind "leaked" complaints
+    result = json.loads((out / "r.json").read_text())
+    assert result["planner"] == "rrtstar" and result["replans"] == 0
+    assert result["goal_reached"] is True and result["collisions"] == 0
+    assert 0 < result["time_to_goal_s"] <= result["sim_s"]
+    assert 3.2 <= result["path_length_m"] <= result["path_length_raw_m"] < 3.5
+    assert result["planning_s"] > 0
+    assert ROBOT_RADIUS < result["min_clearance_m"] < 0.5
+    rows = recording_entities(out / "r.rrd")
+    for entity in ("/world/plan/footprint", "/world/plan/tree", "/world/route"):
+        assert rows.get(entity) == 1, entity
+    assert rows.get("/world/controller/target") == round(result["sim_s"] * 50) + 1
+
+
+def test_a_robot_thrown_off_its_path_replans_and_still_arrives():
+    # on the wet corner the slip throws this run off its path; it replans from its estimate
+    result = run_scenario(load_scenario(find_scenario("slippery")), seed=3)
+    s = result.summary
+    assert s["replans"] >= 1 and len(result.plans) == s["replans"] + 1
+    assert all(r.t > 0 for r in result.plans[1:])
+    assert s["goal_reached"] and s["collisions"] == 0
