@@ -217,8 +217,8 @@ def summary_markdown(summary: dict[str, Any]) -> str:
 
 
 def blueprint(world: World, with_run: bool, adaptive: tuple[str, ...] = ()) -> rrb.Blueprint:
-    """The layout a recording opens with: the world large on the left, looked at from above
-    and behind its lower edge; the summary and the time series on the right."""
+    """The layout a recording opens with: the summary and the time series on the left, the
+    world large on the right, looked at from above and behind its lower edge."""
     (x0, y0), (x1, y1) = world.bounds_min, world.bounds_max
     centre = ((x0 + x1) / 2, (y0 + y1) / 2, 0.0)
     span = max(x1 - x0, y1 - y0)
@@ -238,7 +238,7 @@ def blueprint(world: World, with_run: bool, adaptive: tuple[str, ...] = ()) -> r
         rrb.TimeSeriesView(origin="wheels", name="wheel rim speeds [m/s]"),
         rrb.TimeSeriesView(origin="encoders", name="encoder increments [m]"),
         row_shares=[1.2, 1, 1, 1, 1, 1])
-    return rrb.Blueprint(rrb.Horizontal(world_view, side, column_shares=[2, 1]),
+    return rrb.Blueprint(rrb.Horizontal(side, world_view, column_shares=[1, 2]),
                          collapse_panels=True)
 
 
