@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 
-from testbed.estimators.base import Estimator
 from testbed.estimators.common import (
     Array,
     MeasurementJacobian,
@@ -20,35 +19,28 @@ from testbed.estimators.common import (
     residual,
     sound_covariance,
 )
+from testbed.estimators.odometry import Odometry
 from testbed.models import wrap_angle
 
 
-class EKF(Estimator):
+class EKF(Odometry):
+    """Dead reckoning's linearised prediction, plus landmark updates."""
+
     name = "ekf"
 
     def __init__(self, x0: Array, P0: Array, R: Array, wheel_base: float, motion: MotionModel,
                  jacobians: MotionJacobians, measure: MeasurementModel,
                  measure_jacobian: MeasurementJacobian, process_cov: ProcessCovariance,
                  gate_probability: float | None = 0.999) -> None:
-        super().__init__(x0, P0)
+        super().__init__(x0, P0, wheel_base, motion, jacobians, process_cov)
         self.R = np.array(R, dtype=float)
-        self.wheel_base = wheel_base
-        self.motion = motion
-        self.jacobians = jacobians
         self.measure = measure
         self.measure_jacobian = measure_jacobian
-        self.process_cov = process_cov
         self.gate = gate_threshold(gate_probability)
 
     @property
     def measurement_noise(self) -> Array:
         return self.R
-
-    def predict(self, u: Array) -> None:
-        F, _ = self.jacobians(self.x, u, self.wheel_base)
-        Q = self.process_cov(self.x, u)
-        self.x = self.motion(self.x, u, self.wheel_base)
-        self.P = sound_covariance(F @ self.P @ F.T + Q)
 
     def update(self, z: Array, landmarks: Array) -> None:
         m = len(z)
