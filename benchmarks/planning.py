@@ -7,11 +7,12 @@ under a wall-clock budget (default 1 s) with simplification, and prints the plan
 divided by the shortest, and the planning time, per planner: median over runs and routes, and
 the worst. Goal for RRT*: within 2% of the shortest at the median, 5% at worst.
 
-The shortest path: the inflated obstacles (rectangles grown into rounded rectangles, circles
-into larger circles) are replaced by polygons inscribed in them, with their corners on the true
-boundary; the shortest path among those polygons (a visibility graph over their corners, with
-Dijkstra) is never longer than the shortest path among the true shapes, so the ratios printed
-are, if anything, pessimistic for the planners.
+The shortest path: the inflated obstacles, as the planners see them (rectangles grown into
+rounded rectangles, circles into larger circles, by the inflation plus the configuration
+space's interpolation margin), are replaced by polygons inscribed in them, with their corners
+on the true boundary; the shortest path among those polygons (a visibility graph over their
+corners, with Dijkstra) is never longer than the shortest path among the true shapes, so the
+ratios printed are, if anything, pessimistic for the planners.
 """
 
 from __future__ import annotations
@@ -34,9 +35,10 @@ from testbed.scenario import find_scenario, load_scenario
 ROBOT_RADIUS = 0.0427  # [m] diffbot's, as PyBullet reports it
 
 
-def inscribed_polygons(cspace, arc_points: int = 5, circle_points: int = 16) -> list[np.ndarray]:
-    """Polygons (k, 2), counter-clockwise, inscribed in the inflated obstacles."""
-    r = cspace.inflation
+def inscribed_polygons(cspace, arc_points: int = 3, circle_points: int = 8) -> list[np.ndarray]:
+    """Polygons (k, 2), counter-clockwise, inscribed in the obstacles inflated as the planners
+    see them (the inflation plus the configuration space's interpolation margin)."""
+    r = cspace.inflation + cspace.margin
     polygons = []
     for rect in cspace.footprint.rectangles:
         hx, hy = rect.half_extents
@@ -47,8 +49,10 @@ def inscribed_polygons(cspace, arc_points: int = 5, circle_points: int = 16) -> 
                 pts.append((cx + r * math.cos(a), cy + r * math.sin(a)))
         c, s = math.cos(rect.yaw), math.sin(rect.yaw)
         polygons.append(np.array(pts) @ np.array([[c, s], [-s, c]]) + np.asarray(rect.center))
-    for circle in cspace.footprint.circles:
-        a = np.linspace(0, 2 * math.pi, circle_points, endpoint=False)
+    for k, circle in enumerate(cspace.footprint.circles):
+        # each polygon turned its own way, so that no straight lane of poles lines up corners
+        twist = (0.13 + 0.618 * k) % (2 * math.pi / circle_points)
+        a = twist + np.linspace(0, 2 * math.pi, circle_points, endpoint=False)
         radius = circle.radius + r
         polygons.append(np.column_stack([circle.center[0] + radius * np.cos(a),
                                          circle.center[1] + radius * np.sin(a)]))
@@ -64,12 +68,15 @@ def shortest_path_length(cspace, start, goal) -> float:
     polygons = inscribed_polygons(cspace)
     nodes = np.concatenate([np.array([start, goal]), *polygons])
     owner = np.concatenate([[-1, -1], *[np.full(len(p), i) for i, p in enumerate(polygons)]])
+    corner = np.concatenate([[0, 0], *[np.arange(len(p)) for p in polygons]])
     edges_a = np.concatenate([p for p in polygons])
     edges_b = np.concatenate([np.roll(p, -1, axis=0) for p in polygons])
     lo, hi = np.asarray(cspace.footprint.bounds_min), np.asarray(cspace.footprint.bounds_max)
-    inside = np.all((nodes >= lo + cspace.inflation) & (nodes <= hi - cspace.inflation), axis=1)
-    # a corner that lies inside another (overlapping) obstacle is no waypoint: drop it
-    inside &= cspace.footprint.distance(nodes) > cspace.inflation * math.cos(math.pi / 16) - 1e-9
+    grown = cspace.inflation + cspace.margin
+    inside = np.all((nodes >= lo + grown) & (nodes <= hi - grown), axis=1)
+    # corners lie on their own obstacle's grown boundary; one that lies inside another
+    # (overlapping) obstacle is no waypoint: drop it
+    inside &= cspace.footprint.distance(nodes) >= grown - 1e-9
     n = len(nodes)
     rows, cols, weights = [], [], []
     for i in range(n):
@@ -85,19 +92,16 @@ def shortest_path_length(cspace, start, goal) -> float:
         d3 = _cross(edges_a[None], edges_b[None], a)
         d4 = _cross(edges_a[None], edges_b[None], b)
         eps = 1e-12
-        crossing = ((d1 * d2) < -eps) & ((d3 * d4) < -eps)
+        # a crossing of an edge, or a pass through one of its corners on the way from one side
+        # of it to the other (the segment's own ends may lie on an edge: that is touching)
+        crossing = ((d1 * d2) <= eps) & ((d3 * d4) < -eps)
         blocked = crossing.any(axis=1)
-        # a chord through the inside of its own polygon (non-adjacent corners)
+        # two corners of one convex polygon see each other only along its own edges
         same = (owner[j] == owner[i]) & (owner[i] >= 0)
         if same.any():
-            k = np.flatnonzero(same)
-            poly = polygons[owner[i]]
-            mids = 0.5 * (nodes[i] + nodes[j[k]])
-            centre = poly.mean(axis=0)
-            radius = np.min(np.linalg.norm(0.5 * (poly + np.roll(poly, -1, axis=0)) - centre,
-                                           axis=1))
-            adjacent = np.linalg.norm(mids - centre, axis=1) >= radius - 1e-9
-            blocked[k] |= ~adjacent
+            size = len(polygons[owner[i]])
+            apart = np.abs(corner[j] - corner[i])
+            blocked |= same & (apart != 1) & (apart != size - 1)
         ok = j[~blocked]
         rows.extend([i] * len(ok))
         cols.extend(ok)
