@@ -62,6 +62,28 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from testbed.jobs import sweep_job
+    from testbed.report import sweep_table
+
+    progress = None
+    if sys.stderr.isatty():
+        def progress(done: int, total: int) -> None:
+            width = 30
+            filled = width * done // max(total, 1)
+            sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} runs")
+            sys.stderr.flush()
+    try:
+        summary = sweep_job(args.scenario, args.runs, args.out, args.jobs, args.seed0,
+                            args.resume, progress)
+    finally:
+        if progress is not None:
+            _clear_progress()
+    print(sweep_table(summary))
+    print(f"wrote {args.out}/summary.json, {args.out}/anees.csv and one run-seedN.json each")
+    return 0
+
+
 def _cmd_worlds_validate(args: argparse.Namespace) -> int:
     from testbed.jobs import validate_worlds
 
@@ -108,6 +130,15 @@ def _parser() -> argparse.ArgumentParser:
                      help="write truth.tum and one NAME.tum per estimator")
     run.add_argument("--quiet", action="store_true", help="no progress display")
     run.set_defaults(handler=_cmd_run)
+
+    sweep = verbs.add_parser("sweep", help="run many seeds of a scenario and summarise them")
+    sweep.add_argument("scenario", nargs="?", help="shipped scenario name or path (default: paper)")
+    sweep.add_argument("--runs", type=int, required=True, metavar="N")
+    sweep.add_argument("--jobs", type=int, metavar="J", help="worker processes (default: cores)")
+    sweep.add_argument("--seed0", type=int, default=0, metavar="S", help="first seed (default 0)")
+    sweep.add_argument("--out", type=Path, required=True, metavar="DIR")
+    sweep.add_argument("--resume", action="store_true", help="skip the runs already in DIR")
+    sweep.set_defaults(handler=_cmd_sweep)
 
     worlds = verbs.add_parser("worlds", help="check and look at world files")
     world_verbs = worlds.add_subparsers(dest="worlds_command", required=True, metavar="COMMAND")

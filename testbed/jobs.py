@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable
 from pathlib import Path
+from typing import Any
 
 from testbed import resources
 from testbed.errors import TestbedError
@@ -49,6 +50,25 @@ def run_job(scenario: str | None, seed: int | None = None, record: Path | None =
 
         _writing(record, lambda: write_run_recording(record, result))
     return result, json_path
+
+
+def sweep_job(scenario: str | None, runs: int, out: Path, jobs: int | None = None,
+              seed0: int = 0, resume: bool = False,
+              progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+    """Run a Monte Carlo sweep of a scenario (shipped name or path) into ``out``."""
+    from testbed.sweep import sweep
+
+    if runs < 1:
+        raise TestbedError(f"--runs: must be at least 1, not {runs}")
+    if jobs is not None and jobs < 1:
+        raise TestbedError(f"--jobs: must be at least 1, not {jobs}")
+    if seed0 < 0:
+        raise TestbedError(f"--seed0: must be a non-negative integer, not {seed0}")
+    path = find_scenario(scenario)
+    try:
+        return sweep(path, runs, out, jobs, seed0, resume, progress)
+    except OSError as err:
+        raise TestbedError(f"{out}: cannot write: {err.strerror or err}") from None
 
 
 def validate_worlds(files: Iterable[str]) -> list[tuple[str, World | TestbedError]]:

@@ -57,3 +57,31 @@ def summary_table(summary: dict[str, Any], reference: dict[str, dict[str, float]
     if reference:
         notes.append(f"paper: {reference_source}" if reference_source else "paper: published")
     return "\n".join(head + _table(rows) + notes)
+
+
+def sweep_table(summary: dict[str, Any]) -> str:
+    """A sweep's summary: errors with their spread, the ANEES test, the paired comparisons."""
+    failed = f", {len(summary['failed'])} failed" if summary.get("failed") else ""
+    head = [f"scenario {summary.get('scenario', '?')}: {summary['runs']} runs{failed}"]
+    if not summary["runs"]:
+        return "\n".join([*head, "no run finished"])
+    head.append(f"goal reached in {100 * summary['goal_rate']:.0f}% of runs, "
+                f"{summary['collisions']} collisions")
+    head.append("")
+    rows: list[tuple[str, ...]] = [("estimator", "rmse pos", "+/-", "mae x", "mae y", "mae th",
+                                    "cpu s", "ANEES", "95% interval", "inside", "verdict")]
+    for name, e in summary["estimators"].items():
+        rows.append((name, f"{e['rmse_pos_mean']:.4f}", f"{e['rmse_pos_std']:.4f}",
+                     f"{e['mae_x_mean']:.4f}", f"{e['mae_y_mean']:.4f}",
+                     f"{e['mae_theta_mean']:.4f}", f"{e['cpu_s_mean']:.3f}",
+                     f"{e['anees']:.2f}", f"[{e['anees_low']:.2f}, {e['anees_high']:.2f}]",
+                     f"{100 * e['anees_in_bounds']:.0f}%",
+                     "consistent" if e["anees_consistent"] else "inconsistent"))
+    lines = head + _table(rows)
+    for key, c in summary.get("comparisons", {}).items():
+        ours, other = key.split("_vs_")
+        lines.append(f"{ours} beats {other} on {100 * c['win_rate']:.0f}% of seeds "
+                     f"(Wilcoxon signed-rank p = {c['p_value']:.3g})")
+    lines.append("ANEES of the position (2 degrees of freedom); the full pose's is in "
+                 "summary.json (anees3)")
+    return "\n".join(lines)

@@ -1,0 +1,168 @@
+"""Monte Carlo sweeps: one scenario over many seeds, in parallel, summarised.
+
+``sweep(...)`` runs seeds ``seed0 .. seed0 + runs - 1`` of a scenario in worker processes.
+Each run's results JSON (``run-seedN.json``) and its per-step NEES (``run-seedN.npz``) are
+written to the output folder as soon as it finishes, atomically; a run that fails is recorded
+with its error (``{"seed": N, "error": "..."}``) and the sweep carries on; ``resume`` skips the
+runs already there. ``summary.json`` then holds, per estimator, the mean and spread of its
+errors and the ANEES consistency test (Bar-Shalom, Li & Kirubarajan 2001, section 5.4): at each
+time step the NEES averaged over the N runs, over the steps all runs share, against the
+two-sided 95% chi-square interval ``chi2.ppf([0.025, 0.975], n N) / N`` for state dimension n;
+the estimator counts as consistent when at least 90% of the steps lie inside.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import traceback
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.stats import chi2, wilcoxon
+
+from testbed.export import atomic_path, write_json
+from testbed.metrics import nees
+from testbed.run import run_scenario
+from testbed.scenario import load_scenario
+
+CONSISTENT_SHARE = 0.9  # share of steps inside the interval for a verdict of consistent
+SweepProgress = Callable[[int, int], None]  # (runs done, runs in all)
+COMPARED = (("faukf", "ukf"), ("faukf", "aukf"))
+
+
+def run_files(out: Path, seed: int) -> tuple[Path, Path]:
+    return out / f"run-seed{seed}.json", out / f"run-seed{seed}.npz"
+
+
+def run_one(scenario_path: str, seed: int, out: str) -> tuple[int, str | None]:
+    """Run one seed and write its files; returns (seed, error or None). Runs in a worker."""
+    json_path, npz_path = run_files(Path(out), seed)
+    try:
+        result = run_scenario(load_scenario(Path(scenario_path)), seed=seed)
+        arrays: dict[str, np.ndarray] = {"times": result.times}
+        for name, estimate in result.estimates.items():
+            P = result.covariances[name]
+            arrays[f"{name}.nees"] = nees(result.truth, estimate, P, 2)
+            arrays[f"{name}.nees3"] = nees(result.truth, estimate, P, 3)
+        with atomic_path(npz_path) as tmp, tmp.open("wb") as handle:
+            np.savez(handle, **arrays)
+        write_json(json_path, result.summary)
+        return seed, None
+    except Exception as err:  # recorded, and the sweep goes on
+        detail = "".join(traceback.format_exception_only(type(err), err)).strip()
+        write_json(json_path, {"seed": seed, "error": detail})
+        return seed, detail
+
+
+def _done(out: Path, seed: int) -> bool:
+    json_path, npz_path = run_files(out, seed)
+    if not json_path.is_file():
+        return False
+    data = json.loads(json_path.read_text(encoding="utf-8"))
+    return "error" in data or npz_path.is_file()
+
+
+def sweep(scenario_path: Path, runs: int, out: Path, jobs: int | None = None, seed0: int = 0,
+          resume: bool = False, progress: SweepProgress | None = None) -> dict[str, Any]:
+    """Run the sweep and write ``summary.json``; returns the summary."""
+    load_scenario(scenario_path)  # a bad scenario fails here, once, before any worker starts
+    out.mkdir(parents=True, exist_ok=True)
+    seeds = list(range(seed0, seed0 + runs))
+    todo = [s for s in seeds if not (resume and _done(out, s))]
+    finished = len(seeds) - len(todo)
+    if progress is not None:
+        progress(finished, len(seeds))
+    if todo:
+        # fork: workers start fast, and none has touched OMPL's RNG (each plan forks again)
+        context = multiprocessing.get_context("fork")
+        with ProcessPoolExecutor(max_workers=jobs or multiprocessing.cpu_count(),
+                                 mp_context=context) as pool:
+            futures = [pool.submit(run_one, str(scenario_path), s, str(out)) for s in todo]
+            for future in as_completed(futures):
+                future.result()
+                finished += 1
+                if progress is not None:
+                    progress(finished, len(seeds))
+    summary = summarize(out, seeds)
+    write_json(out / "summary.json", summary)
+    return summary
+
+
+def anees_test(per_run: list[np.ndarray], dims: int) -> dict[str, Any]:
+    """ANEES over the steps all runs share, its 95% interval for N runs, and the verdict."""
+    steps = min(len(a) for a in per_run)
+    runs = len(per_run)
+    averaged = np.mean([a[:steps] for a in per_run], axis=0)
+    low, high = chi2.ppf([0.025, 0.975], dims * runs) / runs
+    inside = float(np.mean((averaged >= low) & (averaged <= high)))
+    return {"anees": float(np.mean(averaged)), "low": float(low), "high": float(high),
+            "in_bounds": inside, "consistent": inside >= CONSISTENT_SHARE,
+            "series": averaged}
+
+
+def summarize(out: Path, seeds: list[int]) -> dict[str, Any]:
+    """The sweep's summary from the run files in ``out``."""
+    results, failed, nees_runs = [], [], []
+    for seed in seeds:
+        json_path, npz_path = run_files(out, seed)
+        data = json.loads(json_path.read_text(encoding="utf-8"))
+        if "error" in data:
+            failed.append({"seed": seed, "error": data["error"]})
+            continue
+        results.append(data)
+        with np.load(npz_path) as arrays:
+            nees_runs.append({k: arrays[k] for k in arrays.files})
+    summary: dict[str, Any] = {"runs": len(results), "failed": failed, "seeds": seeds}
+    if not results:
+        return summary
+    summary["scenario"] = results[0]["scenario"]
+    names = list(results[0]["estimators"])
+    estimators: dict[str, Any] = {}
+    series: dict[str, np.ndarray] = {}
+    for name in names:
+        rows = [r["estimators"][name] for r in results]
+        row: dict[str, Any] = {}
+        for key in ("rmse_pos", "mae_x", "mae_y", "mae_theta", "cpu_s"):
+            values = np.array([r[key] for r in rows])
+            row[f"{key}_mean"] = float(values.mean())
+            row[f"{key}_std"] = float(values.std(ddof=1)) if len(values) > 1 else 0.0
+        for field, dims in (("nees", 2), ("nees3", 3)):
+            test = anees_test([n[f"{name}.{field}"] for n in nees_runs], dims)
+            prefix = "anees" if dims == 2 else "anees3"
+            series[f"{name}.{prefix}"] = test.pop("series")
+            row[prefix] = test["anees"]
+            row[f"{prefix}_low"] = test["low"]
+            row[f"{prefix}_high"] = test["high"]
+            row[f"{prefix}_in_bounds"] = test["in_bounds"]
+            row[f"{prefix}_consistent"] = test["consistent"]
+        estimators[name] = row
+    summary["estimators"] = estimators
+    comparisons = {}
+    for ours, other in COMPARED:
+        if ours in names and other in names:
+            a = np.array([r["estimators"][ours]["rmse_pos"] for r in results])
+            b = np.array([r["estimators"][other]["rmse_pos"] for r in results])
+            p_value = float(wilcoxon(a, b).pvalue) if np.any(a != b) and len(a) > 1 else 1.0
+            comparisons[f"{ours}_vs_{other}"] = {"win_rate": float(np.mean(a < b)),
+                                                 "p_value": p_value}
+    summary["comparisons"] = comparisons
+    summary["goal_rate"] = float(np.mean([r["goal_reached"] for r in results]))
+    summary["collisions"] = int(sum(r["collisions"] for r in results))
+    arrived = [r["time_to_goal_s"] for r in results if r.get("time_to_goal_s") is not None]
+    summary["time_to_goal_mean_s"] = float(np.mean(arrived)) if arrived else None
+    _write_anees_csv(out / "anees.csv", nees_runs[0]["times"], series)
+    return summary
+
+
+def _write_anees_csv(path: Path, times: np.ndarray, series: dict[str, np.ndarray]) -> None:
+    steps = min(len(v) for v in series.values())
+    names = sorted(series)
+    with atomic_path(path) as tmp, tmp.open("w", encoding="utf-8") as handle:
+        handle.write(",".join(["t", *names]) + "\n")
+        for k in range(steps):
+            handle.write(",".join([f"{times[k]:.3f}", *(f"{series[n][k]:.6g}" for n in names)])
+                         + "\n")

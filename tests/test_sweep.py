@@ -1,0 +1,111 @@
+"""Monte Carlo sweeps: parallel runs, resumable, crash-tolerant, and an ANEES test done right."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from testbed import sweep as sweep_module
+from testbed.cli import main
+from testbed.scenario import find_scenario
+from testbed.sweep import anees_test, sweep
+
+TIMING = ("cpu_s_mean", "cpu_s_std")
+
+
+def _without_timing(summary: dict) -> dict:
+    clean = json.loads(json.dumps(summary))
+    for row in clean.get("estimators", {}).values():
+        for key in TIMING:
+            row.pop(key)
+    return clean
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sweep")
+    summary = sweep(find_scenario("paper_route3"), runs=4, out=out, jobs=2)
+    return out, summary
+
+
+def test_a_sweep_writes_every_run_and_a_summary(swept):
+    out, summary = swept
+    assert summary["runs"] == 4 and summary["failed"] == []
+    for seed in range(4):
+        run = json.loads((out / f"run-seed{seed}.json").read_text())
+        assert run["seed"] == seed and run["goal_reached"]
+        assert (out / f"run-seed{seed}.npz").is_file()
+    assert json.loads((out / "summary.json").read_text()) == json.loads(json.dumps(summary))
+    assert summary["goal_rate"] == 1.0 and summary["collisions"] == 0
+    for name in ("odometry", "ekf", "ukf", "faukf", "aukf"):
+        e = summary["estimators"][name]
+        for key in ("rmse_pos_mean", "rmse_pos_std", "mae_x_mean", "mae_y_mean", "mae_theta_mean",
+                    "cpu_s_mean", "anees", "anees_low", "anees_high", "anees_in_bounds",
+                    "anees3", "anees3_low", "anees3_high", "anees3_in_bounds"):
+            assert np.isfinite(e[key]), (name, key)
+        low, high = chi2.ppf([0.025, 0.975], 2 * 4) / 4
+        assert e["anees_low"] == pytest.approx(low) and e["anees_high"] == pytest.approx(high)
+        low3, high3 = chi2.ppf([0.025, 0.975], 3 * 4) / 4
+        assert e["anees3_low"] == pytest.approx(low3)
+        assert e["anees3_high"] == pytest.approx(high3)
+        assert e["anees_consistent"] == (e["anees_in_bounds"] >= 0.9)
+    assert set(summary["comparisons"]) == {"faukf_vs_ukf", "faukf_vs_aukf"}
+    header = (out / "anees.csv").read_text().splitlines()[0].split(",")
+    assert header[0] == "t" and "faukf.anees" in header and "faukf.anees3" in header
+
+
+def test_the_same_sweep_twice_gives_the_same_summary_but_for_timing(swept, tmp_path):
+    _, first = swept
+    again = sweep(find_scenario("paper_route3"), runs=4, out=tmp_path, jobs=1)
+    assert _without_timing(again) == _without_timing(first)
+
+
+def test_resume_runs_only_what_is_missing(swept, tmp_path):
+    out, first = swept
+    for seed in range(3):
+        for suffix in ("json", "npz"):
+            (tmp_path / f"run-seed{seed}.{suffix}").write_bytes(
+                (out / f"run-seed{seed}.{suffix}").read_bytes())
+    before = (tmp_path / "run-seed0.json").stat().st_mtime_ns
+    ran = []
+    summary = sweep(find_scenario("paper_route3"), runs=4, out=tmp_path, jobs=1, resume=True,
+                    progress=lambda done, total: ran.append(done))
+    assert ran[0] == 3 and ran[-1] == 4
+    assert (tmp_path / "run-seed0.json").stat().st_mtime_ns == before
+    assert _without_timing(summary) == _without_timing(first)
+
+
+def test_a_run_that_crashes_is_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch):
+    real = sweep_module.run_scenario
+
+    def flaky(scenario, seed=None, progress=None):
+        if seed == 1:
+            raise RuntimeError("the simulated robot caught fire")
+        return real(scenario, seed=seed)
+
+    monkeypatch.setattr(sweep_module, "run_scenario", flaky)  # forked workers inherit it
+    summary = sweep(find_scenario("paper_route3"), runs=3, out=tmp_path, jobs=2)
+    assert summary["runs"] == 2
+    assert summary["failed"] == [{"seed": 1,
+                                  "error": "RuntimeError: the simulated robot caught fire"}]
+    assert json.loads((tmp_path / "run-seed1.json").read_text())["error"].startswith(
+        "RuntimeError")
+
+
+def test_anees_test_on_consistent_and_overconfident_errors():
+    rng = np.random.default_rng(0)
+    runs = [np.sum(rng.standard_normal((400, 2)) ** 2, axis=1) for _ in range(20)]
+    good = anees_test(runs, 2)
+    assert good["low"] == pytest.approx(1.22, abs=0.01)
+    assert good["high"] == pytest.approx(2.97, abs=0.01)  # METHOD.md: not the paper's [1.3, 2.79]
+    assert good["consistent"] and 1.8 < good["anees"] < 2.2
+    bad = anees_test([4.0 * r for r in runs], 2)
+    assert not bad["consistent"] and bad["in_bounds"] < 0.1
+
+
+def test_sweep_arguments_are_checked(capsys, tmp_path):
+    assert main(["sweep", "paper", "--runs", "0", "--out", str(tmp_path)]) == 2
+    assert capsys.readouterr().err.strip() == "testbed: error: --runs: must be at least 1, not 0"
