@@ -109,3 +109,25 @@ def test_anees_test_on_consistent_and_overconfident_errors():
 def test_sweep_arguments_are_checked(capsys, tmp_path):
     assert main(["sweep", "paper", "--runs", "0", "--out", str(tmp_path)]) == 2
     assert capsys.readouterr().err.strip() == "testbed: error: --runs: must be at least 1, not 0"
+
+
+def test_the_faukf_r_follows_a_noise_burst_up_and_back_down():
+    from testbed.run import run_scenario
+    from testbed.scenario import load_scenario
+
+    result = run_scenario(load_scenario(find_scenario("noise_burst")), seed=0)
+    trace = result.adaptation["faukf"]
+    t, r = np.array(trace.times), np.array(trace.r_trace)
+    quiet = r[0]  # as configured
+    assert r[t < 2.0].max() < 1.2 * quiet  # before the burst (2 s to 6 s) it barely moves
+    assert r[(t >= 4.0) & (t < 8.0)].mean() > 3.0 * quiet  # up with the burst
+    assert r[-1] < 2.0 * quiet < r.max() / 3.0  # and back down after it
+
+
+def test_on_a_noise_burst_the_faukf_beats_the_ukf(tmp_path):
+    summary = sweep(find_scenario("noise_burst"), runs=20, out=tmp_path, jobs=2)
+    faukf, ukf = summary["estimators"]["faukf"], summary["estimators"]["ukf"]
+    assert faukf["rmse_pos_mean"] < ukf["rmse_pos_mean"]
+    comparison = summary["comparisons"]["faukf_vs_ukf"]
+    assert comparison["p_value"] < 0.05 and comparison["win_rate"] > 0.5
+    assert summary["goal_rate"] == 1.0 and summary["collisions"] == 0
