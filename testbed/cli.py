@@ -47,7 +47,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     progress = None if args.quiet else _terminal_progress(args.scenario or "paper")
     try:
         result, json_path = run_job(args.scenario, args.seed, args.record, args.json, args.tum,
-                                    progress)
+                                    progress, args.csv)
     finally:
         if progress is not None:
             _clear_progress()
@@ -56,6 +56,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     written = [f"results {json_path}"]
     if args.tum:
         written.append(f"trajectories {args.tum}/")
+    if args.csv:
+        written.append(f"steps {args.csv}")
     if args.record:
         written.append(f"recording {args.record}")
     print("wrote " + ", ".join(written))
@@ -75,7 +77,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             sys.stderr.flush()
     try:
         summary = sweep_job(args.scenario, args.runs, args.out, args.jobs, args.seed0,
-                            args.resume, progress)
+                            args.resume, progress, args.tum)
     finally:
         if progress is not None:
             _clear_progress()
@@ -128,6 +130,8 @@ def _parser() -> argparse.ArgumentParser:
                      help="results JSON (default: results/NAME-seedN.json)")
     run.add_argument("--tum", type=Path, metavar="DIR",
                      help="write truth.tum and one NAME.tum per estimator")
+    run.add_argument("--csv", type=Path, metavar="FILE",
+                     help="write one row per control tick: truth, estimates, errors")
     run.add_argument("--quiet", action="store_true", help="no progress display")
     run.set_defaults(handler=_cmd_run)
 
@@ -138,6 +142,8 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--seed0", type=int, default=0, metavar="S", help="first seed (default 0)")
     sweep.add_argument("--out", type=Path, required=True, metavar="DIR")
     sweep.add_argument("--resume", action="store_true", help="skip the runs already in DIR")
+    sweep.add_argument("--tum", type=Path, metavar="DIR",
+                       help="each run's TUM trajectories and steps.csv in DIR/seedN/")
     sweep.set_defaults(handler=_cmd_sweep)
 
     worlds = verbs.add_parser("worlds", help="check and look at world files")

@@ -65,3 +65,23 @@ def read_tum(path: Path) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     rows = np.loadtxt(path, ndmin=2)
     theta = wrap_angle(2.0 * np.arctan2(rows[:, 6], rows[:, 7]))
     return rows[:, 0], np.stack([rows[:, 1], rows[:, 2], theta], axis=1)
+
+
+def write_steps_csv(target: Path, times: NDArray[np.float64], truth: NDArray[np.float64],
+                    estimates: dict[str, NDArray[np.float64]]) -> None:
+    """One row per control tick: the truth, then each estimate and its errors (heading errors
+    wrapped) [s, m, rad]."""
+    names = list(estimates)
+    header = ["t", "true_x", "true_y", "true_theta"]
+    for name in names:
+        header += [f"{name}_{c}" for c in ("x", "y", "theta", "error_x", "error_y",
+                                            "error_theta")]
+    columns = [times[:, None], truth]
+    for name in names:
+        error = estimates[name] - truth
+        error[:, 2] = wrap_angle(error[:, 2])
+        columns += [estimates[name], error]
+    table = np.hstack(columns)
+    with atomic_text(target) as handle:
+        handle.write(",".join(header) + "\n")
+        np.savetxt(handle, table, delimiter=",", fmt="%.9g")

@@ -9,7 +9,7 @@ from typing import Any
 
 from testbed import resources
 from testbed.errors import TestbedError
-from testbed.export import write_json, write_tum
+from testbed.export import write_json, write_steps_csv, write_tum
 from testbed.run import Progress, RunResult, run_scenario
 from testbed.scenario import find_scenario, load_scenario
 from testbed.world import World, load_world
@@ -27,24 +27,34 @@ def default_json_path(scenario_name: str, seed: int) -> Path:
     return Path("results") / f"{scenario_name}-seed{seed}.json"
 
 
-def run_job(scenario: str | None, seed: int | None = None, record: Path | None = None,
-            json_path: Path | None = None, tum_dir: Path | None = None,
-            progress: Progress | None = None) -> tuple[RunResult, Path]:
-    """Load a scenario (shipped name or path; None: the default), run it, and write the
-    results JSON (default ``results/NAME-seedN.json``), the TUM trajectories and the
-    recording, in that order. Returns the result and where the JSON went."""
-    if seed is not None and seed < 0:
-        raise TestbedError(f"--seed: must be a non-negative integer, not {seed}")
-    loaded = load_scenario(find_scenario(scenario))
-    result = run_scenario(loaded, seed=seed, progress=progress)
-    json_path = json_path or default_json_path(loaded.name, result.seed)
-    _writing(json_path, lambda: write_json(json_path, result.summary))
+def write_trajectories(result: RunResult, tum_dir: Path | None = None,
+                       csv_path: Path | None = None) -> None:
+    """The TUM files (``truth.tum``, ``NAME.tum``) and the per-step CSV of a run."""
     if tum_dir is not None:
         _writing(tum_dir / "truth.tum", lambda: write_tum(tum_dir / "truth.tum", result.times,
                                                           result.truth))
         for name, estimate in result.estimates.items():
             target = tum_dir / f"{name}.tum"
             _writing(target, lambda t=target, e=estimate: write_tum(t, result.times, e))
+    if csv_path is not None:
+        _writing(csv_path, lambda: write_steps_csv(csv_path, result.times, result.truth,
+                                                   result.estimates))
+
+
+def run_job(scenario: str | None, seed: int | None = None, record: Path | None = None,
+            json_path: Path | None = None, tum_dir: Path | None = None,
+            progress: Progress | None = None,
+            csv_path: Path | None = None) -> tuple[RunResult, Path]:
+    """Load a scenario (shipped name or path; None: the default), run it, and write the
+    results JSON (default ``results/NAME-seedN.json``), the TUM trajectories, the per-step
+    CSV and the recording, in that order. Returns the result and where the JSON went."""
+    if seed is not None and seed < 0:
+        raise TestbedError(f"--seed: must be a non-negative integer, not {seed}")
+    loaded = load_scenario(find_scenario(scenario))
+    result = run_scenario(loaded, seed=seed, progress=progress)
+    json_path = json_path or default_json_path(loaded.name, result.seed)
+    _writing(json_path, lambda: write_json(json_path, result.summary))
+    write_trajectories(result, tum_dir, csv_path)
     if record is not None:
         from testbed.recording import write_run_recording  # rerun is only loaded when asked
 
@@ -54,7 +64,8 @@ def run_job(scenario: str | None, seed: int | None = None, record: Path | None =
 
 def sweep_job(scenario: str | None, runs: int, out: Path, jobs: int | None = None,
               seed0: int = 0, resume: bool = False,
-              progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+              progress: Callable[[int, int], None] | None = None,
+              tum_dir: Path | None = None) -> dict[str, Any]:
     """Run a Monte Carlo sweep of a scenario (shipped name or path) into ``out``."""
     from testbed.sweep import sweep
 
@@ -66,7 +77,7 @@ def sweep_job(scenario: str | None, runs: int, out: Path, jobs: int | None = Non
         raise TestbedError(f"--seed0: must be a non-negative integer, not {seed0}")
     path = find_scenario(scenario)
     try:
-        return sweep(path, runs, out, jobs, seed0, resume, progress)
+        return sweep(path, runs, out, jobs, seed0, resume, progress, tum_dir)
     except OSError as err:
         raise TestbedError(f"{out}: cannot write: {err.strerror or err}") from None
 

@@ -38,11 +38,18 @@ def run_files(out: Path, seed: int) -> tuple[Path, Path]:
     return out / f"run-seed{seed}.json", out / f"run-seed{seed}.npz"
 
 
-def run_one(scenario_path: str, seed: int, out: str) -> tuple[int, str | None]:
-    """Run one seed and write its files; returns (seed, error or None). Runs in a worker."""
+def run_one(scenario_path: str, seed: int, out: str,
+            tum: str | None = None) -> tuple[int, str | None]:
+    """Run one seed and write its files (with ``tum``, its trajectories and per-step CSV in
+    ``tum/seedN/``); returns (seed, error or None). Runs in a worker."""
+    from testbed.jobs import write_trajectories
+
     json_path, npz_path = run_files(Path(out), seed)
     try:
         result = run_scenario(load_scenario(Path(scenario_path)), seed=seed)
+        if tum is not None:
+            folder = Path(tum) / f"seed{seed}"
+            write_trajectories(result, folder, folder / "steps.csv")
         arrays: dict[str, np.ndarray] = {"times": result.times}
         for name, estimate in result.estimates.items():
             P = result.covariances[name]
@@ -67,7 +74,8 @@ def _done(out: Path, seed: int) -> bool:
 
 
 def sweep(scenario_path: Path, runs: int, out: Path, jobs: int | None = None, seed0: int = 0,
-          resume: bool = False, progress: SweepProgress | None = None) -> dict[str, Any]:
+          resume: bool = False, progress: SweepProgress | None = None,
+          tum_dir: Path | None = None) -> dict[str, Any]:
     """Run the sweep and write ``summary.json``; returns the summary."""
     load_scenario(scenario_path)  # a bad scenario fails here, once, before any worker starts
     out.mkdir(parents=True, exist_ok=True)
@@ -81,7 +89,8 @@ def sweep(scenario_path: Path, runs: int, out: Path, jobs: int | None = None, se
         context = multiprocessing.get_context("fork")
         with ProcessPoolExecutor(max_workers=jobs or multiprocessing.cpu_count(),
                                  mp_context=context) as pool:
-            futures = [pool.submit(run_one, str(scenario_path), s, str(out)) for s in todo]
+            tum = None if tum_dir is None else str(tum_dir)
+            futures = [pool.submit(run_one, str(scenario_path), s, str(out), tum) for s in todo]
             for future in as_completed(futures):
                 future.result()
                 finished += 1

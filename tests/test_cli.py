@@ -137,3 +137,15 @@ def test_shipped_worlds_validate(capsys):
     assert main(["worlds", "validate", "paper_room", "office", "warehouse"]) == 0
     out = capsys.readouterr().out.splitlines()
     assert [line.split()[1] for line in out] == ["paper_room:", "office:", "warehouse:"]
+
+
+def test_the_steps_csv_holds_truth_estimates_and_errors(tmp_path):
+    assert main(["run", str(DATA / "short.toml"), "--quiet", "--json", str(tmp_path / "r.json"),
+                 "--csv", str(tmp_path / "steps.csv"), "--tum", str(tmp_path / "tum")]) == 0
+    table = np.genfromtxt(tmp_path / "steps.csv", delimiter=",", names=True)
+    times, truth = read_tum(tmp_path / "tum" / "truth.tum")
+    _, faukf = read_tum(tmp_path / "tum" / "faukf.tum")
+    np.testing.assert_allclose(table["t"], times, atol=1e-6)
+    np.testing.assert_allclose(table["true_x"], truth[:, 0], atol=1e-6)
+    np.testing.assert_allclose(table["faukf_error_y"], faukf[:, 1] - truth[:, 1], atol=2e-6)
+    assert "aukf_error_theta" in table.dtype.names

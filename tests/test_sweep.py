@@ -131,3 +131,12 @@ def test_on_a_noise_burst_the_faukf_beats_the_ukf(tmp_path):
     comparison = summary["comparisons"]["faukf_vs_ukf"]
     assert comparison["p_value"] < 0.05 and comparison["win_rate"] > 0.5
     assert summary["goal_rate"] == 1.0 and summary["collisions"] == 0
+
+
+def test_a_sweep_can_write_each_run_s_trajectories(tmp_path):
+    sweep(find_scenario("paper_route3"), runs=2, out=tmp_path / "runs", jobs=2,
+          tum_dir=tmp_path / "tum")
+    for seed in (0, 1):
+        folder = tmp_path / "tum" / f"seed{seed}"
+        assert sorted(p.name for p in folder.iterdir()) == [
+            "aukf.tum", "ekf.tum", "faukf.tum", "odometry.tum", "steps.csv", "truth.tum", "ukf.tum"]
