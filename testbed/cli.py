@@ -110,6 +110,13 @@ def _cmd_worlds_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_view(args: argparse.Namespace) -> int:
+    from testbed.jobs import view_recording
+
+    view_recording(args.file)
+    return 0
+
+
 def _cmd_list(args: argparse.Namespace) -> int:
     for kind in ("scenario", "world"):
         print(f"{kind}s: {', '.join(resources.shipped_names(kind))}")
@@ -155,6 +162,10 @@ def _parser() -> argparse.ArgumentParser:
     show.add_argument("file", metavar="FILE", help="world file or shipped name")
     show.add_argument("--record", type=Path, required=True, metavar="FILE.rrd")
     show.set_defaults(handler=_cmd_worlds_show)
+
+    view = verbs.add_parser("view", help="open a recording in the Rerun viewer (at a desk)")
+    view.add_argument("file", type=Path, metavar="FILE.rrd")
+    view.set_defaults(handler=_cmd_view)
 
     listing = verbs.add_parser("list", help="list the shipped scenarios and worlds")
     listing.set_defaults(handler=_cmd_list)

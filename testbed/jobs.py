@@ -100,3 +100,18 @@ def show_world(file: str, record: Path) -> World:
 
     _writing(record, lambda: write_world_recording(record, world))
     return world
+
+
+def view_recording(path: Path) -> None:
+    """Open a recording in the Rerun viewer that ships with rerun-sdk, for a person at a desk;
+    returns when the viewer is closed. Never for CI: it needs a display."""
+    import shutil
+    import subprocess
+    import sys
+
+    if not path.is_file():
+        raise TestbedError(f"{path}: no such recording")
+    viewer = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
+    if not Path(viewer).exists():
+        raise TestbedError("the Rerun viewer (the 'rerun' command of rerun-sdk) is not installed")
+    subprocess.run([viewer, str(path)], check=False)

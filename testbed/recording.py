@@ -217,8 +217,9 @@ def summary_markdown(summary: dict[str, Any]) -> str:
 
 
 def blueprint(world: World, with_run: bool, adaptive: tuple[str, ...] = ()) -> rrb.Blueprint:
-    """The layout a recording opens with: the summary and the time series on the left, the
-    world large on the right, looked at from above and behind its lower edge."""
+    """The layout a recording opens with: the summary and the time series on the left; on the
+    right the world, looked at from behind its lower edge, with a second tab looking straight
+    down on it like a map."""
     (x0, y0), (x1, y1) = world.bounds_min, world.bounds_max
     centre = ((x0 + x1) / 2, (y0 + y1) / 2, 0.0)
     span = max(x1 - x0, y1 - y0)
@@ -226,8 +227,12 @@ def blueprint(world: World, with_run: bool, adaptive: tuple[str, ...] = ()) -> r
         origin="world", name="world",
         eye_controls=rrb.EyeControls3D(position=(centre[0], centre[1] - 0.55 * span, 0.95 * span),
                                        look_target=centre, eye_up=(0, 0, 1)))
+    map_view = rrb.Spatial3DView(
+        origin="world", name="map (from above)",
+        eye_controls=rrb.EyeControls3D(position=(centre[0], centre[1], 1.25 * span),
+                                       look_target=centre, eye_up=(0, 1, 0)))
     if not with_run:
-        return rrb.Blueprint(world_view, collapse_panels=True)
+        return rrb.Blueprint(rrb.Tabs(world_view, map_view), collapse_panels=True)
     side = rrb.Vertical(
         rrb.TextDocumentView(origin="summary", name="summary"),
         rrb.TimeSeriesView(origin="errors/position", name="position error [m]"),
@@ -238,8 +243,8 @@ def blueprint(world: World, with_run: bool, adaptive: tuple[str, ...] = ()) -> r
         rrb.TimeSeriesView(origin="wheels", name="wheel rim speeds [m/s]"),
         rrb.TimeSeriesView(origin="encoders", name="encoder increments [m]"),
         row_shares=[1.2, 1, 1, 1, 1, 1])
-    return rrb.Blueprint(rrb.Horizontal(side, world_view, column_shares=[1, 2]),
-                         collapse_panels=True)
+    return rrb.Blueprint(rrb.Horizontal(side, rrb.Tabs(world_view, map_view),
+                                        column_shares=[1, 2]), collapse_panels=True)
 
 
 def _write(target: Path, recording_id: str, layout: rrb.Blueprint, fill: Any) -> None:

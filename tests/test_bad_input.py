@@ -156,3 +156,9 @@ def test_a_urdf_that_is_not_the_robot_is_one_clear_line(write):
         assert done.stdout == ""
         lines = done.stderr.splitlines()
         assert len(lines) == 1 and lines[0].startswith(f"testbed: error: {urdf}: {problem}")
+
+
+def test_viewing_a_recording_that_is_not_there_is_one_clear_line(tmp_path, capsys):
+    assert main(["view", str(tmp_path / "none.rrd")]) == 2
+    assert capsys.readouterr().err.strip() == (
+        f"testbed: error: {tmp_path / 'none.rrd'}: no such recording")
