@@ -94,7 +94,8 @@ def test_recording_verifies_and_holds_the_run(short_run):
     result = json.loads((out / "r.json").read_text())
     ticks = round(result["sim_s"] * 50) + 1
     for static in ("/world/map/walls", "/world/map/boxes", "/world/map/landmarks",
-                   "/world/truth/path", "/world/route", "/summary"):
+                   "/world/truth/path", "/world/route", "/summary", "/world/robot/chassis",
+                   "/world/robot/wheels"):
         assert rows.get(static) == 1, static
     for series in ("/world/robot", "/encoders/ds_l", "/encoders/ds_r", "/wheels/left/commanded"):
         assert rows.get(series) == ticks, series
@@ -149,3 +150,12 @@ def test_the_steps_csv_holds_truth_estimates_and_errors(tmp_path):
     np.testing.assert_allclose(table["true_x"], truth[:, 0], atol=1e-6)
     np.testing.assert_allclose(table["faukf_error_y"], faukf[:, 1] - truth[:, 1], atol=2e-6)
     assert "aukf_error_theta" in table.dtype.names
+
+
+def test_the_recording_opens_in_its_own_layout(short_run):
+    _, out = short_run
+    listing = subprocess.run([RERUN, "rrd", "print", "-vvv", str(out / "r.rrd")],
+                             capture_output=True, text=True, timeout=120, check=True).stdout
+    for view in ("world", "map (from above)", "summary", "position error [m]",
+                 "FAUKF: DOM and alpha", "adaptive filters: tr(R)", "wheel rim speeds [m/s]"):
+        assert view in listing, view

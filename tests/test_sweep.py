@@ -140,3 +140,15 @@ def test_a_sweep_can_write_each_run_s_trajectories(tmp_path):
         folder = tmp_path / "tum" / f"seed{seed}"
         assert sorted(p.name for p in folder.iterdir()) == [
             "aukf.tum", "ekf.tum", "faukf.tum", "odometry.tum", "steps.csv", "truth.tum", "ukf.tum"]
+
+
+def test_twenty_runs_of_the_paper_scenario(tmp_path):
+    summary = sweep(find_scenario("paper"), runs=20, out=tmp_path, jobs=2)
+    assert summary["runs"] == 20 and summary["goal_rate"] == 1.0 and summary["collisions"] == 0
+    low, high = chi2.ppf([0.025, 0.975], 2 * 20) / 20
+    assert (round(low, 2), round(high, 2)) == (1.22, 2.97)  # METHOD.md: not [1.3, 2.79]
+    for name, e in summary["estimators"].items():
+        assert e["anees_low"] == pytest.approx(low) and e["anees_high"] == pytest.approx(high)
+        assert np.isfinite(e["anees"]) and 0.0 <= e["anees_in_bounds"] <= 1.0, name
+    filters = [summary["estimators"][n]["rmse_pos_mean"] for n in ("ekf", "ukf", "faukf", "aukf")]
+    assert max(filters) < 0.5 * summary["estimators"]["odometry"]["rmse_pos_mean"]
