@@ -18,7 +18,7 @@ from testbed.sweep import sweep
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=8)
+    parser.add_argument("--runs", type=int, default=12)  # fewer leave one job idle at the end
     parser.add_argument("--scenario", default="paper")
     args = parser.parse_args()
     path = find_scenario(args.scenario)
