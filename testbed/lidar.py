@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 
 from testbed.models import wrap_angle
 from testbed.physics import pybullet
-from testbed.robot import Robot
+from testbed.robot import Robot, yaw_of
 from testbed.scenario import LidarConfig
 from testbed.scene import SceneBodies
 
@@ -89,8 +89,7 @@ class Lidar:
         state = p.getLinkState(self.robot.body, self.robot.lidar_link,
                                computeForwardKinematics=True, physicsClientId=self.client)
         origin = np.array(state[4])
-        x, y, z, w = state[5]
-        heading = float(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+        heading = yaw_of(state[5])
         world_angles = heading + self.angles
         r = self.config.max_range
         ends = np.stack([origin[0] + r * np.cos(world_angles), origin[1] + r * np.sin(world_angles),

@@ -32,9 +32,15 @@ class RobotGeometry:
     radius: float  # [m] radius of the smallest disc about the base origin covering the robot
 
 
-def _yaw(quaternion: tuple[float, ...]) -> float:
-    x, y, z, w = quaternion
+def yaw_of(quaternion: tuple[float, ...] | np.ndarray) -> float:
+    """Heading [rad] of an orientation quaternion (x, y, z, w) about the world's z axis."""
+    x, y, z, w = (float(v) for v in quaternion)
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def planar_pose(position: np.ndarray, orientation: np.ndarray) -> np.ndarray:
+    """``[x, y, theta]`` of a 3-D pose from :meth:`Robot.pose_3d`."""
+    return np.array([position[0], position[1], yaw_of(orientation)])
 
 
 class Robot:
@@ -176,8 +182,7 @@ class Robot:
 
     def pose(self) -> np.ndarray:
         """True pose ``[x, y, theta]`` of the base frame (the axle centre) [m, m, rad]."""
-        position, orientation = self.pose_3d()
-        return np.array([position[0], position[1], _yaw(tuple(orientation))])
+        return planar_pose(*self.pose_3d())
 
     def pose_3d(self) -> tuple[np.ndarray, np.ndarray]:
         """True base-frame position (3,) [m] and orientation quaternion (x, y, z, w)."""

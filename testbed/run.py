@@ -30,6 +30,7 @@ from testbed.lidar import Observations, Scan
 from testbed.metrics import error_summary, nees, path_length
 from testbed.planning import Plan, plan_seed
 from testbed.planning import plan as plan_path
+from testbed.robot import planar_pose
 from testbed.scenario import Scenario
 from testbed.sim import Simulation
 
@@ -173,7 +174,7 @@ def run_scenario(scenario: Scenario, seed: int | None = None,
                         _trace(adaptive[estimator.name], t, estimator)
             position, orientation = robot.pose_3d()
             times.append(t)
-            truth.append(robot.pose())
+            truth.append(planar_pose(position, orientation))
             truth_3d.append(np.concatenate([position, orientation]))
             for estimator in estimators:
                 estimates[estimator.name].append(estimator.x.copy())

@@ -14,6 +14,7 @@ from typing import Any
 
 from testbed import resources
 from testbed.errors import ConfigError
+from testbed.footprint import Footprint
 from testbed.planning import PLANNERS, PlannerConfig
 from testbed.tomlfields import Fields, load_toml
 from testbed.world import World, load_world
@@ -340,8 +341,8 @@ def _read_reference(f: Fields) -> tuple[dict[str, dict[str, float]], str]:
     return numbers, source
 
 
-def _check_place(f: Fields, key: str, world: World, xy: tuple[float, ...]) -> None:
-    footprint = world.footprint()
+def _check_place(f: Fields, key: str, world: World, footprint: Footprint,
+                 xy: tuple[float, ...]) -> None:
     if not footprint.inside_bounds([xy[:2]])[0]:
         raise f.error(key, f"{[round(v, 4) for v in xy[:2]]} lies outside the bounds of world "
                       f"{world.name!r} {list(world.bounds_min)}-{list(world.bounds_max)}")
@@ -393,10 +394,11 @@ def load_scenario(path: Path) -> Scenario:
     start = root.vector("start", 3)
     goal = root.vector("goal", 2)
     waypoints = root.points("waypoints", [])
-    _check_place(root, "start", world, start)
-    _check_place(root, "goal", world, goal)
+    footprint = world.footprint()
+    _check_place(root, "start", world, footprint, start)
+    _check_place(root, "goal", world, footprint, goal)
     for i, point in enumerate(waypoints):
-        _check_place(root, f"waypoints[{i}]", world, point)
+        _check_place(root, f"waypoints[{i}]", world, footprint, point)
     lidar = _read_lidar(root.table("lidar"))
     reference, reference_source = _read_reference(root.table("reference"))
     planner, replan = _read_planner(root.table("planner"))
