@@ -1,26 +1,40 @@
-"""The path follower: turns a route of waypoints and a pose estimate into wheel speeds.
+"""Controllers: turn a route and a pose estimate into wheel speeds. The protocol, and the route
+follower the testbed ships.
 
-It sees only the estimate it is given, never the ground truth. It cruises at the scenario's
-speed, slows for sharp turns, corners and the goal, turns in place when the heading error is
-large, and stops within the goal tolerance. Speed and turn rate are rate-limited, as a real
-motor controller's would be.
+A controller sees only the estimate it is given, never the ground truth. It is built by its
+factory, ``factory(setup)`` or ``factory(setup, params)`` (:mod:`testbed.registry`), with a
+:class:`ControllerSetup`, and the navigation stage then calls
+- ``follow(route, start)``: drive along ``route`` (waypoints (n, 2) [m], the goal last) from
+  ``start`` (2,); called for the first plan and again for every replan;
+- ``step(pose) -> (v_left, v_right)``: wheel rim speeds [m/s] for the next control tick, from
+  the in-loop estimate ``pose`` (3,);
+and reads ``arrived`` (at the goal by the estimate), ``stopped`` (arrived and at rest),
+``target`` (the point (2,) it steers for, for the recording) and ``remaining()`` (the route
+still ahead (k >= 2, 2), from which the navigation stage judges whether the robot strayed).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
+from testbed.config import FollowerParams
 from testbed.models import wrap_angle
-from testbed.scenario import ControllerConfig
 
-PASS_RADIUS_FACTOR = 4.0  # a waypoint already behind the robot counts as passed this close
-LOOKAHEAD = 0.25  # [m] the robot steers for a point this far ahead along the current segment
-ARRIVAL_FRACTION = 0.5  # stop once this fraction of the goal tolerance away: braking takes the rest
-CORNER_SWING = 0.02  # [m] how far the robot may swing wide of the route after a corner
-TURN_ON_SPOT_SPEED = 0.05  # [m/s] below this forward speed a turn on the spot may begin
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ControllerSetup:
+    """What the run gives a controller."""
+
+    wheel_base: float  # [m] as the controller knows the robot (nominal)
+    dt: float  # [s] control period
+    goal: tuple[float, float]  # [m]
+    goal_tolerance: float  # [m] it must stop within this distance of the goal
 
 
 def _heading(a: tuple[float, float], b: tuple[float, float]) -> float:
@@ -28,75 +42,99 @@ def _heading(a: tuple[float, float], b: tuple[float, float]) -> float:
 
 
 class WaypointFollower:
-    """Drives along ``route`` (waypoints ending at the goal) from ``start``."""
+    """Drives along a route of waypoints on the estimate it is given.
 
-    def __init__(self, route: tuple[tuple[float, float], ...], start: tuple[float, float],
-                 config: ControllerConfig, wheel_base: float, dt: float) -> None:
-        if not route:
-            raise ValueError("a route needs at least the goal")
-        self.route = route
-        self.config = config
-        self.wheel_base = wheel_base
-        self.dt = dt
+    It steers for a point ``lookahead_m`` ahead along the current segment, cruises at
+    ``speed_m_s``, brakes so as to pass each corner at a speed whose turning circle (at the
+    largest turn rate) swings at most ``corner_swing_m`` wide of the next segment and to stop on
+    the goal, stops and turns on the spot when the heading is off by more than
+    ``turn_in_place_deg`` (until it is within ``turn_exit_share`` of that), and limits its
+    acceleration (less while it turns: asking the tyres for both at once makes them slip) and
+    its turn rate.
+    """
+
+    def __init__(self, setup: ControllerSetup, params: FollowerParams) -> None:
+        self.params = params
+        self.wheel_base = setup.wheel_base
+        self.dt = setup.dt
+        self.goal_tolerance = setup.goal_tolerance
+        self.max_turn_rate = math.radians(params.max_turn_rate_deg_s)  # [rad/s]
+        self.max_turn_accel = math.radians(params.max_turn_accel_deg_s2)  # [rad/s^2]
+        self.turn_in_place = math.radians(params.turn_in_place_deg)  # [rad]
+        self.route: tuple[tuple[float, float], ...] = (setup.goal,)
         self.index = 0
-        self.previous = start
+        self.previous: tuple[float, float] = setup.goal
         self.v = 0.0  # [m/s] commanded forward speed
         self.w = 0.0  # [rad/s] commanded turn rate
         self.arrived = False
         self.turning = False  # turning on the spot
-        self.aim = np.asarray(route[0], dtype=float)  # [m] the point steered for last
+        self.aim = np.asarray(setup.goal, dtype=float)  # [m] the point steered for last
+
+    def follow(self, route: Array, start: Array) -> None:
+        """Follow ``route`` (the goal last) from ``start``, keeping the current speeds."""
+        if len(route) == 0:
+            raise ValueError("a route needs at least the goal")
+        self.route = tuple((float(x), float(y)) for x, y in route)
+        self.previous = (float(start[0]), float(start[1]))
+        self.index = 0
+        self.turning = False
 
     @property
-    def target(self) -> tuple[float, float]:
+    def target(self) -> Array:
+        """The point [m] steered for at the last step."""
+        return self.aim
+
+    def _waypoint(self) -> tuple[float, float]:
         return self.route[self.index]
 
     def _corner_speed(self) -> float:
         """The speed [m/s] at which to pass the current waypoint, given the turn after it."""
         if self.index == len(self.route) - 1:
             return 0.0
-        turn = abs(float(wrap_angle(_heading(self.previous, self.target)
-                                    - _heading(self.target, self.route[self.index + 1]))))
-        if turn >= self.config.turn_in_place:
+        turn = abs(float(wrap_angle(_heading(self.previous, self._waypoint())
+                                    - _heading(self._waypoint(), self.route[self.index + 1]))))
+        if turn >= self.turn_in_place:
             return 0.0
         # the robot starts turning at the waypoint, on an arc of radius v / max_turn_rate, and
-        # swings r (1 - cos(turn)) wide of the next segment; keep that within CORNER_SWING
+        # swings r (1 - cos(turn)) wide of the next segment; keep that within corner_swing_m
         swing_per_radius = 1.0 - math.cos(turn)
-        radius = CORNER_SWING / swing_per_radius if swing_per_radius > 0 else math.inf
-        return min(self.config.speed, self.config.max_turn_rate * radius)
+        radius = (self.params.corner_swing_m / swing_per_radius if swing_per_radius > 0
+                  else math.inf)
+        return min(self.params.speed_m_s, self.max_turn_rate * radius)
 
-    def _advance(self, position: NDArray[np.float64]) -> float:
+    def _advance(self, position: Array) -> float:
         """Move on past reached waypoints; returns the distance [m] to the current target."""
-        c = self.config
+        p = self.params
         while True:
-            target = np.asarray(self.target)
+            target = np.asarray(self._waypoint())
             distance = float(np.linalg.norm(target - position))
             if self.index == len(self.route) - 1:
-                if distance < ARRIVAL_FRACTION * c.goal_tolerance:
+                if distance < p.arrival_share * self.goal_tolerance:
                     self.arrived = True
                 return distance
             behind = np.dot(target - position, target - np.asarray(self.previous)) < 0
-            if distance < c.waypoint_tolerance or (
-                    behind and distance < PASS_RADIUS_FACTOR * c.waypoint_tolerance):
-                self.previous = self.target
+            if distance < p.waypoint_tolerance_m or (
+                    behind and distance < p.pass_radius_factor * p.waypoint_tolerance_m):
+                self.previous = self._waypoint()
                 self.index += 1
                 continue
             return distance
 
-    def carrot(self, position: NDArray[np.float64]) -> NDArray[np.float64]:
-        """The point [m] the robot steers for: ``LOOKAHEAD`` beyond its projection onto the
+    def carrot(self, position: Array) -> Array:
+        """The point [m] the robot steers for: ``lookahead_m`` beyond its projection onto the
         current segment, never past the segment's end; so it keeps to the route between
         waypoints instead of cutting across."""
-        a, b = np.asarray(self.previous), np.asarray(self.target)
+        a, b = np.asarray(self.previous), np.asarray(self._waypoint())
         along = b - a
         length = float(np.linalg.norm(along))
         if length < 1e-9:
             return b
         s = float(np.clip(np.dot(position - a, along) / length, 0.0, length))
-        return a + along * min(s + LOOKAHEAD, length) / length
+        return a + along * min(s + self.params.lookahead_m, length) / length
 
-    def step(self, pose: NDArray[np.float64]) -> tuple[float, float]:
+    def step(self, pose: Array) -> tuple[float, float]:
         """The wheel rim speeds ``(v_left, v_right)`` [m/s] for the next control tick."""
-        c = self.config
+        p = self.params
         distance = 0.0 if self.arrived else self._advance(pose[:2])
         if self.arrived:
             v_goal, w_goal = 0.0, 0.0
@@ -104,51 +142,40 @@ class WaypointFollower:
             aim = self.carrot(pose[:2])
             self.aim = aim
             error = float(wrap_angle(math.atan2(aim[1] - pose[1], aim[0] - pose[0]) - pose[2]))
-            w_goal = float(np.clip(c.heading_gain * error, -c.max_turn_rate, c.max_turn_rate))
+            w_goal = float(np.clip(p.heading_gain * error, -self.max_turn_rate,
+                                   self.max_turn_rate))
             # turn on the spot once the heading is off by more than turn_in_place, and keep
-            # turning until it is within a quarter of that (hysteresis, so it leaves straight)
-            self.turning = abs(error) > (c.turn_in_place / 4 if self.turning else c.turn_in_place)
+            # turning until it is within a share of that (hysteresis, so it leaves straight)
+            exit_at = self.turn_in_place * p.turn_exit_share
+            self.turning = abs(error) > (exit_at if self.turning else self.turn_in_place)
             if self.turning:
                 # stop first, then turn on the spot: braking while turning unloads the
                 # wheels onto the front caster and makes the robot slew
                 v_goal = 0.0
-                if self.v > TURN_ON_SPOT_SPEED:
+                if self.v > p.turn_on_spot_speed_m_s:
                     w_goal = 0.0
             else:
                 # brake so as to pass the waypoint at the corner speed, or to stop on the goal
                 last = self.index == len(self.route) - 1
-                room = distance if last else max(distance - c.waypoint_tolerance, 0.0)
-                braking = math.sqrt(self._corner_speed() ** 2 + 2.0 * c.max_accel * room)
+                room = distance if last else max(distance - p.waypoint_tolerance_m, 0.0)
+                braking = math.sqrt(self._corner_speed() ** 2 + 2.0 * p.max_accel_m_s2 * room)
                 # the tightest circle the turn-rate limit allows must still reach the target
-                reachable = c.max_turn_rate * distance / max(2.0 * abs(math.sin(error)), 1e-9)
-                v_goal = min(c.speed * math.cos(error), braking, reachable)
+                reachable = self.max_turn_rate * distance / max(2.0 * abs(math.sin(error)), 1e-9)
+                v_goal = min(p.speed_m_s * math.cos(error), braking, reachable)
         # speeding up while turning asks the tyres for both at once and makes them slip, so
         # the robot accelerates the less the faster it turns (braking is never limited so)
-        speed_up = c.max_accel * max(0.2, 1.0 - abs(self.w) / c.max_turn_rate)
-        self.v += float(np.clip(v_goal - self.v, -c.max_accel * self.dt, speed_up * self.dt))
-        self.w += float(np.clip(w_goal - self.w, -c.max_turn_accel * self.dt,
-                                c.max_turn_accel * self.dt))
+        speed_up = p.max_accel_m_s2 * max(p.min_accel_share,
+                                          1.0 - abs(self.w) / self.max_turn_rate)
+        self.v += float(np.clip(v_goal - self.v, -p.max_accel_m_s2 * self.dt,
+                                speed_up * self.dt))
+        self.w += float(np.clip(w_goal - self.w, -self.max_turn_accel * self.dt,
+                                self.max_turn_accel * self.dt))
         half = 0.5 * self.w * self.wheel_base
         return self.v - half, self.v + half
 
-    def replace_route(self, route: tuple[tuple[float, float], ...],
-                      start: tuple[float, float]) -> None:
-        """Follow a new route (a replan) from ``start``, keeping the current speeds."""
-        if not route:
-            raise ValueError("a route needs at least the goal")
-        self.route = route
-        self.previous = start
-        self.index = 0
-        self.turning = False
-
-    def distance_to_route(self, position: NDArray[np.float64]) -> float:
-        """Distance [m] from ``position`` to the rest of the route (the current segment on)."""
-        points = np.array([self.previous, *self.route[self.index:]])
-        a, b = points[:-1], points[1:]
-        along = b - a
-        lengths = np.maximum(np.sum(along**2, axis=1), 1e-12)
-        t = np.clip(np.sum((position - a) * along, axis=1) / lengths, 0.0, 1.0)
-        return float(np.min(np.linalg.norm(a + t[:, None] * along - position, axis=1)))
+    def remaining(self) -> Array:
+        """The rest of the route [m], from the last waypoint passed on: (k >= 2, 2)."""
+        return np.array([self.previous, *self.route[self.index:]])
 
     @property
     def stopped(self) -> bool:

@@ -113,3 +113,26 @@ class ConfigurationSpace:
         ib = np.round((np.asarray(b) - self.origin) / self.resolution).astype(int)
         la, lb = labels[tuple(ia)], labels[tuple(ib)]
         return bool(la != 0 and la == lb)
+
+
+def inflated_outlines(cspace: ConfigurationSpace, points_per_arc: int = 8) -> list[Array]:
+    """Outlines (closed polylines) of the obstacles grown by the inflation: rounded rectangles
+    and larger circles, for drawing the configuration space."""
+    r = cspace.inflation
+    outlines = []
+    for rect in cspace.footprint.rectangles:
+        hx, hy = rect.half_extents
+        pts = []
+        for cx, cy, start_angle in ((hx, hy, 0.0), (-hx, hy, 0.5 * math.pi),
+                                    (-hx, -hy, math.pi), (hx, -hy, 1.5 * math.pi)):
+            for a in np.linspace(start_angle, start_angle + 0.5 * math.pi, points_per_arc):
+                pts.append((cx + r * math.cos(a), cy + r * math.sin(a)))
+        local = np.array(pts + pts[:1])
+        c, s = math.cos(rect.yaw), math.sin(rect.yaw)
+        outlines.append(local @ np.array([[c, s], [-s, c]]) + np.asarray(rect.center))
+    for circle in cspace.footprint.circles:
+        a = np.linspace(0, 2 * math.pi, 4 * points_per_arc + 1)
+        radius = circle.radius + r
+        outlines.append(np.column_stack([circle.center[0] + radius * np.cos(a),
+                                         circle.center[1] + radius * np.sin(a)]))
+    return outlines

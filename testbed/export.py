@@ -1,4 +1,5 @@
-"""Files the testbed writes: results JSON and TUM trajectories, each written atomically.
+"""Files the testbed writes: results JSON, TUM trajectories and per-step CSV, each written
+atomically.
 
 A file is written to a temporary name beside its target and renamed into place, so a reader
 (or a crash) never sees half a file.
@@ -17,6 +18,8 @@ from typing import IO, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from testbed.geometry import quaternion_from_yaw, yaw_from_quaternion
+from testbed.loop.trace import RunResult
 from testbed.models import wrap_angle
 
 
@@ -54,16 +57,16 @@ def write_json(target: Path, data: dict[str, Any]) -> None:
 
 def write_tum(target: Path, times: NDArray[np.float64], poses: NDArray[np.float64]) -> None:
     """A planar trajectory (k, 3) in the TUM format: ``t x y z qx qy qz qw`` per line."""
-    half = 0.5 * np.asarray(poses)[:, 2]
+    quaternions = quaternion_from_yaw(np.asarray(poses)[:, 2])
     with atomic_text(target) as handle:
-        for t, (x, y, _), qz, qw in zip(times, poses, np.sin(half), np.cos(half), strict=True):
+        for t, (x, y, _), (_, _, qz, qw) in zip(times, poses, quaternions, strict=True):
             handle.write(f"{t:.6f} {x:.9f} {y:.9f} 0 0 0 {qz:.9f} {qw:.9f}\n")
 
 
 def read_tum(path: Path) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Times (k,) and planar poses (k, 3) from a TUM file written by :func:`write_tum`."""
     rows = np.loadtxt(path, ndmin=2)
-    theta = wrap_angle(2.0 * np.arctan2(rows[:, 6], rows[:, 7]))
+    theta = yaw_from_quaternion(rows[:, 4:8])
     return rows[:, 0], np.stack([rows[:, 1], rows[:, 2], theta], axis=1)
 
 
@@ -85,3 +88,14 @@ def write_steps_csv(target: Path, times: NDArray[np.float64], truth: NDArray[np.
     with atomic_text(target) as handle:
         handle.write(",".join(header) + "\n")
         np.savetxt(handle, table, delimiter=",", fmt="%.9g")
+
+
+def write_trajectories(result: RunResult, tum_dir: Path | None = None,
+                       csv_path: Path | None = None) -> None:
+    """A run's TUM files (``truth.tum``, one ``NAME.tum`` per estimator) and per-step CSV."""
+    if tum_dir is not None:
+        write_tum(tum_dir / "truth.tum", result.times, result.truth)
+        for name, estimate in result.estimates.items():
+            write_tum(tum_dir / f"{name}.tum", result.times, estimate)
+    if csv_path is not None:
+        write_steps_csv(csv_path, result.times, result.truth, result.estimates)

@@ -2,14 +2,18 @@
 
 Pure geometry, no physics: the planner, the start/goal checks and the world validator all
 ask it "how far is this point from the nearest obstacle" (a signed distance: negative inside).
+:func:`placement_problem` words every check of where a robot may stand.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from testbed.config import Box, Cylinder, Wall, World
 
 
 @dataclass(frozen=True)
@@ -71,6 +75,14 @@ class Footprint:
             best = np.minimum(best, circle_distance(circle, pts))
         return best
 
+    def clearance(self, points: ArrayLike) -> NDArray[np.float64]:
+        """Distance [m] from each point (n, 2) to the nearest obstacle or edge of the bounds
+        (negative inside an obstacle or outside the bounds)."""
+        pts = np.atleast_2d(np.asarray(points, dtype=float))
+        edge = np.minimum(np.min(pts - np.asarray(self.bounds_min), axis=1),
+                          np.min(np.asarray(self.bounds_max) - pts, axis=1))
+        return np.minimum(self.distance(pts), edge)
+
     def inside_bounds(self, points: ArrayLike, margin: float = 0.0) -> NDArray[np.bool_]:
         """Whether each point lies inside the bounds shrunk by ``margin`` [m]."""
         pts = np.atleast_2d(np.asarray(points, dtype=float))
@@ -82,3 +94,47 @@ class Footprint:
         """Whether a disc of radius ``clearance`` [m] at each point is inside the bounds and
         touches no obstacle."""
         return self.inside_bounds(points, clearance) & (self.distance(points) > clearance)
+
+
+def rectangle_of(item: Wall | Box) -> Rectangle:
+    """The footprint of a wall or a box."""
+    return Rectangle(item.center, item.half_extents, item.yaw)
+
+
+def obstacle_footprint(bounds_min: tuple[float, float], bounds_max: tuple[float, float],
+                       walls: Iterable[Wall], boxes: Iterable[Box],
+                       cylinders: Iterable[Cylinder]) -> Footprint:
+    """Walls, boxes and cylinders inside the bounds."""
+    rectangles = tuple(rectangle_of(w) for w in walls) + tuple(rectangle_of(b) for b in boxes)
+    return Footprint(bounds_min, bounds_max, rectangles,
+                     tuple(Circle(c.center, c.radius) for c in cylinders))
+
+
+def world_footprint(world: World, poles: bool = True) -> Footprint:
+    """Everything the robot can run into: the obstacles and (unless ``poles`` is False) the
+    landmark poles."""
+    obstacles = obstacle_footprint(world.bounds_min, world.bounds_max, world.walls, world.boxes,
+                                   world.cylinders)
+    if not poles:
+        return obstacles
+    return Footprint(world.bounds_min, world.bounds_max, obstacles.rectangles,
+                     obstacles.circles + tuple(Circle(m.position, m.radius)
+                                               for m in world.landmarks))
+
+
+def placement_problem(footprint: Footprint, xy: ArrayLike, clearance: float, needed: float,
+                      reason: str) -> str | None:
+    """Why a robot may not stand at ``xy``, or None if it may: outside the bounds, inside an
+    obstacle, or ``clearance`` [m] (to the nearest obstacle or edge, as the caller measures it)
+    not more than ``needed`` (because of ``reason``). One wording for every such check."""
+    point = np.asarray(xy, dtype=float)[:2]
+    at = [round(float(v), 4) for v in point]
+    if not footprint.inside_bounds([point])[0]:
+        return (f"{at} lies outside the bounds {list(footprint.bounds_min)}-"
+                f"{list(footprint.bounds_max)}")
+    if footprint.distance([point])[0] <= 0:
+        return f"{at} lies inside an obstacle"
+    if clearance <= needed:
+        return (f"{at} is too close to an obstacle or the edge: clearance {clearance:.3f} m, "
+                f"needs more than {needed:.3f} m ({reason})")
+    return None

@@ -5,40 +5,29 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Any
 
 from testbed import resources
+from testbed.config import World
 from testbed.errors import TestbedError
-from testbed.export import write_json, write_steps_csv, write_tum
+from testbed.export import write_json, write_trajectories
 from testbed.run import Progress, RunResult, run_scenario
 from testbed.scenario import find_scenario, load_scenario
-from testbed.world import World, load_world
+from testbed.summary import SweepSummary
+from testbed.sweep import sweep
+from testbed.world import load_world
 
 
 def _writing(path: Path, write: Callable[[], None]) -> None:
-    """Run ``write``, turning an OS error into a one-line TestbedError about ``path``."""
+    """Run ``write``, turning an OS error into a one-line TestbedError about the file."""
     try:
         write()
     except OSError as err:
-        raise TestbedError(f"{path}: cannot write: {err.strerror or err}") from None
+        raise TestbedError(f"{err.filename or path}: cannot write: "
+                           f"{err.strerror or err}") from None
 
 
 def default_json_path(scenario_name: str, seed: int) -> Path:
     return Path("results") / f"{scenario_name}-seed{seed}.json"
-
-
-def write_trajectories(result: RunResult, tum_dir: Path | None = None,
-                       csv_path: Path | None = None) -> None:
-    """The TUM files (``truth.tum``, ``NAME.tum``) and the per-step CSV of a run."""
-    if tum_dir is not None:
-        _writing(tum_dir / "truth.tum", lambda: write_tum(tum_dir / "truth.tum", result.times,
-                                                          result.truth))
-        for name, estimate in result.estimates.items():
-            target = tum_dir / f"{name}.tum"
-            _writing(target, lambda t=target, e=estimate: write_tum(t, result.times, e))
-    if csv_path is not None:
-        _writing(csv_path, lambda: write_steps_csv(csv_path, result.times, result.truth,
-                                                   result.estimates))
 
 
 def run_job(scenario: str | None, seed: int | None = None, record: Path | None = None,
@@ -53,8 +42,9 @@ def run_job(scenario: str | None, seed: int | None = None, record: Path | None =
     loaded = load_scenario(find_scenario(scenario))
     result = run_scenario(loaded, seed=seed, progress=progress)
     json_path = json_path or default_json_path(loaded.name, result.seed)
-    _writing(json_path, lambda: write_json(json_path, result.summary))
-    write_trajectories(result, tum_dir, csv_path)
+    _writing(json_path, lambda: write_json(json_path, result.summary.to_json()))
+    _writing(tum_dir or csv_path or json_path,
+             lambda: write_trajectories(result, tum_dir, csv_path))
     if record is not None:
         from testbed.recording import write_run_recording  # rerun is only loaded when asked
 
@@ -65,10 +55,8 @@ def run_job(scenario: str | None, seed: int | None = None, record: Path | None =
 def sweep_job(scenario: str | None, runs: int, out: Path, jobs: int | None = None,
               seed0: int = 0, resume: bool = False,
               progress: Callable[[int, int], None] | None = None,
-              tum_dir: Path | None = None) -> dict[str, Any]:
+              tum_dir: Path | None = None) -> SweepSummary:
     """Run a Monte Carlo sweep of a scenario (shipped name or path) into ``out``."""
-    from testbed.sweep import sweep
-
     if runs < 1:
         raise TestbedError(f"--runs: must be at least 1, not {runs}")
     if jobs is not None and jobs < 1:

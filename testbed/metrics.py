@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from testbed.linalg import mahalanobis2
 from testbed.models import wrap_angle
 
 
@@ -28,15 +29,9 @@ def error_summary(truth: NDArray[np.float64], estimate: NDArray[np.float64]) -> 
     }
 
 
-def path_length(positions: NDArray[np.float64]) -> float:
-    """Length [m] of a polyline (k, 2)."""
-    return float(np.sum(np.linalg.norm(np.diff(np.asarray(positions)[:, :2], axis=0), axis=1)))
-
-
 def nees(truth: NDArray[np.float64], estimate: NDArray[np.float64],
          covariance: NDArray[np.float64], dims: int) -> NDArray[np.float64]:
     """Normalised estimation error squared per step, ``e^T P^-1 e``, over the first ``dims``
     state components (2: the position, 3: the full pose)."""
     e = pose_errors(truth, estimate)[:, :dims]
-    P = np.asarray(covariance)[:, :dims, :dims]
-    return np.einsum("ki,ki->k", e, np.linalg.solve(P, e[..., None])[..., 0])
+    return mahalanobis2(e, np.asarray(covariance)[:, :dims, :dims])

@@ -5,9 +5,17 @@ distances rolled by the left and right wheel over one control tick. The models a
 ``(3,)`` or a stack of them ``(k, 3)`` (the sigma points of a UKF) and broadcast over it.
 Measurements of ``m`` landmarks are ``(m, 2)`` arrays of ``[range, bearing]``; flattened, a
 measurement vector is ``[r_1, b_1, r_2, b_2, ...]``.
+
+A sensor hands the filters a :class:`Measurement`: its values with the
+:class:`MeasurementModel` that predicts them (``h``, its Jacobian, and how to subtract and
+average such values), as filterpy's ``update(z, R, hx)`` takes them. So a filter updates on any
+sensor's measurement without knowing the sensor; :data:`RANGE_BEARING` is the lidar's model.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -85,3 +93,56 @@ def measure_jacobian(x: Array, landmarks: Array) -> Array:
     H[:, 0, 0], H[:, 0, 1] = -d[:, 0] / r, -d[:, 1] / r
     H[:, 1, 0], H[:, 1, 1], H[:, 1, 2] = d[:, 1] / q, -d[:, 0] / q, -1.0
     return H.reshape(-1, 3)
+
+
+def range_bearing_residual(z: Array, predicted: Array) -> Array:
+    """``z - predicted`` for (..., 2) range-bearing arrays, bearings wrapped."""
+    e = np.asarray(z, dtype=float) - predicted
+    e[..., 1] = wrap_angle(e[..., 1])
+    return e
+
+
+def range_bearing_mean(Z: Array, weights: Array) -> Array:
+    """Weighted mean of range-bearing measurements (k, m, 2) over their first axis; bearings
+    by circular mean."""
+    return np.stack([weights @ Z[..., 0], circular_mean(Z[..., 1], weights)], axis=-1)
+
+
+@dataclass(frozen=True)
+class MeasurementModel:
+    """What a filter needs to use one kind of measurement, each item ``dim`` values.
+
+    - ``h(x, args)``: the measurements (..., m, dim) predicted from state(s) x (3,) or (k, 3)
+      of m items described by ``args`` (m, ...) (for landmarks: their positions);
+    - ``jacobian(x, args)``: d h / d x at one state, flattened (m dim, 3);
+    - ``residual(a, b)``: ``a - b`` for (..., dim) arrays, angles wrapped;
+    - ``mean(Z, weights)``: the weighted mean (m, dim) of sigma measurements (k, m, dim).
+    """
+
+    name: str
+    dim: int
+    h: Callable[[Array, Array], Array]
+    jacobian: Callable[[Array, Array], Array]
+    residual: Callable[[Array, Array], Array]
+    mean: Callable[[Array, Array], Array]
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """One sensor reading as the filters receive it: ``z`` (m, dim) of m items with the
+    ``args`` (m, ...) the model needs, and ``R`` (dim, dim), the noise of each item as the
+    filters are told it (adaptive filters start from it and adapt their own copy)."""
+
+    model: MeasurementModel
+    z: Array
+    args: Array
+    R: Array
+    ids: NDArray[np.int64]  # (m,) which item each row is (a landmark's id)
+    t: float  # [s] sim time
+
+    def __len__(self) -> int:
+        return len(self.z)
+
+
+RANGE_BEARING = MeasurementModel("range_bearing", 2, measure, measure_jacobian,
+                                 range_bearing_residual, range_bearing_mean)

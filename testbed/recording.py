@@ -3,7 +3,8 @@
 Entity paths follow the frame tree: ``world/map/...`` holds the static geometry,
 ``world/robot`` carries the true pose over the ``sim_time`` timeline (the robot's model and
 its landmark observations are its children), ``world/<estimator>/...`` each estimate, and
-``world/lidar/rays`` each scan. Whole paths are logged as static lines as well, so a
+``world/lidar/rays`` each scan; ``diagnostics/<estimator>/<key>`` holds whatever each
+estimator reports of itself. Whole paths are logged as static lines as well, so a
 recording reads well at a glance before the timeline is played. Time series are buffered by
 the run and sent as columns (``send_columns``: under 1 us a row, against 100-270 us for a
 ``log`` call, ``../shared/MEASURED.md``).
@@ -20,35 +21,19 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from testbed import palette
+from testbed.config import World
+from testbed.cspace import inflated_outlines
 from testbed.export import atomic_path
+from testbed.footprint import rectangle_of
+from testbed.geometry import quaternion_from_yaw
+from testbed.loop.trace import RunResult
 from testbed.metrics import nees, pose_errors
-from testbed.planning import inflated_outlines
-from testbed.run import RunResult
-from testbed.world import World
+from testbed.summary import RunSummary
 
 TIMELINE = "sim_time"
 FLOOR_Z = 0.001  # [m] flat things sit just above the floor so that they stay visible
 PATH_Z = 0.05  # [m] trajectories are drawn at lidar height
-COLOURS = {  # the same colour for an estimator in every view
-    "truth": (40, 200, 60),
-    "odometry": (235, 235, 235),
-    "ekf": (230, 140, 20),
-    "ukf": (60, 120, 230),
-    "faukf": (0, 200, 220),
-    "aukf": (170, 60, 200),
-}
-WALL_COLOUR = (140, 140, 155)
-OBSTACLE_COLOUR = (190, 140, 90)
-LANDMARK_COLOUR = (245, 190, 25)
-ZONE_COLOUR = (80, 150, 255, 90)
-RAY_COLOUR = (255, 60, 60, 110)
-MISS_COLOUR = (255, 140, 140, 40)
-
-
-def _yaw_quaternions(yaws: np.ndarray) -> np.ndarray:
-    half = 0.5 * np.asarray(yaws, dtype=float)
-    zeros = np.zeros_like(half)
-    return np.stack([zeros, zeros, np.sin(half), np.cos(half)], axis=1)
 
 
 def _flat(points: np.ndarray, z: float) -> np.ndarray:
@@ -63,7 +48,7 @@ def covariance_ellipses(covariances: np.ndarray, sigmas: float = 2.0) -> tuple[n
     half = sigmas * np.sqrt(np.clip(values, 0.0, None))
     yaw = np.arctan2(vectors[:, 1, 1], vectors[:, 0, 1])  # direction of the major axis
     half_sizes = np.column_stack([half[:, 1], half[:, 0], np.full(len(half), 1e-4)])
-    return half_sizes, _yaw_quaternions(yaw)
+    return half_sizes, quaternion_from_yaw(yaw)
 
 
 def log_world(rec: rr.RecordingStream, world: World) -> None:
@@ -72,47 +57,47 @@ def log_world(rec: rr.RecordingStream, world: World) -> None:
     (x0, y0), (x1, y1) = world.bounds_min, world.bounds_max
     rec.log("world/map/bounds", rr.LineStrips3D(
         [[[x0, y0, 0], [x1, y0, 0], [x1, y1, 0], [x0, y1, 0], [x0, y0, 0]]],
-        colors=[(90, 90, 90)], radii=0.005), static=True)
-    for key, items, colour in (("walls", world.walls, WALL_COLOUR),
-                               ("boxes", world.boxes, OBSTACLE_COLOUR)):
+        colors=[palette.BOUNDS], radii=0.005), static=True)
+    for key, items, colour in (("walls", world.walls, palette.WALL),
+                               ("boxes", world.boxes, palette.OBSTACLE)):
         if not items:
             continue
-        rects = [item.rectangle() for item in items]
+        rects = [rectangle_of(item) for item in items]
         heights = np.array([item.height for item in items])
         rec.log(f"world/map/{key}", rr.Boxes3D(
             centers=[(*r.center, h / 2) for r, h in zip(rects, heights, strict=True)],
             half_sizes=[(*r.half_extents, h / 2) for r, h in zip(rects, heights, strict=True)],
-            quaternions=_yaw_quaternions(np.array([r.yaw for r in rects])),
+            quaternions=quaternion_from_yaw(np.array([r.yaw for r in rects])),
             colors=[colour], fill_mode="solid"), static=True)
     if world.cylinders:
         rec.log("world/map/cylinders", rr.Cylinders3D(
             lengths=[c.height for c in world.cylinders], radii=[c.radius for c in world.cylinders],
             centers=[(*c.center, c.height / 2) for c in world.cylinders],
-            colors=[OBSTACLE_COLOUR], fill_mode="solid"), static=True)
+            colors=[palette.OBSTACLE], fill_mode="solid"), static=True)
     if world.landmarks:
         rec.log("world/map/landmarks", rr.Cylinders3D(
             lengths=[m.height for m in world.landmarks], radii=[m.radius for m in world.landmarks],
             centers=[(*m.position, m.height / 2) for m in world.landmarks],
             labels=[f"L{m.id}" for m in world.landmarks], show_labels=False,
-            colors=[LANDMARK_COLOUR], fill_mode="solid"), static=True)
+            colors=[palette.LANDMARK], fill_mode="solid"), static=True)
     if world.zones:
         rec.log("world/map/zones", rr.Boxes3D(
             mins=[(*z.min, 0.0) for z in world.zones],
             sizes=[(z.max[0] - z.min[0], z.max[1] - z.min[1], FLOOR_Z) for z in world.zones],
             labels=[f"{z.name} (friction {z.friction:g})" for z in world.zones],
-            colors=[ZONE_COLOUR], fill_mode="solid"), static=True)
+            colors=[palette.ZONE_RGBA], fill_mode="solid"), static=True)
 
 
 def _log_robot_model(rec: rr.RecordingStream) -> None:
     """A simple model of the robot in its base frame (the axle centre), below ``world/robot``."""
     rec.log("world/robot/chassis", rr.Boxes3D(centers=[(-0.003, 0, 0)],
                                               half_sizes=[(0.03, 0.02, 0.01)],
-                                              colors=[(50, 100, 205)], fill_mode="solid"),
+                                              colors=[palette.CHASSIS], fill_mode="solid"),
             static=True)
     rec.log("world/robot/wheels", rr.Cylinders3D(
         lengths=[0.008, 0.008], radii=[0.015, 0.015], centers=[(0, 0.025, 0), (0, -0.025, 0)],
         rotation_axis_angles=[rr.RotationAxisAngle(axis=(1, 0, 0), degrees=90)] * 2,
-        colors=[(25, 25, 25)], fill_mode="solid"), static=True)
+        colors=[palette.TYRE], fill_mode="solid"), static=True)
 
 
 def _scalars(rec: rr.RecordingStream, path: str, times: np.ndarray, values: np.ndarray) -> None:
@@ -128,33 +113,33 @@ def log_run(rec: rr.RecordingStream, result: RunResult) -> None:
     t = result.times
     index = [rr.TimeColumn(TIMELINE, duration=t)]
     rec.send_columns("world/robot", indexes=index, columns=rr.Transform3D.columns(
-        translation=result.truth_z[:, :3], quaternion=result.truth_z[:, 3:]))
+        translation=result.truth_3d[:, :3], quaternion=result.truth_3d[:, 3:]))
     rec.log("world/truth/path", rr.LineStrips3D([_flat(result.truth, PATH_Z)],
-                                                colors=[COLOURS["truth"]], radii=0.004),
+                                                colors=[palette.TRUTH], radii=0.004),
             static=True)
     goal = np.array([[*scenario.goal, FLOOR_Z]])
     if result.cspace is not None:
         rec.log("world/plan/footprint", rr.LineStrips3D(
             [_flat(o, FLOOR_Z) for o in inflated_outlines(result.cspace)],
-            colors=[(255, 120, 60, 160)], radii=0.0015), static=True)
+            colors=[palette.FOOTPRINT_RGBA], radii=0.0015), static=True)
     for record in result.plans:  # the first plan and each replan, at the time it was made
         rec.set_time(TIMELINE, duration=record.t)
         rec.log("world/plan/tree", rr.LineStrips3D(
-            [_flat(edge, FLOOR_Z) for edge in record.plan.tree], colors=[(120, 120, 160, 90)],
+            [_flat(edge, FLOOR_Z) for edge in record.plan.tree], colors=[palette.TREE_RGBA],
             radii=0.0006))
         rec.log("world/route", rr.LineStrips3D([_flat(record.plan.path, FLOOR_Z)],
-                                               colors=[(220, 60, 60)], radii=0.003))
+                                               colors=[palette.ROUTE], radii=0.003))
     if not result.plans:
         rec.log("world/route", rr.LineStrips3D(
             [_flat(np.array([scenario.start[:2], *scenario.route]), FLOOR_Z)],
-            colors=[(220, 60, 60)], radii=0.003), static=True)
+            colors=[palette.ROUTE], radii=0.003), static=True)
     rec.send_columns("world/controller/target", indexes=index, columns=rr.Points3D.columns(
-        positions=_flat(result.targets, PATH_Z), colors=np.tile((255, 60, 60), (len(t), 1)),
+        positions=_flat(result.targets, PATH_Z), colors=np.tile(palette.TARGET, (len(t), 1)),
         radii=np.full(len(t), 0.008)))
     rec.log("world/goal", rr.Points3D(goal, radii=scenario.controller.goal_tolerance,
-                                      colors=[(220, 60, 60)], labels=["goal"]), static=True)
+                                      colors=[palette.ROUTE], labels=["goal"]), static=True)
     for name, estimate in result.estimates.items():
-        colour = COLOURS.get(name, (120, 120, 120))
+        colour = result.colours[name]
         rec.log(f"world/{name}/path", rr.LineStrips3D([_flat(estimate, PATH_Z)], colors=[colour],
                                                        radii=0.003), static=True)
         rec.send_columns(f"world/{name}/pose", indexes=index, columns=rr.Points3D.columns(
@@ -173,12 +158,11 @@ def log_run(rec: rr.RecordingStream, result: RunResult) -> None:
         _scalars(rec, f"errors/position/{name}", t, np.hypot(errors[:, 0], errors[:, 1]))
         _scalars(rec, f"errors/heading/{name}", t, errors[:, 2])
         _scalars(rec, f"nees/{name}", t, nees(result.truth, estimate, result.covariances[name], 2))
-    for name, trace in result.adaptation.items():
-        at = np.asarray(trace.times)
-        _scalars(rec, f"adaptation/{name}/trace_R", at, trace.r_trace)
-        if trace.dom:
-            _scalars(rec, f"adaptation/{name}/dom", at, trace.dom)
-            _scalars(rec, f"adaptation/{name}/alpha", at, trace.alpha)
+    for name, reported in result.diagnostics.items():
+        for key, series in reported.items():
+            rec.log(f"diagnostics/{name}/{key}", rr.SeriesLines(colors=[result.colours[name]],
+                                                               names=[name]), static=True)
+            _scalars(rec, f"diagnostics/{name}/{key}", np.asarray(series.times), series.values)
     _scalars(rec, "encoders/ds_l", t, result.encoders[:, 0])
     _scalars(rec, "encoders/ds_r", t, result.encoders[:, 1])
     for i, side in enumerate(("left", "right")):
@@ -190,36 +174,48 @@ def log_run(rec: rr.RecordingStream, result: RunResult) -> None:
         ends = scan.endpoints()
         rec.log("world/lidar/rays", rr.LineStrips3D(
             [[scan.origin, end] for end in ends], radii=0.0008,
-            colors=[RAY_COLOUR if h else MISS_COLOUR for h in scan.hit]))
+            colors=[palette.RAY_HIT_RGBA if h else palette.RAY_MISS_RGBA for h in scan.hit]))
         obs = record.observations
         local = np.column_stack([obs.ranges * np.cos(obs.bearings),
                                  obs.ranges * np.sin(obs.bearings), np.full(len(obs), 0.03)])
         rec.log("world/robot/observations", rr.Points3D(
-            local.reshape(-1, 3), radii=0.012, colors=[(255, 0, 200)],
+            local.reshape(-1, 3), radii=0.012, colors=[palette.OBSERVATION],
             labels=[f"L{i}" for i in obs.ids]))
     rec.log("summary", rr.TextDocument(summary_markdown(result.summary),
                                        media_type=rr.MediaType.MARKDOWN), static=True)
 
 
-def summary_markdown(summary: dict[str, Any]) -> str:
+def summary_markdown(summary: RunSummary) -> str:
     """The run's summary as a Markdown table, for the recording's text panel."""
-    lines = [f"# {summary['scenario']} (world {summary['world']}, seed {summary['seed']})", "",
-             f"{summary['sim_s']:.2f} s simulated, {summary['distance_m']:.2f} m driven, "
-             f"goal reached: {summary['goal_reached']}, collisions: {summary['collisions']}, "
-             f"in the loop: {summary['estimator_in_loop']}", "",
+    lines = [f"# {summary.scenario} (world {summary.world}, seed {summary.seed})", "",
+             f"{summary.sim_s:.2f} s simulated, {summary.distance_m:.2f} m driven, "
+             f"goal reached: {summary.goal_reached}, collisions: {summary.collisions}, "
+             f"in the loop: {summary.estimator_in_loop}", "",
              "| estimator | rmse x [m] | rmse y [m] | rmse theta [rad] | rmse pos [m] "
-             "| final error [m] | NEES |", "|---|---|---|---|---|---|---|"]
-    for name, e in summary["estimators"].items():
-        lines.append(f"| {name} | {e['rmse_x']:.4f} | {e['rmse_y']:.4f} | "
-                     f"{e['rmse_theta']:.4f} | {e['rmse_pos']:.4f} | {e['final_error_m']:.4f} "
-                     f"| {e['nees_mean']:.2f} |")
+             "| final error [m] | NEES | diagnostics (mean) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for name, e in summary.estimators.items():
+        reported = ", ".join(f"{key} {d.mean:.4g}" for key, d in e.diagnostics.items())
+        lines.append(f"| {name} | {e.rmse_x:.4f} | {e.rmse_y:.4f} | {e.rmse_theta:.4f} | "
+                     f"{e.rmse_pos:.4f} | {e.final_error_m:.4f} | {e.nees_mean:.2f} | "
+                     f"{reported or '-'} |")
     return "\n".join(lines)
 
 
-def blueprint(world: World, with_run: bool, adaptive: tuple[str, ...] = ()) -> rrb.Blueprint:
-    """The layout a recording opens with: the summary and the time series on the left; on the
-    right the world, looked at from behind its lower edge, with a second tab looking straight
-    down on it like a map."""
+def diagnostic_keys(result: RunResult) -> dict[str, list[str]]:
+    """Each diagnostic key the run's estimators reported, with the estimators that did."""
+    keys: dict[str, list[str]] = {}
+    for name, reported in result.diagnostics.items():
+        for key in reported:
+            keys.setdefault(key, []).append(name)
+    return keys
+
+
+def blueprint(world: World, diagnostics: dict[str, list[str]] | None = None) -> rrb.Blueprint:
+    """The layout a recording opens with: the summary and the time series on the left (one
+    panel per diagnostic the estimators report); on the right the world, looked at from behind
+    its lower edge, with a second tab looking straight down on it like a map. Without
+    ``diagnostics`` (None), the world alone."""
     (x0, y0), (x1, y1) = world.bounds_min, world.bounds_max
     centre = ((x0 + x1) / 2, (y0 + y1) / 2, 0.0)
     span = max(x1 - x0, y1 - y0)
@@ -231,18 +227,18 @@ def blueprint(world: World, with_run: bool, adaptive: tuple[str, ...] = ()) -> r
         origin="world", name="map (from above)",
         eye_controls=rrb.EyeControls3D(position=(centre[0], centre[1], 1.25 * span),
                                        look_target=centre, eye_up=(0, 1, 0)))
-    if not with_run:
+    if diagnostics is None:
         return rrb.Blueprint(rrb.Tabs(world_view, map_view), collapse_panels=True)
+    panels = [rrb.TimeSeriesView(origin="diagnostics", name=f"{key} ({', '.join(names)})",
+                                 contents=[f"+ $origin/{name}/{key}" for name in names])
+              for key, names in diagnostics.items()]
     side = rrb.Vertical(
         rrb.TextDocumentView(origin="summary", name="summary"),
         rrb.TimeSeriesView(origin="errors/position", name="position error [m]"),
-        rrb.TimeSeriesView(origin="adaptation", name="FAUKF: DOM and alpha",
-                           contents=["+ $origin/faukf/dom", "+ $origin/faukf/alpha"]),
-        rrb.TimeSeriesView(origin="adaptation", name="adaptive filters: tr(R)",
-                           contents=[f"+ $origin/{name}/trace_R" for name in adaptive]),
+        *panels,
         rrb.TimeSeriesView(origin="wheels", name="wheel rim speeds [m/s]"),
         rrb.TimeSeriesView(origin="encoders", name="encoder increments [m]"),
-        row_shares=[1.2, 1, 1, 1, 1, 1])
+        row_shares=[1.2, 1, *([1] * len(panels)), 1, 1])
     return rrb.Blueprint(rrb.Horizontal(side, rrb.Tabs(world_view, map_view),
                                         column_shares=[1, 2]), collapse_panels=True)
 
@@ -259,11 +255,11 @@ def _write(target: Path, recording_id: str, layout: rrb.Blueprint, fill: Any) ->
 def write_run_recording(target: Path, result: RunResult) -> None:
     """Write the recording of one run to ``target`` (an ``.rrd`` file)."""
     _write(target, f"{result.scenario.name}-seed{result.seed}",
-           blueprint(result.scenario.world, with_run=True, adaptive=tuple(result.adaptation)),
+           blueprint(result.scenario.world, diagnostic_keys(result)),
            lambda rec: log_run(rec, result))
 
 
 def write_world_recording(target: Path, world: World) -> None:
     """Write a recording of a world's geometry alone."""
-    _write(target, f"world-{world.name}", blueprint(world, with_run=False),
+    _write(target, f"world-{world.name}", blueprint(world),
            lambda rec: log_world(rec, world))

@@ -1,8 +1,8 @@
-"""Plain-text tables of run results, for the terminal."""
+"""Plain-text tables of run and sweep results, for the terminal."""
 
 from __future__ import annotations
 
-from typing import Any
+from testbed.summary import RunSummary, SweepSummary
 
 TABLE_COLUMNS = (("mae_x", "mae x"), ("mae_y", "mae y"), ("mae_theta", "mae th"),
                  ("rmse_pos", "rmse pos"), ("cpu_s", "cpu s"))
@@ -18,33 +18,41 @@ def _table(rows: list[tuple[str, ...]]) -> list[str]:
     return lines
 
 
-def summary_table(summary: dict[str, Any], reference: dict[str, dict[str, float]] | None = None,
+def _diagnostic_lines(diagnostics: dict[str, dict[str, str]]) -> list[str]:
+    """One line per estimator that reports diagnostics: ``name: key value, ...``."""
+    return [f"{name}: " + ", ".join(f"{key} {value}" for key, value in values.items())
+            for name, values in diagnostics.items() if values]
+
+
+def summary_table(summary: RunSummary, reference: dict[str, dict[str, float]] | None = None,
                   reference_source: str = "") -> str:
     """The run's headline numbers, then one row per estimator in the layout of the paper's
     Table 1 (mean absolute error per axis, position RMSE, CPU time), with NEES and the gate's
-    count, and the published numbers beside ours where the scenario carries them."""
-    lidar = summary["lidar"]
+    count, the published numbers beside ours where the scenario carries them, and each
+    estimator's diagnostics (mean over the run, and the last value)."""
+    lidar = summary.lidar
     head = [
-        f"scenario {summary['scenario']} (world {summary['world']}, seed {summary['seed']}): "
-        f"{summary['sim_s']:.2f} s simulated in {summary['wall_s']:.2f} s, "
-        f"{summary['distance_m']:.2f} m driven",
-        f"goal reached: {'yes' if summary['goal_reached'] else 'no'} "
-        f"({summary['goal_distance_m']:.3f} m from the goal), collisions: {summary['collisions']}, "
-        f"in the loop: {summary['estimator_in_loop']}",
-        f"lidar: {lidar['scans']} scans, {lidar['observations']} landmark observations, "
-        f"longest stretch without one {lidar['longest_blind_s']:.1f} s",
+        f"scenario {summary.scenario} (world {summary.world}, seed {summary.seed}): "
+        f"{summary.sim_s:.2f} s simulated in {summary.wall_s:.2f} s, "
+        f"{summary.distance_m:.2f} m driven",
+        f"goal reached: {'yes' if summary.goal_reached else 'no'} "
+        f"({summary.goal_distance_m:.3f} m from the goal), collisions: {summary.collisions}, "
+        f"in the loop: {summary.estimator_in_loop}",
+        f"lidar: {lidar.scans} scans, {lidar.observations} landmark observations, "
+        f"longest stretch without one {lidar.longest_blind_s:.1f} s",
         "",
     ]
-    reference = reference or {}
+    reference = {name: row for name, row in (reference or {}).items()
+                 if name in summary.estimators}
     titles = ["estimator", *(t for _, t in TABLE_COLUMNS), *(t for _, t in EXTRA_COLUMNS),
               "used", "gated"]
     if reference:
         titles += ["|", *(f"paper {t}" for _, t in TABLE_COLUMNS)]
     rows: list[tuple[str, ...]] = [tuple(titles)]
-    for name, e in summary["estimators"].items():
-        row = [name, *(f"{e[k]:.4f}" for k, _ in TABLE_COLUMNS),
-               *(f"{e[k]:.4f}" if k == "final_error_m" else f"{e[k]:.2f}"
-                 for k, _ in EXTRA_COLUMNS), str(e["updates"]), str(e["rejected"])]
+    for name, e in summary.estimators.items():
+        row = [name, *(f"{getattr(e, k):.4f}" for k, _ in TABLE_COLUMNS),
+               *(f"{getattr(e, k):.4f}" if k == "final_error_m" else f"{getattr(e, k):.2f}"
+                 for k, _ in EXTRA_COLUMNS), str(e.updates), str(e.rejected)]
         if reference:
             published = reference.get(name, {})
             row += ["|", *(f"{published[k]:g}" if k in published else "-"
@@ -56,32 +64,42 @@ def summary_table(summary: dict[str, Any], reference: dict[str, dict[str, float]
              "used/gated: landmark observations used and rejected by the gate"]
     if reference:
         notes.append(f"paper: {reference_source}" if reference_source else "paper: published")
+    diagnostics = _diagnostic_lines({
+        name: {key: f"{d.mean:.4g} (last {d.final:.4g})" for key, d in e.diagnostics.items()}
+        for name, e in summary.estimators.items()})
+    if diagnostics:
+        notes += ["", "diagnostics, mean over the updates (last value):", *diagnostics]
     return "\n".join(head + _table(rows) + notes)
 
 
-def sweep_table(summary: dict[str, Any]) -> str:
-    """A sweep's summary: errors with their spread, the ANEES test, the paired comparisons."""
-    failed = f", {len(summary['failed'])} failed" if summary.get("failed") else ""
-    head = [f"scenario {summary.get('scenario', '?')}: {summary['runs']} runs{failed}"]
-    if not summary["runs"]:
+def sweep_table(summary: SweepSummary) -> str:
+    """A sweep's summary: errors with their spread, the ANEES test, the paired comparisons,
+    and each estimator's diagnostics averaged over the runs."""
+    failed = f", {len(summary.failed)} failed" if summary.failed else ""
+    head = [f"scenario {summary.scenario or '?'}: {summary.runs} runs{failed}"]
+    if not summary.runs or summary.goal_rate is None:
         return "\n".join([*head, "no run finished"])
-    head.append(f"goal reached in {100 * summary['goal_rate']:.0f}% of runs, "
-                f"{summary['collisions']} collisions")
+    head.append(f"goal reached in {100 * summary.goal_rate:.0f}% of runs, "
+                f"{summary.collisions} collisions")
     head.append("")
     rows: list[tuple[str, ...]] = [("estimator", "rmse pos", "+/-", "mae x", "mae y", "mae th",
                                     "cpu s", "ANEES", "95% interval", "inside", "verdict")]
-    for name, e in summary["estimators"].items():
-        rows.append((name, f"{e['rmse_pos_mean']:.4f}", f"{e['rmse_pos_std']:.4f}",
-                     f"{e['mae_x_mean']:.4f}", f"{e['mae_y_mean']:.4f}",
-                     f"{e['mae_theta_mean']:.4f}", f"{e['cpu_s_mean']:.3f}",
-                     f"{e['anees']:.2f}", f"[{e['anees_low']:.2f}, {e['anees_high']:.2f}]",
-                     f"{100 * e['anees_in_bounds']:.0f}%",
-                     "consistent" if e["anees_consistent"] else "inconsistent"))
+    for name, e in summary.estimators.items():
+        rows.append((name, f"{e.rmse_pos_mean:.4f}", f"{e.rmse_pos_std:.4f}",
+                     f"{e.mae_x_mean:.4f}", f"{e.mae_y_mean:.4f}", f"{e.mae_theta_mean:.4f}",
+                     f"{e.cpu_s_mean:.3f}", f"{e.anees:.2f}",
+                     f"[{e.anees_low:.2f}, {e.anees_high:.2f}]",
+                     f"{100 * e.anees_in_bounds:.0f}%",
+                     "consistent" if e.anees_consistent else "inconsistent"))
     lines = head + _table(rows)
-    for key, c in summary.get("comparisons", {}).items():
-        ours, other = key.split("_vs_")
-        lines.append(f"{ours} beats {other} on {100 * c['win_rate']:.0f}% of seeds "
-                     f"(Wilcoxon signed-rank p = {c['p_value']:.3g})")
+    for c in summary.comparisons.values():
+        lines.append(f"{c.ours} beats {c.other} on {100 * c.win_rate:.0f}% of seeds "
+                     f"(Wilcoxon signed-rank p = {c.p_value:.3g})")
     lines.append("ANEES of the position (2 degrees of freedom); the full pose's is in "
                  "summary.json (anees3)")
+    diagnostics = _diagnostic_lines({
+        name: {key: f"{value:.4g}" for key, value in e.diagnostics.items()}
+        for name, e in summary.estimators.items()})
+    if diagnostics:
+        lines += ["diagnostics, mean over the runs:", *diagnostics]
     return "\n".join(lines)

@@ -1,4 +1,5 @@
-"""The differential-drive robot in PyBullet: wheel motors, wheel encoders and the true pose.
+"""The differential-drive robot in PyBullet: wheel motors, wheel joints and the true pose (the
+encoders that read the wheel joints are :mod:`testbed.sensors.encoders`).
 
 The robot's geometry (wheel radius, wheel base, lidar mount) is read back from PyBullet after
 loading the URDF, so the URDF is the one place it is written down.
@@ -11,10 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from testbed.config import RobotConfig, World
 from testbed.errors import TestbedError
+from testbed.geometry import yaw_from_quaternion
 from testbed.physics import pybullet, quiet_output
-from testbed.scenario import RobotConfig
-from testbed.world import World
 
 LEFT_WHEEL = "left_wheel_joint"
 RIGHT_WHEEL = "right_wheel_joint"
@@ -32,15 +33,9 @@ class RobotGeometry:
     radius: float  # [m] radius of the smallest disc about the base origin covering the robot
 
 
-def yaw_of(quaternion: tuple[float, ...] | np.ndarray) -> float:
-    """Heading [rad] of an orientation quaternion (x, y, z, w) about the world's z axis."""
-    x, y, z, w = (float(v) for v in quaternion)
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
 def planar_pose(position: np.ndarray, orientation: np.ndarray) -> np.ndarray:
     """``[x, y, theta]`` of a 3-D pose from :meth:`Robot.pose_3d`."""
-    return np.array([position[0], position[1], yaw_of(orientation)])
+    return np.array([position[0], position[1], yaw_from_quaternion(orientation)])
 
 
 class Robot:
@@ -72,7 +67,6 @@ class Robot:
         self._set_dynamics(joints)
         self._wheel_friction = [math.nan, math.nan]
         self.update_floor_friction()
-        self._last_angles = self.wheel_angles()
 
     def place(self, pose: tuple[float, float, float]) -> None:
         """Put the robot at rest on the floor with its base frame at ``pose`` [m, m, rad]."""
@@ -157,22 +151,10 @@ class Robot:
         return v
 
     def wheel_angles(self) -> np.ndarray:
-        """The two wheel joint angles [rad], quantised to encoder ticks if the robot has them."""
+        """The two wheel joint angles [rad], as PyBullet reports them."""
         p = pybullet()
         states = p.getJointStates(self.body, list(self.wheels), physicsClientId=self.client)
-        angles = np.array([states[0][0], states[1][0]])
-        ticks = self.config.encoder_ticks_per_rev
-        if ticks:
-            step = 2.0 * math.pi / ticks
-            angles = np.floor(angles / step) * step
-        return angles
-
-    def read_encoders(self) -> np.ndarray:
-        """``[ds_l, ds_r]``: distance [m] rolled by each wheel since the last read."""
-        angles = self.wheel_angles()
-        ds = (angles - self._last_angles) * self.geometry.wheel_radius
-        self._last_angles = angles
-        return ds
+        return np.array([states[0][0], states[1][0]])
 
     def wheel_speeds(self) -> np.ndarray:
         """Measured rim speeds [m/s] of the two wheels."""

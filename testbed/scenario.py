@@ -1,174 +1,72 @@
-"""Scenario files: which world, which robot, the sensors, the route and the controller.
+"""Scenario files: which world, which robot, the sensors, the route, the estimators, the
+planner and the controller (README, "Scenarios").
 
-The format is documented in ``scenarios/README.md``. Loading validates everything and returns
-frozen objects; a problem is a one-line :class:`~testbed.errors.ConfigError` naming the file
-and the field.
+Loading validates everything and returns a frozen :class:`~testbed.config.Scenario`; a problem
+is a one-line :class:`~testbed.errors.ConfigError` naming the file and the field. Estimators,
+planners and controllers are found by name or import path through :mod:`testbed.registry`,
+and their own tables are read into their parameter dataclasses.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import re
 from pathlib import Path
 from typing import Any
 
 from testbed import resources
+from testbed.config import (
+    ComponentSpec,
+    ControllerConfig,
+    EstimatorsConfig,
+    LidarConfig,
+    NoiseStep,
+    PlanningConfig,
+    ProcessNoiseConfig,
+    Rates,
+    ReplanConfig,
+    RobotConfig,
+    Scenario,
+    SigmaPointsConfig,
+    World,
+)
 from testbed.errors import ConfigError
-from testbed.footprint import Footprint
-from testbed.planning import PLANNERS, PlannerConfig
-from testbed.tomlfields import Fields, load_toml
-from testbed.world import World, load_world
+from testbed.footprint import Footprint, placement_problem, world_footprint
+from testbed.registry import CONTROLLERS, ESTIMATORS, PLANNERS, ComponentError, Registry
+from testbed.registry import params_type as component_params
+from testbed.tomlfields import Fields, load_toml, read_params
+from testbed.world import load_world
 
 DEFAULT_SCENARIO = "paper"
+DEFAULT_ESTIMATORS = ("odometry", "ekf", "ukf", "faukf", "aukf")
+SHARED_ESTIMATOR_TABLES = ("process_noise", "sigma_points")  # not estimators' own tables
+REFERENCE_METRICS = ("mae_x", "mae_y", "mae_theta", "rmse_pos", "cpu_s")
+MAX_GRID_CELLS = 20_000_000  # the configuration space's grid: 160 MB of clearances
+_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,63}$")  # a component's name: in files and paths
 
 
-@dataclass(frozen=True)
-class Rates:
-    physics_hz: int  # physics steps per second
-    control_hz: int  # encoder reads, estimator predicts and motor commands per second
-    lidar_hz: int  # lidar scans per second
-    solver_iterations: int
-
-    @property
-    def substeps(self) -> int:
-        """Physics steps per control tick."""
-        return self.physics_hz // self.control_hz
-
-    @property
-    def ticks_per_scan(self) -> int:
-        """Control ticks per lidar scan."""
-        return self.control_hz // self.lidar_hz
+def _check_name(f: Fields, key: str, name: str) -> str:
+    if not _NAME.match(name):
+        raise f.error(key, f"{name[:80]!r} is not a usable name: letters, digits and _, "
+                      f"starting with a letter, at most 64 characters")
+    return name
 
 
-@dataclass(frozen=True)
-class RobotConfig:
-    urdf: Path
-    wheel_friction: float  # tyre friction coefficient; PyBullet multiplies it by the floor's
-    max_wheel_torque: float  # [N m] motor torque limit per wheel
-    max_wheel_speed: float  # [m/s] rim speed limit per wheel
-    encoder_ticks_per_rev: int  # 0: ideal encoders (joint angle as PyBullet reports it)
-
-
-@dataclass(frozen=True)
-class NoiseStep:
-    """From ``from_s`` on (sim time [s]) the lidar's added noise has these standard deviations."""
-
-    from_s: float
-    range_sigma: float  # [m]
-    bearing_sigma: float  # [rad]
-
-
-@dataclass(frozen=True)
-class LidarConfig:
-    fov: float  # [rad] full field of view, centred on the robot's heading
-    max_range: float  # [m]
-    rays: int
-    noise: tuple[NoiseStep, ...]  # sorted by from_s; the first starts at 0
-
-    def noise_at(self, t: float) -> NoiseStep:
-        """The noise in force at sim time ``t`` [s]."""
-        current = self.noise[0]
-        for step in self.noise:
-            if step.from_s <= t:
-                current = step
-        return current
-
-
-@dataclass(frozen=True)
-class ControllerConfig:
-    speed: float  # [m/s] cruise speed
-    max_turn_rate: float  # [rad/s]
-    max_accel: float  # [m/s^2] forward acceleration and braking limit
-    max_turn_accel: float  # [rad/s^2]
-    heading_gain: float  # [1/s] turn rate per radian of heading error
-    turn_in_place: float  # [rad] heading error above which the robot stops and turns
-    waypoint_tolerance: float  # [m] distance at which an intermediate waypoint counts as passed
-    goal_tolerance: float  # [m] distance to the goal at which the robot stops
-
-
-ESTIMATOR_NAMES = ("odometry", "ekf", "ukf", "faukf", "aukf")
-FUZZY_INPUT_SETS = ("S", "MS", "ZE", "MB", "B")
-FUZZY_OUTPUT_SETS = ("RL", "R", "M", "I", "IL")
-
-
-@dataclass(frozen=True)
-class ProcessNoiseConfig:
-    model: str  # "speed_turn" (the paper's sigma_v, sigma_gamma) or "wheel"
-    sigma_v: float  # [m/s]
-    sigma_gamma: float  # [rad] per control tick
-    wheel_k: float  # [sqrt(m)]
-    wheel_floor: float  # [m]
-
-
-@dataclass(frozen=True)
-class FuzzyConfig:
-    window: int  # landmark innovations in the window
-    dom: str  # "trace" (the paper's) or "nis"
-    input_range: tuple[float, float]
-    input_sets: tuple[tuple[float, float, float, float], ...]  # S, MS, ZE, MB, B corners
-    output_range: tuple[float, float]
-    output_points: int
-    output_sets: tuple[tuple[float, float, float, float], ...]  # RL, R, M, I, IL corners
-    r_min_factor: float  # R's diagonal is held within these multiples of the initial R
-    r_max_factor: float
-
-
-@dataclass(frozen=True)
-class SageHusaConfig:
-    fading: float  # b
-    r_min_factor: float
-    r_max_factor: float
-
-
-@dataclass(frozen=True)
-class EstimatorsConfig:
-    names: tuple[str, ...]  # which estimators run, in this order
-    in_loop: str  # the one whose estimate drives the controller
-    initial_sigma: tuple[float, float, float]  # [m, m, rad]
-    range_sigma: float  # [m] the filters' R (the adaptive filters' starting R)
-    bearing_sigma: float  # [rad]
-    gate_probability: float | None  # chi-square gate on each landmark's innovation
-    process_noise: ProcessNoiseConfig
-    alpha: float  # sigma points
-    beta: float
-    kappa: float
-    fuzzy: FuzzyConfig
-    sage_husa: SageHusaConfig
-
-
-@dataclass(frozen=True)
-class ReplanConfig:
-    stray: float  # [m] replan when the estimate is this far from the path
-    stall_s: float  # [s] replan when the robot has come no closer to the goal for this long
-    max_replans: int
-
-
-@dataclass(frozen=True)
-class Scenario:
-    name: str
-    description: str
-    path: Path
-    world: World
-    seed: int
-    duration_s: float  # [s] time limit
-    start: tuple[float, float, float]  # [m, m, rad]
-    goal: tuple[float, float]  # [m]
-    waypoints: tuple[tuple[float, float], ...]  # [m] a fixed route instead of a plan, goal
-    # excluded; empty: plan from start to goal
-    rates: Rates
-    robot: RobotConfig
-    lidar: LidarConfig
-    controller: ControllerConfig
-    estimators: EstimatorsConfig
-    planner: PlannerConfig
-    replan: ReplanConfig
-    reference: dict[str, dict[str, float]]  # published numbers to print beside ours
-    reference_source: str
-
-    @property
-    def route(self) -> tuple[tuple[float, float], ...]:
-        """The waypoints followed by the goal."""
-        return (*self.waypoints, self.goal)
+def _component(registry: Registry, f: Fields, name: str, folder: Path, name_field: str,
+               shared: tuple[str, ...] = ()) -> ComponentSpec:
+    """A component named ``name`` (or given by the table's ``class``), its parameters read
+    from the rest of the table ``f`` (but the keys in ``shared``, which the caller reads)."""
+    reference = f.string("class") if f.has("class") else None
+    try:
+        found = registry.resolve(name, reference, folder)
+        kind = component_params(found.factory)
+    except ComponentError as err:
+        if reference is not None:
+            raise f.error("class", str(err)) from None
+        hint = f'; for a plug-in, set {f.path}.class = "module:Class"'
+        raise ConfigError(f.file, name_field, f"{err}{hint}") from None
+    params = read_params(f, kind, (*shared, "class"))
+    return ComponentSpec(name, found.factory, params, found.source)
 
 
 def _read_rates(f: Fields) -> Rates:
@@ -192,6 +90,7 @@ def _read_robot(f: Fields, here: Path) -> RobotConfig:
         max_wheel_torque=f.number("max_wheel_torque_nm", 0.02, positive=True),
         max_wheel_speed=f.number("max_wheel_speed_m_s", 1.5, positive=True),
         encoder_ticks_per_rev=f.integer("encoder_ticks_per_rev", 0, minimum=0),
+        settle_s=f.number("settle_s", 0.1, minimum=0.0, maximum=10.0),
     )
     f.finish()
     return config
@@ -201,6 +100,7 @@ def _read_lidar(f: Fields) -> LidarConfig:
     fov = math.radians(f.number("fov_deg", 90.0, positive=True, maximum=360.0))
     max_range = f.number("range_m", 0.5, positive=True)
     rays = f.integer("rays", 91, minimum=2)
+    min_hits = f.integer("min_hits", 2, minimum=1, maximum=rays)
     noise = [NoiseStep(0.0, f.number("range_sigma_m", 0.0, minimum=0.0),
                        math.radians(f.number("bearing_sigma_deg", 0.0, minimum=0.0)))]
     for step in f.tables("noise_schedule"):
@@ -212,64 +112,17 @@ def _read_lidar(f: Fields) -> LidarConfig:
                                math.radians(step.number("bearing_sigma_deg", minimum=0.0))))
         step.finish()
     f.finish()
-    return LidarConfig(fov, max_range, rays, tuple(noise))
+    return LidarConfig(fov, max_range, rays, tuple(noise), min_hits)
 
 
-def _read_controller(f: Fields) -> ControllerConfig:
-    config = ControllerConfig(
-        speed=f.number("speed_m_s", 1.0, positive=True),
-        max_turn_rate=math.radians(f.number("max_turn_rate_deg_s", 79.5, positive=True)),
-        max_accel=f.number("max_accel_m_s2", 3.5, positive=True),
-        max_turn_accel=math.radians(f.number("max_turn_accel_deg_s2", 720.0, positive=True)),
-        heading_gain=f.number("heading_gain", 4.0, positive=True),
-        turn_in_place=math.radians(f.number("turn_in_place_deg", 45.0, positive=True,
-                                            maximum=180.0)),
-        waypoint_tolerance=f.number("waypoint_tolerance_m", 0.05, positive=True),
-        goal_tolerance=f.number("goal_tolerance_m", 0.05, positive=True),
-    )
-    f.finish()
-    return config
-
-
-def _corners(f: Fields, key: str, default: tuple[float, ...]) -> tuple[float, float, float, float]:
-    a, b, c, d = f.vector(key, 4, list(default))
-    if not a <= b <= c <= d:
-        raise f.error(key, f"corners must be ordered a <= b <= c <= d, not {[a, b, c, d]}")
-    return a, b, c, d
-
-
-def _read_fuzzy(f: Fields) -> FuzzyConfig:
-    # Defaults: ZE covers DOM's 95% band for a well-matched filter at W = 20 (about 0.6-1.5,
-    # METHOD.md 4); the output universe keeps one update's change of R within a factor
-    # (1 +/- 0.6^3) = 0.78..1.22.
-    input_defaults = ((0.0, 0.0, 0.3, 0.6), (0.3, 0.6, 0.6, 1.0), (0.6, 1.0, 1.0, 1.6),
-                      (1.0, 1.6, 1.6, 2.5), (1.6, 2.5, 4.0, 4.0))
-    output_defaults = ((-0.6, -0.6, -0.6, -0.3), (-0.6, -0.3, -0.3, 0.0), (-0.3, 0.0, 0.0, 0.3),
-                       (0.0, 0.3, 0.3, 0.6), (0.3, 0.6, 0.6, 0.6))
-    lo, hi = f.vector("input_range", 2, [0.0, 4.0])
-    out_lo, out_hi = f.vector("output_range", 2, [-0.6, 0.6])
-    if not (hi > lo and out_hi > out_lo):
-        raise f.error("input_range", "each range must run from low to high")
-    config = FuzzyConfig(
-        window=f.integer("window", 20, minimum=1),
-        dom=f.string("dom", "trace", choices=("trace", "nis")),
-        input_range=(lo, hi),
-        input_sets=tuple(_corners(f, k, d) for k, d in zip(FUZZY_INPUT_SETS, input_defaults,
-                                                          strict=True)),
-        output_range=(out_lo, out_hi),
-        output_points=f.integer("output_points", 241, minimum=3),
-        output_sets=tuple(_corners(f, k, d) for k, d in zip(FUZZY_OUTPUT_SETS, output_defaults,
-                                                           strict=True)),
-        r_min_factor=f.number("r_min_factor", 0.01, positive=True),
-        r_max_factor=f.number("r_max_factor", 100.0, positive=True),
-    )
-    f.finish()
-    return config
-
-
-def _read_estimators(f: Fields, lidar: LidarConfig) -> EstimatorsConfig:
-    names = f.value_list("run", list(ESTIMATOR_NAMES), choices=ESTIMATOR_NAMES)
-    in_loop = f.string("in_loop", "faukf", choices=ESTIMATOR_NAMES)
+def _read_estimators(f: Fields, lidar: LidarConfig, folder: Path) -> EstimatorsConfig:
+    names = f.value_list("run", list(DEFAULT_ESTIMATORS))
+    for i, name in enumerate(names):
+        _check_name(f, f"run[{i}]", name)
+        if name in SHARED_ESTIMATOR_TABLES:
+            raise f.error(f"run[{i}]", f"{name!r} is the table of a setting every estimator "
+                          f"shares, not an estimator")
+    in_loop = f.string("in_loop", "faukf")
     if in_loop not in names:
         raise f.error("in_loop", f"{in_loop!r} must be one of the estimators that run "
                       f"({', '.join(names)})")
@@ -286,69 +139,87 @@ def _read_estimators(f: Fields, lidar: LidarConfig) -> EstimatorsConfig:
         wheel_floor=noise.number("wheel_floor_m", 1e-5, positive=True))
     noise.finish()
     sigma = f.table("sigma_points")
-    alpha = sigma.number("alpha", 1.0, positive=True)
-    beta = sigma.number("beta", 2.0)
-    kappa = sigma.number("kappa", 0.0)
+    sigma_points = SigmaPointsConfig(alpha=sigma.number("alpha", 1.0, positive=True),
+                                     beta=sigma.number("beta", 2.0),
+                                     kappa=sigma.number("kappa", 0.0))
     sigma.finish()
-    if alpha**2 * (3 + kappa) <= 0:
+    if sigma_points.alpha**2 * (3 + sigma_points.kappa) <= 0:
         raise sigma.error("kappa", "alpha^2 (3 + kappa) must be positive")
-    fuzzy = _read_fuzzy(f.table("faukf"))
-    sh = f.table("aukf")
-    sage_husa = SageHusaConfig(fading=sh.number("fading", 0.97, positive=True, maximum=0.9999),
-                               r_min_factor=sh.number("r_min_factor", 0.25, positive=True),
-                               r_max_factor=sh.number("r_max_factor", 100.0, positive=True))
-    sh.finish()
     gate = f.number("gate_probability", 0.999, positive=True, maximum=1.0)
     base = lidar.noise[0]
-    config = EstimatorsConfig(
-        names=tuple(names), in_loop=in_loop, initial_sigma=(sx, sy, math.radians(sth)),
-        range_sigma=f.number("range_sigma_m", base.range_sigma or 0.05, positive=True),
-        bearing_sigma=math.radians(f.number("bearing_sigma_deg",
-                                            math.degrees(base.bearing_sigma) or 0.05,
-                                            positive=True)),
-        gate_probability=None if gate >= 1.0 else gate, process_noise=process,
-        alpha=alpha, beta=beta, kappa=kappa, fuzzy=fuzzy, sage_husa=sage_husa)
+    range_sigma = f.number("range_sigma_m", base.range_sigma or 0.05, positive=True)
+    bearing_sigma = math.radians(f.number("bearing_sigma_deg",
+                                          math.degrees(base.bearing_sigma) or 0.05,
+                                          positive=True))
+    specs = tuple(_component(ESTIMATORS, f.table(name), name, folder, f.name(f"run[{i}]"))
+                  for i, name in enumerate(names))
+    for key, value in f.data.items():  # the table of an estimator that does not run this time
+        if key in names or key in SHARED_ESTIMATOR_TABLES or not isinstance(value, dict):
+            continue
+        if "class" in value or ESTIMATORS.find(key) is not None:
+            _component(ESTIMATORS, f.table(key), _check_name(f, key, key), folder, f.name(key))
     f.finish()
-    return config
+    return EstimatorsConfig(
+        run=specs, in_loop=in_loop, initial_sigma=(sx, sy, math.radians(sth)),
+        range_sigma=range_sigma, bearing_sigma=bearing_sigma,
+        gate_probability=None if gate >= 1.0 else gate, process_noise=process,
+        sigma_points=sigma_points)
 
 
-def _read_planner(f: Fields) -> tuple[PlannerConfig, ReplanConfig]:
-    time_s = f.number("time_s", 0.0, minimum=0.0)
-    range_m = f.number("range_m", 1.0, minimum=0.0)
-    config = PlannerConfig(
-        name=f.string("name", "rrtstar", choices=tuple(PLANNERS)),
-        iterations=f.integer("iterations", 4000, minimum=1),
-        time_s=time_s or None, simplify=f.boolean("simplify", True),
-        margin=f.number("margin_m", 0.08, minimum=0.0), range=range_m or None)
+PLANNING_KEYS = ("name", "margin_m", "resolution_m", "replan_stray_m", "replan_stall_s",
+                 "replan_progress_m", "max_replans")
+
+
+def _default_name(f: Fields, fallback: str) -> str:
+    """A component's name: ``name``, else the class's own name, else ``fallback``."""
+    if f.has("name"):
+        return _check_name(f, "name", f.string("name"))
+    reference = f.data.get("class")
+    if isinstance(reference, str) and ":" in reference:
+        return reference.rsplit(":", 1)[1].split(".")[0]
+    return fallback
+
+
+def _read_planner(f: Fields, world: World, folder: Path) -> tuple[PlanningConfig, ReplanConfig]:
+    name = _default_name(f, "rrtstar")
+    margin = f.number("margin_m", 0.08, minimum=0.0)
+    resolution = f.number("resolution_m", 0.01, positive=True, maximum=0.1)
+    width = world.bounds_max[0] - world.bounds_min[0]
+    height = world.bounds_max[1] - world.bounds_min[1]
+    cells = (width / resolution + 1) * (height / resolution + 1)
+    if cells > MAX_GRID_CELLS:
+        raise f.error("resolution_m", f"{resolution:g} m makes a grid of {cells:.3g} cells "
+                      f"over this world, more than {MAX_GRID_CELLS:.3g}: choose a coarser one")
     replan = ReplanConfig(stray=f.number("replan_stray_m", 0.25, positive=True),
                           stall_s=f.number("replan_stall_s", 6.0, positive=True),
+                          progress=f.number("replan_progress_m", 0.05, minimum=0.0),
                           max_replans=f.integer("max_replans", 5, minimum=0))
-    f.finish()
-    return config, replan
+    spec = _component(PLANNERS, f, name, folder, f.name("name"), PLANNING_KEYS)
+    return PlanningConfig(spec, margin, resolution), replan
+
+
+def _read_controller(f: Fields, folder: Path) -> ControllerConfig:
+    name = _default_name(f, "follower")
+    tolerance = f.number("goal_tolerance_m", 0.05, positive=True)
+    spec = _component(CONTROLLERS, f, name, folder, f.name("name"), ("name", "goal_tolerance_m"))
+    return ControllerConfig(spec, tolerance)
 
 
 def _read_reference(f: Fields) -> tuple[dict[str, dict[str, float]], str]:
     source = f.string("source", "")
     numbers: dict[str, dict[str, float]] = {}
-    for name in ESTIMATOR_NAMES:
-        if not f.has(name):
-            continue
-        row = f.table(name)
-        numbers[name] = {key: row.number(key) for key in
-                         ("mae_x", "mae_y", "mae_theta", "rmse_pos", "cpu_s") if row.has(key)}
+    for name in [key for key in f.data if key != "source"]:
+        row = f.table(_check_name(f, name, name))
+        numbers[name] = {key: row.number(key) for key in REFERENCE_METRICS if row.has(key)}
         row.finish()
     f.finish()
     return numbers, source
 
 
-def _check_place(f: Fields, key: str, world: World, footprint: Footprint,
-                 xy: tuple[float, ...]) -> None:
-    if not footprint.inside_bounds([xy[:2]])[0]:
-        raise f.error(key, f"{[round(v, 4) for v in xy[:2]]} lies outside the bounds of world "
-                      f"{world.name!r} {list(world.bounds_min)}-{list(world.bounds_max)}")
-    if footprint.distance([xy[:2]])[0] <= 0:
-        raise f.error(key, f"{[round(v, 4) for v in xy[:2]]} lies inside an obstacle of world "
-                      f"{world.name!r}")
+def _check_place(f: Fields, key: str, footprint: Footprint, xy: tuple[float, ...]) -> None:
+    problem = placement_problem(footprint, xy, float(footprint.distance([xy[:2]])[0]), 0.0, "")
+    if problem:
+        raise f.error(key, problem)
 
 
 def _merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
@@ -382,7 +253,8 @@ def _scenario_data(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
 def load_scenario(path: Path) -> Scenario:
     """Read and validate a scenario file (and the world it names). A scenario may say
     ``extends = "other"`` to start from another scenario's settings and change some; its own
-    name and description are never inherited, and paths are taken relative to this file."""
+    name and description are never inherited, and paths (and plug-in modules) are taken
+    relative to this file."""
     root = Fields(_scenario_data(path), path)
     here = path.parent
     name = root.string("name", path.stem)
@@ -394,14 +266,14 @@ def load_scenario(path: Path) -> Scenario:
     start = root.vector("start", 3)
     goal = root.vector("goal", 2)
     waypoints = root.points("waypoints", [])
-    footprint = world.footprint()
-    _check_place(root, "start", world, footprint, start)
-    _check_place(root, "goal", world, footprint, goal)
+    footprint = world_footprint(world)
+    _check_place(root, "start", footprint, start)
+    _check_place(root, "goal", footprint, goal)
     for i, point in enumerate(waypoints):
-        _check_place(root, f"waypoints[{i}]", world, footprint, point)
+        _check_place(root, f"waypoints[{i}]", footprint, point)
     lidar = _read_lidar(root.table("lidar"))
     reference, reference_source = _read_reference(root.table("reference"))
-    planner, replan = _read_planner(root.table("planner"))
+    planner, replan = _read_planner(root.table("planner"), world, here)
     scenario = Scenario(
         name=name, description=description, path=path, world=world, seed=seed,
         duration_s=duration_s, start=(start[0], start[1], start[2]), goal=(goal[0], goal[1]),
@@ -409,8 +281,8 @@ def load_scenario(path: Path) -> Scenario:
         rates=_read_rates(root.table("rates")),
         robot=_read_robot(root.table("robot"), here),
         lidar=lidar,
-        controller=_read_controller(root.table("controller")),
-        estimators=_read_estimators(root.table("estimators"), lidar),
+        controller=_read_controller(root.table("controller"), here),
+        estimators=_read_estimators(root.table("estimators"), lidar, here),
         planner=planner, replan=replan,
         reference=reference, reference_source=reference_source,
     )

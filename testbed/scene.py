@@ -15,13 +15,12 @@ from typing import Any
 
 import numpy as np
 
+from testbed import palette
+from testbed.config import World
+from testbed.footprint import rectangle_of
 from testbed.physics import pybullet
-from testbed.world import World
 
 MAX_COMPOUND_CHILDREN = 16
-WALL_COLOUR = (0.55, 0.55, 0.6, 1.0)
-OBSTACLE_COLOUR = (0.75, 0.55, 0.35, 1.0)
-LANDMARK_COLOUR = (0.95, 0.75, 0.1, 1.0)
 
 
 @dataclass(frozen=True)
@@ -95,19 +94,18 @@ def build_scene(client: int, world: World) -> SceneBodies:
     p.changeDynamics(floor, -1, lateralFriction=1.0, spinningFriction=0.0, rollingFriction=0.0,
                      restitution=0.0, physicsClientId=client)
     obstacles: list[_Part] = []
-    for wall in world.walls:
-        r = wall.rectangle()
-        obstacles.append(_Part("box", (*r.center, wall.height / 2), r.yaw,
-                               (*r.half_extents, wall.height / 2), WALL_COLOUR))
-    for box in world.boxes:
-        r = box.rectangle()
-        obstacles.append(_Part("box", (*r.center, box.height / 2), r.yaw,
-                               (*r.half_extents, box.height / 2), OBSTACLE_COLOUR))
+    wall_colour = palette.unit_rgba(palette.WALL)
+    obstacle_colour = palette.unit_rgba(palette.OBSTACLE)
+    solids = [(w, wall_colour) for w in world.walls] + [(b, obstacle_colour) for b in world.boxes]
+    for item, colour in solids:
+        r = rectangle_of(item)
+        obstacles.append(_Part("box", (*r.center, item.height / 2), r.yaw,
+                               (*r.half_extents, item.height / 2), colour))
     for cyl in world.cylinders:
         obstacles.append(_Part("cylinder", (*cyl.center, cyl.height / 2), 0.0,
-                               (cyl.radius, cyl.height), OBSTACLE_COLOUR))
+                               (cyl.radius, cyl.height), obstacle_colour))
     poles = [_Part("cylinder", (*m.position, m.height / 2), 0.0, (m.radius, m.height),
-                   LANDMARK_COLOUR) for m in world.landmarks]
+                   palette.unit_rgba(palette.LANDMARK)) for m in world.landmarks]
     obstacle_bodies = _compound_bodies(client, obstacles)
     landmark_bodies = _compound_bodies(client, poles)
     for body in obstacle_bodies + landmark_bodies:

@@ -1,25 +1,23 @@
-"""One simulation: a PyBullet client of its own with a world, the robot and its lidar.
+"""One simulation: a PyBullet client of its own with a world and the robot.
 
 :class:`Simulation` owns the client id and closes it; everything in it gets the id passed
-explicitly, never PyBullet's implicit global client.
+explicitly, never PyBullet's implicit global client. The sensors that read it are built by the
+sensing stage (:mod:`testbed.loop.sensing`).
 """
 
 from __future__ import annotations
 
 from types import TracebackType
 
-from testbed.errors import ConfigError
-from testbed.lidar import Lidar
+from testbed.config import Scenario
 from testbed.physics import Physics, connect, disconnect, pybullet
 from testbed.robot import Robot
-from testbed.scenario import Scenario
 from testbed.scene import SceneBodies, build_scene
-
-SETTLE_S = 0.1  # [s] the robot settles on its wheels before the clock starts
 
 
 class Simulation:
-    """The physics of one scenario, with the robot resting at the start pose."""
+    """The physics of one scenario, with the robot resting at the start pose (or ``start``)
+    after settling on its wheels for ``robot.settle_s``; :attr:`steps` counts from then."""
 
     def __init__(self, scenario: Scenario,
                  start: tuple[float, float, float] | None = None) -> None:
@@ -31,25 +29,12 @@ class Simulation:
             self.scene: SceneBodies = build_scene(self.client, scenario.world)
             self.robot = Robot(self.client, scenario.robot, scenario.world,
                                start or scenario.start)
-            if start is None:
-                self._check_clearance()
-            self.lidar = Lidar(self.client, self.robot, self.scene, scenario.lidar)
             self.steps = 0
-            self.step(round(SETTLE_S * rates.physics_hz))
+            self.step(round(scenario.robot.settle_s * rates.physics_hz))
             self.steps = 0
-            self.robot.read_encoders()
         except BaseException:
             disconnect(self.client)
             raise
-
-    def _check_clearance(self) -> None:
-        footprint = self.scenario.world.footprint()
-        radius = self.robot.geometry.radius
-        for key, xy in (("start", self.scenario.start[:2]), ("goal", self.scenario.goal)):
-            if not footprint.is_free([xy], radius)[0]:
-                raise ConfigError(self.scenario.path, key,
-                                  f"{list(xy)}: the robot (radius {radius:.3f} m) does not "
-                                  f"fit there: it would touch an obstacle or leave the bounds")
 
     def step(self, count: int = 1) -> None:
         """Advance the physics ``count`` steps, keeping each tyre's friction that of the floor

@@ -8,7 +8,9 @@ runs already there. ``summary.json`` then holds, per estimator, the mean and spr
 errors and the ANEES consistency test (Bar-Shalom, Li & Kirubarajan 2001, section 5.4): at each
 time step the NEES averaged over the N runs, over the steps all runs share, against the
 two-sided 95% chi-square interval ``chi2.ppf([0.025, 0.975], n N) / N`` for state dimension n;
-the estimator counts as consistent when at least 90% of the steps lie inside.
+the estimator counts as consistent when at least 90% of the steps lie inside. The in-loop
+estimator is compared with every other on the same seeds (the share of seeds on which its
+position RMSE is the lower, and the Wilcoxon signed-rank test of the paired differences).
 """
 
 from __future__ import annotations
@@ -24,14 +26,20 @@ from typing import Any
 import numpy as np
 from scipy.stats import chi2, wilcoxon
 
-from testbed.export import atomic_path, write_json
+from testbed.export import atomic_path, write_json, write_trajectories
 from testbed.metrics import nees
 from testbed.run import run_scenario
 from testbed.scenario import load_scenario
+from testbed.summary import (
+    Comparison,
+    FailedRun,
+    RunSummary,
+    SweepEstimatorSummary,
+    SweepSummary,
+)
 
 CONSISTENT_SHARE = 0.9  # share of steps inside the interval for a verdict of consistent
 SweepProgress = Callable[[int, int], None]  # (runs done, runs in all)
-COMPARED = (("faukf", "ukf"), ("faukf", "aukf"))
 
 
 def run_files(out: Path, seed: int) -> tuple[Path, Path]:
@@ -42,8 +50,6 @@ def run_one(scenario_path: str, seed: int, out: str,
             tum: str | None = None) -> tuple[int, str | None]:
     """Run one seed and write its files (with ``tum``, its trajectories and per-step CSV in
     ``tum/seedN/``); returns (seed, error or None). Runs in a worker."""
-    from testbed.jobs import write_trajectories
-
     json_path, npz_path = run_files(Path(out), seed)
     try:
         result = run_scenario(load_scenario(Path(scenario_path)), seed=seed)
@@ -57,7 +63,7 @@ def run_one(scenario_path: str, seed: int, out: str,
             arrays[f"{name}.nees3"] = nees(result.truth, estimate, P, 3)
         with atomic_path(npz_path) as tmp, tmp.open("wb") as handle:
             np.savez(handle, **arrays)
-        write_json(json_path, result.summary)
+        write_json(json_path, result.summary.to_json())
         return seed, None
     except Exception as err:  # recorded, and the sweep goes on
         detail = "".join(traceback.format_exception_only(type(err), err)).strip()
@@ -75,7 +81,7 @@ def _done(out: Path, seed: int) -> bool:
 
 def sweep(scenario_path: Path, runs: int, out: Path, jobs: int | None = None, seed0: int = 0,
           resume: bool = False, progress: SweepProgress | None = None,
-          tum_dir: Path | None = None) -> dict[str, Any]:
+          tum_dir: Path | None = None) -> SweepSummary:
     """Run the sweep and write ``summary.json``; returns the summary."""
     load_scenario(scenario_path)  # a bad scenario fails here, once, before any worker starts
     out.mkdir(parents=True, exist_ok=True)
@@ -97,7 +103,7 @@ def sweep(scenario_path: Path, runs: int, out: Path, jobs: int | None = None, se
                 if progress is not None:
                     progress(finished, len(seeds))
     summary = summarize(out, seeds)
-    write_json(out / "summary.json", summary)
+    write_json(out / "summary.json", summary.to_json())
     return summary
 
 
@@ -113,58 +119,66 @@ def anees_test(per_run: list[np.ndarray], dims: int) -> dict[str, Any]:
             "series": averaged}
 
 
-def summarize(out: Path, seeds: list[int]) -> dict[str, Any]:
+def _mean_std(values: list[float]) -> tuple[float, float]:
+    array = np.array(values, dtype=float)
+    return float(array.mean()), float(array.std(ddof=1)) if len(array) > 1 else 0.0
+
+
+def compare(ours: str, other: str, results: list[RunSummary]) -> Comparison:
+    """Paired comparison of two estimators' position RMSE over the runs."""
+    a = np.array([r.estimators[ours].rmse_pos for r in results])
+    b = np.array([r.estimators[other].rmse_pos for r in results])
+    p_value = float(wilcoxon(a, b).pvalue) if np.any(a != b) and len(a) > 1 else 1.0
+    return Comparison(ours, other, float(np.mean(a < b)), p_value)
+
+
+def summarize(out: Path, seeds: list[int]) -> SweepSummary:
     """The sweep's summary from the run files in ``out``."""
-    results, failed, nees_runs = [], [], []
+    results: list[RunSummary] = []
+    failed: list[FailedRun] = []
+    nees_runs: list[dict[str, np.ndarray]] = []
     for seed in seeds:
         json_path, npz_path = run_files(out, seed)
         data = json.loads(json_path.read_text(encoding="utf-8"))
         if "error" in data:
-            failed.append({"seed": seed, "error": data["error"]})
+            failed.append(FailedRun(seed, data["error"]))
             continue
-        results.append(data)
+        results.append(RunSummary.from_json(data))
         with np.load(npz_path) as arrays:
             nees_runs.append({k: arrays[k] for k in arrays.files})
-    summary: dict[str, Any] = {"runs": len(results), "failed": failed, "seeds": seeds}
     if not results:
-        return summary
-    summary["scenario"] = results[0]["scenario"]
-    names = list(results[0]["estimators"])
-    estimators: dict[str, Any] = {}
+        return SweepSummary(runs=0, failed=failed, seeds=seeds)
+    names = list(results[0].estimators)
+    estimators: dict[str, SweepEstimatorSummary] = {}
     series: dict[str, np.ndarray] = {}
     for name in names:
-        rows = [r["estimators"][name] for r in results]
-        row: dict[str, Any] = {}
+        rows = [r.estimators[name] for r in results]
+        stats: dict[str, Any] = {}
         for key in ("rmse_pos", "mae_x", "mae_y", "mae_theta", "cpu_s"):
-            values = np.array([r[key] for r in rows])
-            row[f"{key}_mean"] = float(values.mean())
-            row[f"{key}_std"] = float(values.std(ddof=1)) if len(values) > 1 else 0.0
-        for field, dims in (("nees", 2), ("nees3", 3)):
+            stats[f"{key}_mean"], stats[f"{key}_std"] = _mean_std([getattr(e, key)
+                                                                   for e in rows])
+        for field, prefix, dims in (("nees", "anees", 2), ("nees3", "anees3", 3)):
             test = anees_test([n[f"{name}.{field}"] for n in nees_runs], dims)
-            prefix = "anees" if dims == 2 else "anees3"
             series[f"{name}.{prefix}"] = test.pop("series")
-            row[prefix] = test["anees"]
-            row[f"{prefix}_low"] = test["low"]
-            row[f"{prefix}_high"] = test["high"]
-            row[f"{prefix}_in_bounds"] = test["in_bounds"]
-            row[f"{prefix}_consistent"] = test["consistent"]
-        estimators[name] = row
-    summary["estimators"] = estimators
-    comparisons = {}
-    for ours, other in COMPARED:
-        if ours in names and other in names:
-            a = np.array([r["estimators"][ours]["rmse_pos"] for r in results])
-            b = np.array([r["estimators"][other]["rmse_pos"] for r in results])
-            p_value = float(wilcoxon(a, b).pvalue) if np.any(a != b) and len(a) > 1 else 1.0
-            comparisons[f"{ours}_vs_{other}"] = {"win_rate": float(np.mean(a < b)),
-                                                 "p_value": p_value}
-    summary["comparisons"] = comparisons
-    summary["goal_rate"] = float(np.mean([r["goal_reached"] for r in results]))
-    summary["collisions"] = int(sum(r["collisions"] for r in results))
-    arrived = [r["time_to_goal_s"] for r in results if r.get("time_to_goal_s") is not None]
-    summary["time_to_goal_mean_s"] = float(np.mean(arrived)) if arrived else None
+            stats[prefix] = test["anees"]
+            for key in ("low", "high", "in_bounds", "consistent"):
+                stats[f"{prefix}_{key}"] = test[key]
+        keys = dict.fromkeys(key for e in rows for key in e.diagnostics)
+        stats["diagnostics"] = {key: float(np.mean([e.diagnostics[key].mean for e in rows
+                                                    if key in e.diagnostics]))
+                                for key in keys}
+        estimators[name] = SweepEstimatorSummary(**stats)
+    ours = results[0].estimator_in_loop
+    comparisons = {f"{ours}_vs_{other}": compare(ours, other, results)
+                   for other in names if other != ours}
+    arrived = [r.time_to_goal_s for r in results if r.time_to_goal_s is not None]
     _write_anees_csv(out / "anees.csv", nees_runs[0]["times"], series)
-    return summary
+    return SweepSummary(
+        runs=len(results), failed=failed, seeds=seeds, scenario=results[0].scenario,
+        estimators=estimators, comparisons=comparisons,
+        goal_rate=float(np.mean([r.goal_reached for r in results])),
+        collisions=int(sum(r.collisions for r in results)),
+        time_to_goal_mean_s=float(np.mean(arrived)) if arrived else None)
 
 
 def _write_anees_csv(path: Path, times: np.ndarray, series: dict[str, np.ndarray]) -> None:

@@ -8,9 +8,11 @@ dotted field path (``landmarks[2].radius``).
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import math
 import tomllib
+import typing
 from pathlib import Path
 from typing import Any
 
@@ -48,7 +50,9 @@ class Fields:
         self._taken: set[str] = set()
 
     def name(self, key: str) -> str:
-        """The dotted field path of ``key`` in this table."""
+        """The dotted field path of ``key`` in this table (the table's own for an empty key)."""
+        if not key:
+            return self.path
         return f"{self.path}.{key}" if self.path else key
 
     def error(self, key: str, problem: str) -> ConfigError:
@@ -132,13 +136,15 @@ class Fields:
                      for i, item in enumerate(value))
 
     def value_list(self, key: str, default: Any = _REQUIRED, *,
-                   choices: tuple[str, ...]) -> list[str]:
-        """A non-empty array of distinct strings, each one of ``choices``."""
+                   choices: tuple[str, ...] | None = None) -> list[str]:
+        """A non-empty array of distinct strings, each one of ``choices`` if given."""
         value = self._raw(key, default)
         if not isinstance(value, list) or not value:
             raise self.error(key, f"must be a non-empty array of names, not {value!r}")
         for i, item in enumerate(value):
-            if item not in choices:
+            if not isinstance(item, str):
+                raise self.error(f"{key}[{i}]", f"must be a string, not {_type_name(item)}")
+            if choices is not None and item not in choices:
                 raise self.error(f"{key}[{i}]", f"must be one of {', '.join(choices)}, "
                                  f"not {item!r}")
         if len(set(value)) != len(value):
@@ -167,3 +173,71 @@ class Fields:
                 hint = f" (did you mean {close[0]!r}?)" if close else ""
                 known = ", ".join(sorted(self._taken)) or "none"
                 raise self.error(key, f"unknown key{hint}; known keys here: {known}")
+
+
+def read_params(f: Fields, kind: type | None, skip: tuple[str, ...] = ()) -> Any:
+    """Fill the parameter dataclass ``kind`` (fields declared with
+    :func:`testbed.config.param`) from the table ``f``; the keys in ``skip`` belong to the
+    caller. Unknown keys, wrong types and values out of range are one-line ConfigErrors, and
+    so is a ``ValueError("key: problem")`` raised by the dataclass's own checks. With ``kind``
+    None (a component without parameters) the table may hold only the ``skip`` keys."""
+    if kind is None:
+        f._taken.update(skip)
+        f.finish()
+        return None
+    try:
+        hints = typing.get_type_hints(kind)
+    except Exception as err:
+        raise f.error("", f"the type hints of {kind.__qualname__} cannot be read: "
+                      f"{err}") from None
+    values: dict[str, Any] = {}
+    for spec in dataclasses.fields(kind):
+        if not spec.init:
+            continue
+        default = _REQUIRED if spec.default is dataclasses.MISSING else spec.default
+        values[spec.name] = _read_typed(f, spec.name, hints[spec.name], default,
+                                        dict(spec.metadata), kind)
+    for key in skip:
+        f._taken.add(key)
+    f.finish()
+    try:
+        return kind(**values)
+    except ValueError as err:
+        key, sep, problem = str(err).partition(": ")
+        if sep and key in values:
+            raise f.error(key, problem) from None
+        raise f.error("", str(err)) from None
+
+
+def _read_typed(f: Fields, key: str, hint: Any, default: Any, meta: dict[str, Any],
+                kind: type) -> Any:
+    checks = {k: meta.get(k) for k in ("positive", "minimum", "maximum")}
+    if hint is float:
+        return f.number(key, default, positive=bool(checks["positive"]),
+                        minimum=checks["minimum"], maximum=checks["maximum"])
+    if hint is int:
+        low = 1 if checks["positive"] else checks["minimum"]
+        return f.integer(key, default, minimum=None if low is None else math.ceil(low),
+                         maximum=None if checks["maximum"] is None else
+                         math.floor(checks["maximum"]))
+    if hint is bool:
+        return f.boolean(key, default)
+    if hint is str:
+        return f.string(key, default, choices=meta.get("choices"))
+    if typing.get_origin(hint) is tuple:
+        items = typing.get_args(hint)
+        if items and all(item is float for item in items):
+            value = f.vector(key, len(items), default if default is _REQUIRED else list(default))
+            return tuple(value)
+        if len(items) == 2 and items[0] is float and items[1] is Ellipsis:
+            value = f._raw(key, default if default is _REQUIRED else list(default))
+            if not isinstance(value, list):
+                raise f.error(key, f"must be an array of numbers, not {_type_name(value)}")
+            return tuple(f._check_number(f"{key}[{i}]", v) for i, v in enumerate(value))
+        if len(items) == 2 and items[0] is str and items[1] is Ellipsis:
+            value = f._raw(key, default if default is _REQUIRED else list(default))
+            if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+                raise f.error(key, f"must be an array of strings, not {value!r}")
+            return tuple(value)
+    raise f.error(key, f"{kind.__qualname__}.{key} has the type {hint!r}, which a scenario "
+                  f"cannot give: use float, int, bool, str or a tuple of them")

@@ -1,128 +1,20 @@
-"""World files: a documented TOML format, loaded into frozen, validated objects.
-
-The format is described in ``worlds/README.md``. A :class:`World` knows its geometry and
-yields the 2-D :class:`~testbed.footprint.Footprint` used by planning and validation; turning
-it into PyBullet bodies is :mod:`testbed.scene`'s job.
+"""World files: a documented TOML format (README, "Worlds"), loaded into a frozen, validated
+:class:`~testbed.config.World`. Its 2-D footprint is :func:`testbed.footprint.world_footprint`;
+turning it into PyBullet bodies is :mod:`testbed.scene`'s job.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
-from testbed.footprint import Circle, Footprint, Rectangle
+from testbed.config import Box, Cylinder, FrictionZone, Landmark, Wall, World
+from testbed.footprint import obstacle_footprint
 from testbed.tomlfields import Fields, load_toml
 
 DEFAULT_WALL_THICKNESS = 0.05  # [m]
 DEFAULT_HEIGHT = 0.3  # [m] walls, boxes, cylinders and landmark poles
 DEFAULT_LANDMARK_RADIUS = 0.02  # [m]
-
-
-@dataclass(frozen=True)
-class Wall:
-    """A straight wall: a box centred on the segment ``start``-``end`` [m], ``thickness`` wide,
-    reaching ``thickness / 2`` past each end so that walls meeting at a point close the corner."""
-
-    start: tuple[float, float]
-    end: tuple[float, float]
-    thickness: float
-    height: float
-
-    def rectangle(self) -> Rectangle:
-        (x0, y0), (x1, y1) = self.start, self.end
-        length = math.hypot(x1 - x0, y1 - y0)
-        return Rectangle(((x0 + x1) / 2, (y0 + y1) / 2),
-                         (length / 2 + self.thickness / 2, self.thickness / 2),
-                         math.atan2(y1 - y0, x1 - x0))
-
-
-@dataclass(frozen=True)
-class Box:
-    """A box obstacle standing on the floor: centre [m], size along its own x, y [m], yaw [rad]."""
-
-    center: tuple[float, float]
-    size: tuple[float, float]
-    height: float
-    yaw: float
-
-    def rectangle(self) -> Rectangle:
-        return Rectangle(self.center, (self.size[0] / 2, self.size[1] / 2), self.yaw)
-
-
-@dataclass(frozen=True)
-class Cylinder:
-    """A round obstacle (a pillar): centre [m], radius [m]."""
-
-    center: tuple[float, float]
-    radius: float
-    height: float
-
-
-@dataclass(frozen=True)
-class Landmark:
-    """A pole at a known place with a unique id: the lidar sees it, and so do the filters."""
-
-    id: int
-    position: tuple[float, float]
-    radius: float
-    height: float
-
-
-@dataclass(frozen=True)
-class FrictionZone:
-    """A rectangle of floor with its own friction coefficient (a wet or polished patch)."""
-
-    name: str
-    min: tuple[float, float]
-    max: tuple[float, float]
-    friction: float
-
-    def contains(self, x: float, y: float) -> bool:
-        return self.min[0] <= x <= self.max[0] and self.min[1] <= y <= self.max[1]
-
-
-@dataclass(frozen=True)
-class World:
-    """A validated world: bounds, floor, obstacles, landmarks and friction zones."""
-
-    name: str
-    description: str
-    path: Path
-    bounds_min: tuple[float, float]
-    bounds_max: tuple[float, float]
-    floor_friction: float
-    walls: tuple[Wall, ...]
-    boxes: tuple[Box, ...]
-    cylinders: tuple[Cylinder, ...]
-    landmarks: tuple[Landmark, ...]
-    zones: tuple[FrictionZone, ...]
-
-    def obstacle_footprint(self) -> Footprint:
-        """Walls, boxes and cylinders, without the landmark poles."""
-        rects = tuple(w.rectangle() for w in self.walls) + tuple(b.rectangle() for b in self.boxes)
-        circles = tuple(Circle(c.center, c.radius) for c in self.cylinders)
-        return Footprint(self.bounds_min, self.bounds_max, rects, circles)
-
-    def footprint(self) -> Footprint:
-        """Everything the robot can run into: obstacles and landmark poles alike."""
-        obstacles = self.obstacle_footprint()
-        poles = tuple(Circle(m.position, m.radius) for m in self.landmarks)
-        return Footprint(self.bounds_min, self.bounds_max, obstacles.rectangles,
-                         obstacles.circles + poles)
-
-    def friction_at(self, x: float, y: float) -> float:
-        """The floor's friction coefficient at a point."""
-        for zone in self.zones:
-            if zone.contains(x, y):
-                return zone.friction
-        return self.floor_friction
-
-    def landmark_positions(self) -> np.ndarray:
-        """Landmark centres, shape (n, 2) [m], in the order of :attr:`landmarks`."""
-        return np.array([m.position for m in self.landmarks], dtype=float).reshape(-1, 2)
 
 
 def _read_bounds(root: Fields) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -188,9 +80,7 @@ def load_world(path: Path) -> World:
         where(f, "center", center)
         cylinders.append(Cylinder((center[0], center[1]), radius, height))
 
-    obstacles = Footprint(lo, hi, tuple(w.rectangle() for w in walls)
-                          + tuple(b.rectangle() for b in boxes),
-                          tuple(Circle(c.center, c.radius) for c in cylinders))
+    obstacles = obstacle_footprint(lo, hi, walls, boxes, cylinders)
     landmarks: list[Landmark] = []
     seen: dict[int, int] = {}
     for i, f in enumerate(root.tables("landmarks")):

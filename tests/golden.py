@@ -49,7 +49,7 @@ def fresh_results(name: str, seed: int) -> dict[str, Any]:
     """The results document of one shipped scenario and seed, as ``testbed run`` writes it,
     timing aside."""
     result = run_scenario(load_scenario(find_scenario(name)), seed=seed)
-    return without_timing(result.summary)
+    return without_timing(result.summary.to_json())
 
 
 def main() -> int:

@@ -1,80 +1,74 @@
-"""State estimators. Each is valid from construction and exposes its estimate ``x``, its
-covariance ``P``, and its last innovation and that innovation's covariance.
+"""State estimators, and the factories through which the registry (:mod:`testbed.registry`)
+builds the shipped ones, exactly as it builds a plug-in's: ``factory(setup)`` or
+``factory(setup, params)``.
 
-:func:`build_estimators` makes the ones a scenario asks for, all from the same pure model
-functions of :mod:`testbed.models`.
+Every filter is valid from construction and is handed the pure model functions of
+:mod:`testbed.models`; see :mod:`testbed.estimators.base` for the protocol.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from testbed import models
+from testbed.config import FuzzyParams, SageHusaParams
 from testbed.estimators.adapt import FuzzyAdaptation, SageHusaAdaptation
-from testbed.estimators.base import Estimator
-from testbed.estimators.common import (
-    Array,
-    InputNoise,
-    SpeedTurnNoise,
-    WheelNoise,
-    process_covariance,
-)
+from testbed.estimators.base import Estimator, EstimatorSetup
 from testbed.estimators.ekf import EKF
 from testbed.estimators.fuzzy import MamdaniFIS, Trapezoid
 from testbed.estimators.odometry import Odometry
-from testbed.estimators.ukf import UKF, SigmaPoints
-from testbed.scenario import EstimatorsConfig, FuzzyConfig
+from testbed.estimators.ukf import AUKF, FAUKF, UKF, SigmaPoints
+from testbed.models import RANGE_BEARING
 
-__all__ = ["EKF", "UKF", "Estimator", "Odometry", "build_estimators", "fuzzy_system"]
-
-
-def fuzzy_system(config: FuzzyConfig) -> MamdaniFIS:
-    """The FAUKF's inference system from its scenario settings."""
-    return MamdaniFIS([Trapezoid(*c) for c in config.input_sets],
-                      [Trapezoid(*c) for c in config.output_sets], config.input_range,
-                      np.linspace(*config.output_range, config.output_points))
+__all__ = ["AUKF", "EKF", "FAUKF", "UKF", "Estimator", "EstimatorSetup", "Odometry", "aukf",
+           "ekf", "faukf", "fuzzy_system", "odometry", "ukf"]
 
 
-def input_noise(config: EstimatorsConfig, wheel_base: float, dt: float) -> InputNoise:
-    noise = config.process_noise
-    if noise.model == "wheel":
-        return WheelNoise(noise.wheel_k, noise.wheel_floor)
-    return SpeedTurnNoise(noise.sigma_v, noise.sigma_gamma, dt, wheel_base)
+def fuzzy_system(params: FuzzyParams) -> MamdaniFIS:
+    """The FAUKF's inference system from its parameters."""
+    return MamdaniFIS([Trapezoid(*c) for c in params.input_sets],
+                      [Trapezoid(*c) for c in params.output_sets], params.input_range,
+                      np.linspace(*params.output_range, params.output_points))
 
 
-def build_estimators(config: EstimatorsConfig, x0: Array, wheel_base: float,
-                     dt: float) -> list[Estimator]:
-    """The estimators ``config.names``, in that order, all starting from ``x0``."""
-    P0 = np.diag(np.square(config.initial_sigma))
-    R = np.diag([config.range_sigma**2, config.bearing_sigma**2])
-    q = process_covariance(input_noise(config, wheel_base, dt), models.motion_jacobians,
-                           wheel_base)
-    sigma = SigmaPoints(3, config.alpha, config.beta, config.kappa)
-    gate = config.gate_probability
+def _sigma_points(setup: EstimatorSetup) -> SigmaPoints:
+    s = setup.sigma_points
+    return SigmaPoints(3, s.alpha, s.beta, s.kappa)
 
-    def ukf(name: str, adaptation: FuzzyAdaptation | SageHusaAdaptation | None) -> UKF:
-        return UKF(x0, P0, R, wheel_base, models.motion, models.measure, q, sigma, gate,
-                   adaptation, name=name)
 
-    diagonal = np.diag(R)
-    made: dict[str, Estimator] = {}
-    for name in config.names:
-        if name == "odometry":
-            made[name] = Odometry(x0, P0, wheel_base, models.motion, models.motion_jacobians, q)
-        elif name == "ekf":
-            made[name] = EKF(x0, P0, R, wheel_base, models.motion, models.motion_jacobians,
-                             models.measure, models.measure_jacobian, q, gate)
-        elif name == "ukf":
-            made[name] = ukf(name, None)
-        elif name == "faukf":
-            f = config.fuzzy
-            made[name] = ukf(name, FuzzyAdaptation(fuzzy_system(f), f.window, f.dom,
-                                                   diagonal * f.r_min_factor,
-                                                   diagonal * f.r_max_factor))
-        elif name == "aukf":
-            s = config.sage_husa
-            made[name] = ukf(name, SageHusaAdaptation(s.fading, diagonal * s.r_min_factor,
-                                                      diagonal * s.r_max_factor))
-        else:
-            raise ValueError(f"unknown estimator {name!r}")
-    return [made[name] for name in config.names]
+def odometry(setup: EstimatorSetup) -> Odometry:
+    """Dead reckoning."""
+    return Odometry(setup.x0, setup.P0, setup.wheel_base, setup.motion, setup.motion_jacobians,
+                    setup.process_cov)
+
+
+def ekf(setup: EstimatorSetup) -> EKF:
+    """The extended Kalman filter."""
+    return EKF(setup.x0, setup.P0, setup.wheel_base, setup.motion, setup.motion_jacobians,
+               setup.process_cov, setup.gate_probability)
+
+
+def ukf(setup: EstimatorSetup) -> UKF:
+    """The unscented Kalman filter."""
+    return UKF(setup.x0, setup.P0, setup.wheel_base, setup.motion, setup.process_cov,
+               _sigma_points(setup), setup.gate_probability)
+
+
+def faukf(setup: EstimatorSetup, params: FuzzyParams) -> FAUKF:
+    """The UKF with the paper's fuzzy adaptation of the lidar's R."""
+    R0 = setup.noise[RANGE_BEARING.name]
+    adaptation = FuzzyAdaptation(fuzzy_system(params), params.window, params.dom,
+                                 np.diag(R0) * params.r_min_factor,
+                                 np.diag(R0) * params.r_max_factor)
+    return FAUKF(setup.x0, setup.P0, setup.wheel_base, setup.motion, setup.process_cov,
+                 _sigma_points(setup), setup.gate_probability, adaptation, RANGE_BEARING.name,
+                 R0)
+
+
+def aukf(setup: EstimatorSetup, params: SageHusaParams) -> AUKF:
+    """The UKF with Sage-Husa covariance matching of the lidar's R."""
+    R0 = setup.noise[RANGE_BEARING.name]
+    adaptation = SageHusaAdaptation(params.fading, np.diag(R0) * params.r_min_factor,
+                                    np.diag(R0) * params.r_max_factor)
+    return AUKF(setup.x0, setup.P0, setup.wheel_base, setup.motion, setup.process_cov,
+                _sigma_points(setup), setup.gate_probability, adaptation, RANGE_BEARING.name,
+                R0)

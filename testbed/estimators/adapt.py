@@ -9,15 +9,17 @@ import numpy as np
 
 from testbed.estimators.common import Array
 from testbed.estimators.fuzzy import MamdaniFIS
+from testbed.linalg import floor_eigenvalues, mahalanobis2
 
 
 def clamp_diagonal(R: Array, low: Array, high: Array) -> Array:
-    """R with its diagonal held within ``low``..``high`` (2,), off-diagonals scaled along."""
+    """R with its diagonal held within ``low``..``high`` (d,), off-diagonals scaled so that
+    the correlations stay as they were."""
     d = np.sqrt(np.diag(R))
     target = np.sqrt(np.clip(np.diag(R), low, high))
     scale = np.where(d > 0, target / np.where(d > 0, d, 1.0), 1.0)
     clamped = R * np.outer(scale, scale)
-    clamped[np.diag_indices(2)] = np.clip(np.diag(R), low, high)
+    clamped[np.diag_indices(len(R))] = np.clip(np.diag(R), low, high)
     return clamped
 
 
@@ -53,12 +55,17 @@ class FuzzyAdaptation:
         e = np.array(self._e)
         S_w = np.array(self._S)
         if self.dom_kind == "trace":
-            self.dom = float(np.sum(e * e) / (S_w[:, 0, 0].sum() + S_w[:, 1, 1].sum()))
+            self.dom = float(np.sum(e * e) / sum(S_w[:, i, i].sum() for i in range(e.shape[1])))
         else:
-            nis = np.einsum("ki,ki->k", e, np.linalg.solve(S_w, e[..., None])[..., 0])
-            self.dom = float(np.mean(nis) / 2.0)
+            self.dom = float(np.mean(mahalanobis2(e, S_w)) / e.shape[1])
         self.alpha = self.fis(self.dom)
         return clamp_diagonal(R * (1.0 + self.alpha**3), self.r_min, self.r_max)
+
+    def diagnostics(self) -> dict[str, float]:
+        """The last degree of match and tuning factor, once the window has filled."""
+        if np.isnan(self.dom):
+            return {}
+        return {"dom": self.dom, "alpha": self.alpha}
 
 
 class SageHusaAdaptation:
@@ -83,7 +90,8 @@ class SageHusaAdaptation:
             d = (1.0 - self.b) / (1.0 - self.b ** (self.k + 1))
             R = (1.0 - d) * R + d * (np.outer(e, e) - P)
             self.k += 1
-        R = 0.5 * (R + R.T)
-        values, vectors = np.linalg.eigh(R)
-        R = (vectors * np.clip(values, self.r_min.min(), None)) @ vectors.T
+        R = floor_eigenvalues(0.5 * (R + R.T), float(self.r_min.min()))
         return clamp_diagonal(R, self.r_min, self.r_max)
+
+    def diagnostics(self) -> dict[str, float]:
+        return {}

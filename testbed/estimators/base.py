@@ -1,23 +1,61 @@
-"""What every estimator exposes, and the bookkeeping they share."""
+"""What every estimator is and what the run gives it: the protocol a plug-in meets.
+
+An estimator keeps a pose estimate ``x`` (3,) [m, m, rad] with covariance ``P`` (3, 3), valid
+from construction. Each control tick the run calls ``predict(u)`` with the wheel distances
+``u = [ds_l, ds_r]`` [m] rolled since the tick before; whenever a sensor reports, it calls
+``update(measurement)`` with a :class:`~testbed.models.Measurement` (values, their model, their
+noise R). ``diagnostics()`` reports whatever the estimator wants to show after an update (the
+FAUKF: its degree of match, alpha and tr(R)); the recording, the results and the sweep show
+every key. ``updates`` and ``rejected`` count the measurement items used and gated out.
+
+The run builds each estimator through its factory, ``factory(setup)`` or
+``factory(setup, params)`` (:mod:`testbed.registry`), with an :class:`EstimatorSetup`.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
 import numpy as np
 
-from testbed.estimators.common import Array, sound_covariance
+from testbed import models
+from testbed.config import SigmaPointsConfig
+from testbed.estimators.common import (
+    Array,
+    MotionJacobians,
+    MotionModel,
+    ProcessCovariance,
+    sound_covariance,
+)
+from testbed.models import Measurement
+from testbed.palette import Colour
+
+
+@dataclass(frozen=True)
+class EstimatorSetup:
+    """Everything the run gives an estimator: the same for every estimator of a run, but for
+    ``name`` and ``rng``."""
+
+    name: str  # what the results call it
+    x0: Array  # (3,) the starting estimate [m, m, rad]
+    P0: Array  # (3, 3) its covariance
+    wheel_base: float  # [m] as the filters know the robot (nominal)
+    dt: float  # [s] the control period: one predict per period
+    process_cov: ProcessCovariance  # Q(x, u) (3, 3): the scenario's process noise model
+    noise: Mapping[str, Array]  # measurement model name -> R (dim, dim) the sensors state
+    gate_probability: float | None  # per-item chi-square gate; None: no gate
+    sigma_points: SigmaPointsConfig  # for unscented filters
+    rng: np.random.Generator  # the estimator's own random stream (for sampling filters)
+    motion: MotionModel = field(default=models.motion)  # the midpoint model, METHOD.md eq. 10
+    motion_jacobians: MotionJacobians = field(default=models.motion_jacobians)
 
 
 class Estimator:
-    """A state estimate ``x`` (3,) with covariance ``P`` (3, 3), valid from construction.
+    """The base of our estimators, and a convenient one for a plug-in's (which need only have
+    ``x``, ``P``, ``predict`` and ``update``; the rest has defaults here)."""
 
-    ``predict(u)`` takes one tick's wheel distances, ``update(z, landmarks)`` the range-bearing
-    observations (m, 2) of the landmarks at ``landmarks`` (m, 2); m may be 0. After an update,
-    ``innovation`` and ``innovation_cov`` hold the accepted part of the last innovation and its
-    covariance; ``updates`` counts landmark observations used, ``rejected`` those the gate
-    turned away.
-    """
-
-    name = "estimator"
+    colour: Colour | None = None  # in the recording; None: one is handed out
 
     def __init__(self, x0: Array, P0: Array) -> None:
         self.x = np.array(x0, dtype=float)
@@ -32,10 +70,9 @@ class Estimator:
     def predict(self, u: Array) -> None:
         raise NotImplementedError
 
-    def update(self, z: Array, landmarks: Array) -> None:
+    def update(self, measurement: Measurement) -> None:
         raise NotImplementedError
 
-    @property
-    def measurement_noise(self) -> Array | None:
-        """The 2x2 per-landmark R in use, for filters that have one."""
-        return None
+    def diagnostics(self) -> dict[str, float]:
+        """Quantities worth watching, by name, after the latest update (none here)."""
+        return {}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -9,13 +10,11 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.stats import chi2
 
-from testbed.models import wrap_angle
+from testbed.linalg import floor_eigenvalues
 
 Array = NDArray[np.float64]
 MotionModel = Callable[[Array, Array, float], Array]
 MotionJacobians = Callable[[Array, Array, float], tuple[Array, Array]]
-MeasurementModel = Callable[[Array, Array], Array]
-MeasurementJacobian = Callable[[Array, Array], Array]
 ProcessCovariance = Callable[[Array, Array], Array]  # (x, u) -> Q (3, 3)
 
 COVARIANCE_FLOOR = 1e-12  # smallest eigenvalue a covariance is allowed [state units^2]
@@ -70,27 +69,16 @@ def process_covariance(noise: InputNoise, jacobians: MotionJacobians,
     return q
 
 
+@functools.cache
 def gate_threshold(probability: float | None, dof: int = 2) -> float:
     """Squared Mahalanobis distance below which an innovation is accepted (None: no gate)."""
     return np.inf if probability is None else float(chi2.ppf(probability, dof))
 
 
-def residual(z: Array, predicted: Array) -> Array:
-    """``z - predicted`` for (..., 2) range-bearing arrays, bearings wrapped."""
-    e = np.asarray(z, dtype=float) - predicted
-    e[..., 1] = wrap_angle(e[..., 1])
-    return e
-
-
-def blocks(matrix: Array, m: int) -> Array:
-    """The m diagonal 2x2 blocks of a (2m, 2m) matrix: (m, 2, 2)."""
+def blocks(matrix: Array, m: int, dim: int = 2) -> Array:
+    """The m diagonal dim x dim blocks of a (m dim, m dim) matrix: (m, dim, dim)."""
     idx = np.arange(m)
-    return matrix.reshape(m, 2, m, 2)[idx, :, idx, :]
-
-
-def mahalanobis2(e: Array, S: Array) -> Array:
-    """``e_j^T S_j^-1 e_j`` for innovations (m, 2) and covariances (m, 2, 2)."""
-    return np.einsum("mi,mi->m", e, np.linalg.solve(S, e[..., None])[..., 0])
+    return matrix.reshape(m, dim, m, dim)[idx, :, idx, :]
 
 
 def _clearly_positive_definite(P: Array) -> bool:
@@ -116,12 +104,10 @@ def sound_covariance(P: Array) -> Array:
         raise FloatingPointError("a covariance became infinite or NaN")
     if _clearly_positive_definite(P):
         return P
-    values, vectors = np.linalg.eigh(P)
-    values = np.clip(values, COVARIANCE_FLOOR, None)
-    return (vectors * values) @ vectors.T
+    return floor_eigenvalues(P, COVARIANCE_FLOOR)
 
 
-def flat_indices(accepted: NDArray[np.bool_]) -> NDArray[np.int64]:
-    """Rows of a flattened (2m,) measurement vector that belong to the accepted landmarks."""
+def flat_indices(accepted: NDArray[np.bool_], dim: int = 2) -> NDArray[np.int64]:
+    """Rows of a flattened (m dim,) measurement vector that belong to the accepted items."""
     rows = np.flatnonzero(accepted)
-    return np.stack([2 * rows, 2 * rows + 1], axis=1).ravel()
+    return (rows[:, None] * dim + np.arange(dim)).ravel()

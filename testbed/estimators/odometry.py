@@ -3,6 +3,7 @@ covariance carried along as an EKF's would be."""
 
 from __future__ import annotations
 
+from testbed import palette
 from testbed.estimators.base import Estimator
 from testbed.estimators.common import (
     Array,
@@ -11,12 +12,13 @@ from testbed.estimators.common import (
     ProcessCovariance,
     sound_covariance,
 )
+from testbed.models import Measurement
 
 
 class Odometry(Estimator):
-    """Integrates wheel encoder increments; landmark observations are ignored."""
+    """Integrates wheel encoder increments; measurements are ignored."""
 
-    name = "odometry"
+    colour = palette.ODOMETRY
 
     def __init__(self, x0: Array, P0: Array, wheel_base: float, motion: MotionModel,
                  jacobians: MotionJacobians, process_cov: ProcessCovariance) -> None:
@@ -32,5 +34,5 @@ class Odometry(Estimator):
         self.x = self.motion(self.x, u, self.wheel_base)
         self.P = sound_covariance(F @ self.P @ F.T + Q)
 
-    def update(self, z: Array, landmarks: Array) -> None:
-        """Dead reckoning uses no observations."""
+    def update(self, measurement: Measurement) -> None:
+        """Dead reckoning uses no measurements."""

@@ -2,6 +2,8 @@
 
 One implementation serves three estimators: the plain ``ukf``, and the adaptive ``faukf`` and
 ``aukf``, which hand it an adaptation of the measurement noise R (``testbed.estimators.adapt``).
+Measurements of any model (:class:`~testbed.models.MeasurementModel`) are averaged and
+subtracted with the model's own mean and residual, so bearings use circular means.
 
 Each update draws its sigma points afresh from the predicted mean and covariance (process
 noise included), as filterpy's ``UnscentedKalmanFilter`` does, so the two agree.
@@ -16,20 +18,19 @@ from typing import Protocol
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 
+from testbed import palette
 from testbed.estimators.base import Estimator
 from testbed.estimators.common import (
     Array,
-    MeasurementModel,
     MotionModel,
     ProcessCovariance,
     blocks,
     flat_indices,
     gate_threshold,
-    mahalanobis2,
-    residual,
     sound_covariance,
 )
-from testbed.models import circular_mean, wrap_angle
+from testbed.linalg import mahalanobis2
+from testbed.models import RANGE_BEARING, Measurement, circular_mean, wrap_angle
 
 
 @dataclass(frozen=True)
@@ -85,51 +86,47 @@ def state_residual(a: Array, b: Array) -> Array:
     return d
 
 
-def measurement_mean(Z: Array, weights: Array) -> Array:
-    """Weighted mean of measurements (k, m, 2); bearings by circular mean."""
-    return np.stack([weights @ Z[..., 0], circular_mean(Z[..., 1], weights)], axis=-1)
-
-
 Mean = Callable[[Array, Array], Array]  # (points, weights) -> mean
 Residual = Callable[[Array, Array], Array]  # (a, b) -> a - b
 
 
 class Adaptation(Protocol):
-    """Re-estimates the per-landmark R from the innovations of one update."""
+    """Re-estimates the per-item R of one measurement model from the innovations of an update."""
 
     def adapt(self, R: Array, innovations: Array, S: Array, P_pred: Array) -> Array:
-        """New R (2, 2) from innovations (m, 2), their covariances S (m, 2, 2) under the current
-        R, and the predicted-measurement covariances without R, P_pred (m, 2, 2)."""
+        """New R (d, d) from innovations (m, d), their covariances S (m, d, d) under the current
+        R, and the predicted-measurement covariances without R, P_pred (m, d, d)."""
+        ...
+
+    def diagnostics(self) -> dict[str, float]:
+        """What the adaptation last found (a degree of match, a tuning factor), by name."""
         ...
 
 
 class UKF(Estimator):
-    """Unscented Kalman filter; with ``adaptation`` an adaptive one."""
+    """Unscented Kalman filter. With an ``adaptation``, an adaptive one: it adapts its own R
+    for the measurements of the model ``adapts`` (starting from ``R0``) and uses the R each
+    other measurement comes with."""
 
-    name = "ukf"
+    colour = palette.UKF
 
-    def __init__(self, x0: Array, P0: Array, R: Array, wheel_base: float, motion: MotionModel,
-                 measure: MeasurementModel, process_cov: ProcessCovariance,
-                 sigma_points: SigmaPoints | None = None, gate_probability: float | None = 0.999,
-                 adaptation: Adaptation | None = None, name: str = "ukf",
-                 x_mean: Mean = state_mean, x_residual: Residual = state_residual,
-                 z_mean: Mean = measurement_mean, z_residual: Residual = residual) -> None:
+    def __init__(self, x0: Array, P0: Array, wheel_base: float, motion: MotionModel,
+                 process_cov: ProcessCovariance, sigma_points: SigmaPoints | None = None,
+                 gate_probability: float | None = 0.999, adaptation: Adaptation | None = None,
+                 adapts: str = RANGE_BEARING.name, R0: Array | None = None,
+                 x_mean: Mean = state_mean, x_residual: Residual = state_residual) -> None:
         super().__init__(x0, P0)
-        self.name = name
-        self.R = np.array(R, dtype=float)
+        if adaptation is not None and R0 is None:
+            raise ValueError("an adaptive UKF needs the R0 it starts from")
         self.wheel_base = wheel_base
         self.motion = motion
-        self.measure = measure
         self.process_cov = process_cov
         self.sigma = sigma_points or SigmaPoints()
-        self.gate = gate_threshold(gate_probability)
+        self.gate_probability = gate_probability
         self.adaptation = adaptation
+        self.adapts = adapts
+        self.R = None if R0 is None else np.array(R0, dtype=float)  # the adapted R
         self.x_mean, self.x_residual = x_mean, x_residual
-        self.z_mean, self.z_residual = z_mean, z_residual
-
-    @property
-    def measurement_noise(self) -> Array:
-        return self.R
 
     def _points(self) -> Array:
         try:
@@ -146,28 +143,32 @@ class UKF(Estimator):
         self.x = x
         self.P = sound_covariance((d.T * self.sigma.Wc) @ d + Q)
 
-    def update(self, z: Array, landmarks: Array) -> None:
-        m = len(z)
+    def update(self, measurement: Measurement) -> None:
+        model, m, dim = measurement.model, len(measurement), measurement.model.dim
         self.innovation, self.innovation_cov = np.zeros(0), np.zeros((0, 0))
         if m == 0:
             return
         X = self._points()
-        Z = self.measure(X, landmarks)  # (2n + 1, m, 2)
-        zbar = self.z_mean(Z, self.sigma.Wm)
-        dZ = self.z_residual(Z, zbar).reshape(len(X), 2 * m)
+        Z = model.h(X, measurement.args)  # (2n + 1, m, dim)
+        zbar = model.mean(Z, self.sigma.Wm)
+        dZ = model.residual(Z, zbar).reshape(len(X), dim * m)
         dX = self.x_residual(X, self.x)
         weighted = dZ.T * self.sigma.Wc
         P_pred = weighted @ dZ  # predicted-measurement covariance, without R
         P_xz = (dX.T * self.sigma.Wc) @ dZ
-        e = self.z_residual(z, zbar)
-        if self.adaptation is not None:
+        e = model.residual(measurement.z, zbar)
+        R = measurement.R
+        if self.adaptation is not None and self.R is not None and model.name == self.adapts:
             S_before = P_pred + np.kron(np.eye(m), self.R)
-            self.R = self.adaptation.adapt(self.R, e, blocks(S_before, m), blocks(P_pred, m))
-        S = P_pred + np.kron(np.eye(m), self.R)
-        accepted = mahalanobis2(e, blocks(S, m)) <= self.gate
+            self.R = self.adaptation.adapt(self.R, e, blocks(S_before, m, dim),
+                                           blocks(P_pred, m, dim))
+            R = self.R
+        S = P_pred + np.kron(np.eye(m), R)
+        gate = gate_threshold(self.gate_probability, dim)
+        accepted = mahalanobis2(e, blocks(S, m, dim)) <= gate
         self.rejected += int(m - accepted.sum())
         self.updates += int(accepted.sum())
-        rows = flat_indices(accepted)
+        rows = flat_indices(accepted, dim)
         if len(rows) == 0:
             return
         S, P_xz, y = S[np.ix_(rows, rows)], P_xz[:, rows], e.ravel()[rows]
@@ -175,3 +176,23 @@ class UKF(Estimator):
         self.x = self.x_residual(self.x + K @ y, np.zeros(3))  # heading back in (-pi, pi]
         self.P = sound_covariance(self.P - K @ S @ K.T)
         self.innovation, self.innovation_cov = y, S
+
+    def diagnostics(self) -> dict[str, float]:
+        """The adaptation's own diagnostics and ``r_trace``, tr(R) of the adapted R."""
+        if self.adaptation is None or self.R is None:
+            return {}
+        return {**self.adaptation.diagnostics(), "r_trace": float(np.trace(self.R))}
+
+
+class FAUKF(UKF):
+    """The UKF with the paper's fuzzy adaptation of R (:class:`~testbed.estimators.adapt.
+    FuzzyAdaptation`, METHOD.md section 4)."""
+
+    colour = palette.FAUKF
+
+
+class AUKF(UKF):
+    """The UKF with Sage-Husa covariance matching of R (:class:`~testbed.estimators.adapt.
+    SageHusaAdaptation`, METHOD.md section 4b): the adaptive baseline the paper lacks."""
+
+    colour = palette.AUKF

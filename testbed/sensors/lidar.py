@@ -10,10 +10,15 @@ How an observation is made from the rays (all in the lidar's own frame first):
   mount offset, and the range and bearing reported are from the base origin, the point whose
   pose the filters estimate.
 A pole is reported only when its whole outline is in view: hit by at least ``min_hits``
-contiguous rays, not touching the edge of the field of view, and with neither neighbouring ray
-stopped by something nearer. A pole cut short by the edge or by an occluder would have its
-bearing pulled off its centre (by up to half its angular width: 4 degrees for a 2 cm pole at
-0.3 m). Occlusion and the field of view are physical: a pole behind a wall is never hit.
+(``[lidar] min_hits``, 2) contiguous rays, not touching the edge of the field of view, and
+with neither neighbouring ray stopped by something nearer. A pole cut short by the edge or
+by an occluder would have its bearing pulled off its centre (by up to half its angular width:
+4 degrees for a 2 cm pole at 0.3 m). Occlusion and the field of view are physical: a pole
+behind a wall is never hit.
+
+:class:`LidarSensor` is what the sensing stage reads: a scan, the scenario's noise added from
+the run's sensor stream, and the observations as a range-bearing
+:class:`~testbed.models.Measurement` of the known landmarks they came from.
 """
 
 from __future__ import annotations
@@ -23,11 +28,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from testbed.models import wrap_angle
+from testbed.config import Landmark, LidarConfig
+from testbed.geometry import yaw_from_quaternion
+from testbed.models import RANGE_BEARING, Measurement, wrap_angle
 from testbed.physics import pybullet
-from testbed.robot import Robot, yaw_of
-from testbed.scenario import LidarConfig
+from testbed.robot import Robot
 from testbed.scene import SceneBodies
+from testbed.sensors import Reading
 
 
 @dataclass(frozen=True)
@@ -73,13 +80,13 @@ class Observations:
 class Lidar:
     """A planar lidar mounted on the robot's lidar link."""
 
-    def __init__(self, client: int, robot: Robot, scene: SceneBodies, config: LidarConfig,
-                 min_hits: int = 2) -> None:
+    def __init__(self, client: int, robot: Robot, scene: SceneBodies,
+                 config: LidarConfig) -> None:
         self.client = client
         self.robot = robot
         self.scene = scene
         self.config = config
-        self.min_hits = min_hits
+        self.min_hits = config.min_hits
         self.angles = np.linspace(-config.fov / 2, config.fov / 2, config.rays)
         self._landmark_bodies = np.array(scene.landmarks, dtype=int)
 
@@ -89,7 +96,7 @@ class Lidar:
         state = p.getLinkState(self.robot.body, self.robot.lidar_link,
                                computeForwardKinematics=True, physicsClientId=self.client)
         origin = np.array(state[4])
-        heading = yaw_of(state[5])
+        heading = yaw_from_quaternion(state[5])
         world_angles = heading + self.angles
         r = self.config.max_range
         ends = np.stack([origin[0] + r * np.cos(world_angles), origin[1] + r * np.sin(world_angles),
@@ -132,3 +139,43 @@ class Lidar:
             ranges.append(float(np.hypot(cx, cy)))
             bearings.append(float(np.arctan2(cy, cx)))
         return Observations(np.array(ids, dtype=np.int64), np.array(ranges), np.array(bearings))
+
+
+@dataclass(frozen=True)
+class ScanRecord:
+    """One scan as the run saw it: the rays, and the observations as the estimators received
+    them (noise added)."""
+
+    t: float  # [s]
+    scan: Scan
+    observations: Observations
+
+
+class LidarSensor:
+    """The lidar as a sensor of the loop: scans every ``period`` control ticks, adds the
+    scenario's noise (``config.noise_at(t)``) from ``rng``, and reports the observations as a
+    range-bearing measurement of the landmarks they name, with the filters' ``R``."""
+
+    name = "lidar"
+
+    def __init__(self, lidar: Lidar, period: int, landmarks: tuple[Landmark, ...],
+                 R: NDArray[np.float64], rng: np.random.Generator) -> None:
+        self.lidar = lidar
+        self.period = period
+        self.R = R
+        self.rng = rng
+        self._positions = {m.id: m.position for m in landmarks}
+
+    @property
+    def noise(self) -> dict[str, NDArray[np.float64]]:
+        return {RANGE_BEARING.name: self.R}
+
+    def read(self, t: float) -> Reading:
+        scan, seen = self.lidar.scan()
+        noise = self.lidar.config.noise_at(t)
+        observed = seen.with_noise(noise.range_sigma, noise.bearing_sigma, self.rng)
+        z = np.column_stack([observed.ranges, observed.bearings])
+        at = np.array([self._positions[int(i)] for i in observed.ids]).reshape(-1, 2)
+        measurement = Measurement(RANGE_BEARING, z, at, self.R, observed.ids, t)
+        return Reading(self.name, t, measurement=measurement,
+                       raw=ScanRecord(t, scan, observed))

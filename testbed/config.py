@@ -1,0 +1,428 @@
+"""Configuration types: what a world and a scenario say, as frozen objects.
+
+This module sits at the bottom of the package's import graph: it imports nothing else of the
+package, and every component imports its configuration from here. Loading and checking files
+is :mod:`testbed.world`'s and :mod:`testbed.scenario`'s job.
+
+Components chosen by name (estimators, planners, controllers) keep their own parameters in a
+frozen dataclass whose fields are declared with :func:`param`; the scenario loader reads a
+TOML table into it, checking each key's type and range. Our own components do so exactly as a
+plug-in's do (``README.md``, "Plug-ins").
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+# -- component parameters -------------------------------------------------------------------
+
+
+def param(default: Any = dataclasses.MISSING, *, doc: str = "", positive: bool = False,
+          minimum: float | None = None, maximum: float | None = None,
+          choices: tuple[str, ...] | None = None) -> Any:
+    """A field of a component's parameter dataclass, as a scenario sets it.
+
+    ``default`` is what the key takes when the scenario leaves it out (no default: the key is
+    required); ``positive``, ``minimum``, ``maximum`` and ``choices`` are checked when the
+    scenario is loaded, with a one-line error naming the file and the key. The field's type
+    annotation says what the key holds: ``float``, ``int``, ``bool``, ``str``, or a tuple of
+    them (``tuple[float, float]`` for exactly two numbers, ``tuple[float, ...]`` for any
+    number). A dataclass may check more in ``__post_init__`` by raising
+    ``ValueError("key: what is wrong")``.
+    """
+    metadata = {"doc": doc, "positive": positive, "minimum": minimum, "maximum": maximum,
+                "choices": choices}
+    return dataclasses.field(default=default, metadata=metadata)
+
+
+@dataclass(frozen=True)
+class ComponentSpec:
+    """One estimator, planner or controller of a scenario: its name, the factory that builds it
+    (found through :mod:`testbed.registry`) and its parameters, already checked."""
+
+    name: str  # what the results call it
+    factory: Callable[..., Any]  # called with (setup) or (setup, params)
+    params: Any  # an instance of the factory's parameter dataclass, or None
+    source: str  # where the factory came from, for messages: "testbed", a module path, ...
+
+
+# -- worlds -----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Wall:
+    """A straight wall: a box centred on the segment ``start``-``end`` [m], ``thickness`` wide,
+    reaching ``thickness / 2`` past each end so that walls meeting at a point close the corner."""
+
+    start: tuple[float, float]
+    end: tuple[float, float]
+    thickness: float
+    height: float
+
+    @property
+    def center(self) -> tuple[float, float]:
+        (x0, y0), (x1, y1) = self.start, self.end
+        return (x0 + x1) / 2, (y0 + y1) / 2
+
+    @property
+    def half_extents(self) -> tuple[float, float]:
+        """Half its length (ends included) and half its thickness [m]."""
+        (x0, y0), (x1, y1) = self.start, self.end
+        length = math.hypot(x1 - x0, y1 - y0)
+        return length / 2 + self.thickness / 2, self.thickness / 2
+
+    @property
+    def yaw(self) -> float:
+        """Direction of the wall [rad]."""
+        (x0, y0), (x1, y1) = self.start, self.end
+        return math.atan2(y1 - y0, x1 - x0)
+
+
+@dataclass(frozen=True)
+class Box:
+    """A box obstacle standing on the floor: centre [m], size along its own x, y [m], yaw [rad]."""
+
+    center: tuple[float, float]
+    size: tuple[float, float]
+    height: float
+    yaw: float
+
+    @property
+    def half_extents(self) -> tuple[float, float]:
+        return self.size[0] / 2, self.size[1] / 2
+
+
+@dataclass(frozen=True)
+class Cylinder:
+    """A round obstacle (a pillar): centre [m], radius [m]."""
+
+    center: tuple[float, float]
+    radius: float
+    height: float
+
+
+@dataclass(frozen=True)
+class Landmark:
+    """A pole at a known place with a unique id: the lidar sees it, and so do the filters."""
+
+    id: int
+    position: tuple[float, float]
+    radius: float
+    height: float
+
+
+@dataclass(frozen=True)
+class FrictionZone:
+    """A rectangle of floor with its own friction coefficient (a wet or polished patch)."""
+
+    name: str
+    min: tuple[float, float]
+    max: tuple[float, float]
+    friction: float
+
+    def contains(self, x: float, y: float) -> bool:
+        return self.min[0] <= x <= self.max[0] and self.min[1] <= y <= self.max[1]
+
+
+@dataclass(frozen=True)
+class World:
+    """A validated world: bounds, floor, obstacles, landmarks and friction zones. Its 2-D
+    footprint is :func:`testbed.footprint.world_footprint`."""
+
+    name: str
+    description: str
+    path: Path
+    bounds_min: tuple[float, float]
+    bounds_max: tuple[float, float]
+    floor_friction: float
+    walls: tuple[Wall, ...]
+    boxes: tuple[Box, ...]
+    cylinders: tuple[Cylinder, ...]
+    landmarks: tuple[Landmark, ...]
+    zones: tuple[FrictionZone, ...]
+
+    def friction_at(self, x: float, y: float) -> float:
+        """The floor's friction coefficient at a point."""
+        for zone in self.zones:
+            if zone.contains(x, y):
+                return zone.friction
+        return self.floor_friction
+
+    def landmark_positions(self) -> NDArray[np.float64]:
+        """Landmark centres, shape (n, 2) [m], in the order of :attr:`landmarks`."""
+        return np.array([m.position for m in self.landmarks], dtype=float).reshape(-1, 2)
+
+
+# -- simulation and sensors -------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Rates:
+    physics_hz: int  # physics steps per second
+    control_hz: int  # encoder reads, estimator predicts and motor commands per second
+    lidar_hz: int  # lidar scans per second
+    solver_iterations: int
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control tick."""
+        return self.physics_hz // self.control_hz
+
+    @property
+    def ticks_per_scan(self) -> int:
+        """Control ticks per lidar scan."""
+        return self.control_hz // self.lidar_hz
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    urdf: Path
+    wheel_friction: float  # tyre friction coefficient; PyBullet multiplies it by the floor's
+    max_wheel_torque: float  # [N m] motor torque limit per wheel
+    max_wheel_speed: float  # [m/s] rim speed limit per wheel
+    encoder_ticks_per_rev: int  # 0: ideal encoders (joint angle as PyBullet reports it)
+    settle_s: float = 0.1  # [s] the robot rests on its wheels this long before the clock starts
+
+
+@dataclass(frozen=True)
+class NoiseStep:
+    """From ``from_s`` on (sim time [s]) the lidar's added noise has these standard deviations."""
+
+    from_s: float
+    range_sigma: float  # [m]
+    bearing_sigma: float  # [rad]
+
+
+@dataclass(frozen=True)
+class LidarConfig:
+    fov: float  # [rad] full field of view, centred on the robot's heading
+    max_range: float  # [m]
+    rays: int
+    noise: tuple[NoiseStep, ...]  # sorted by from_s; the first starts at 0
+    min_hits: int = 2  # rays that must hit a pole for it to be reported
+
+    def noise_at(self, t: float) -> NoiseStep:
+        """The noise in force at sim time ``t`` [s]."""
+        current = self.noise[0]
+        for step in self.noise:
+            if step.from_s <= t:
+                current = step
+        return current
+
+
+# -- estimators -------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ProcessNoiseConfig:
+    model: str  # "speed_turn" (the paper's sigma_v, sigma_gamma) or "wheel"
+    sigma_v: float  # [m/s]
+    sigma_gamma: float  # [rad] per control tick
+    wheel_k: float  # [sqrt(m)]
+    wheel_floor: float  # [m]
+
+
+@dataclass(frozen=True)
+class SigmaPointsConfig:
+    """Van der Merwe's scaled sigma points, shared by every unscented filter of a run."""
+
+    alpha: float = 1.0
+    beta: float = 2.0
+    kappa: float = 0.0
+
+
+@dataclass(frozen=True)
+class EstimatorsConfig:
+    """What every estimator of a run shares, and which ones run."""
+
+    run: tuple[ComponentSpec, ...]  # in this order
+    in_loop: str  # the one whose estimate drives the controller
+    initial_sigma: tuple[float, float, float]  # [m, m, rad]
+    range_sigma: float  # [m] the R the filters are told the lidar has (adaptive ones start there)
+    bearing_sigma: float  # [rad]
+    gate_probability: float | None  # chi-square gate on each landmark's innovation
+    process_noise: ProcessNoiseConfig
+    sigma_points: SigmaPointsConfig
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(spec.name for spec in self.run)
+
+
+FUZZY_INPUT_SETS = ("S", "MS", "ZE", "MB", "B")
+FUZZY_OUTPUT_SETS = ("RL", "R", "M", "I", "IL")
+Corners = tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class FuzzyParams:
+    """The FAUKF's adaptation of R (``[estimators.faukf]``, METHOD.md section 4).
+
+    Defaults: ZE covers DOM's 95% band for a well-matched filter at W = 20 (about 0.6-1.5);
+    the output universe keeps one update's change of R within a factor (1 +/- 0.6^3) =
+    0.78..1.22. Each set is given by its corners a, b, c, d (a triangle repeats its peak).
+    """
+
+    window: int = param(20, minimum=1, doc="landmark innovations in the window")
+    dom: str = param("trace", choices=("trace", "nis"),
+                     doc="degree of match: the paper's tr(C_A)/tr(C_T), or the mean NIS / 2")
+    input_range: tuple[float, float] = param((0.0, 4.0), doc="DOM universe")
+    S: Corners = param((0.0, 0.0, 0.3, 0.6))
+    MS: Corners = param((0.3, 0.6, 0.6, 1.0))
+    ZE: Corners = param((0.6, 1.0, 1.0, 1.6))
+    MB: Corners = param((1.0, 1.6, 1.6, 2.5))
+    B: Corners = param((1.6, 2.5, 4.0, 4.0))
+    output_range: tuple[float, float] = param((-0.6, 0.6), doc="alpha universe")
+    output_points: int = param(241, minimum=3, doc="samples of the alpha universe")
+    RL: Corners = param((-0.6, -0.6, -0.6, -0.3))
+    R: Corners = param((-0.6, -0.3, -0.3, 0.0))
+    M: Corners = param((-0.3, 0.0, 0.0, 0.3))
+    I: Corners = param((0.0, 0.3, 0.3, 0.6))  # noqa: E741 (the paper's name for the set)
+    IL: Corners = param((0.3, 0.6, 0.6, 0.6))
+    r_min_factor: float = param(0.01, positive=True,
+                                doc="R's diagonal stays at least this multiple of the initial R")
+    r_max_factor: float = param(100.0, positive=True, doc="and at most this multiple")
+
+    def __post_init__(self) -> None:
+        for key in ("input_range", "output_range"):
+            lo, hi = getattr(self, key)
+            if not hi > lo:
+                raise ValueError(f"{key}: must run from low to high, not {[lo, hi]}")
+        for key in (*FUZZY_INPUT_SETS, *FUZZY_OUTPUT_SETS):
+            a, b, c, d = getattr(self, key)
+            if not a <= b <= c <= d:
+                raise ValueError(f"{key}: corners must be ordered a <= b <= c <= d, "
+                                 f"not {[a, b, c, d]}")
+
+    @property
+    def input_sets(self) -> tuple[Corners, ...]:
+        return tuple(getattr(self, key) for key in FUZZY_INPUT_SETS)
+
+    @property
+    def output_sets(self) -> tuple[Corners, ...]:
+        return tuple(getattr(self, key) for key in FUZZY_OUTPUT_SETS)
+
+
+@dataclass(frozen=True)
+class SageHusaParams:
+    """The AUKF's covariance matching of R (``[estimators.aukf]``, METHOD.md section 4b)."""
+
+    fading: float = param(0.97, positive=True, maximum=0.9999, doc="b, the fading factor")
+    r_min_factor: float = param(0.25, positive=True,
+                                doc="R's diagonal stays at least this multiple of the initial R")
+    r_max_factor: float = param(100.0, positive=True, doc="and at most this multiple")
+
+
+# -- planning, replanning and control ---------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PlanningConfig:
+    """The planner of a scenario and the configuration space it plans in."""
+
+    planner: ComponentSpec
+    margin: float = 0.08  # [m] safety margin beyond the robot's radius
+    resolution: float = 0.01  # [m] grid of the configuration space's clearance
+
+
+@dataclass(frozen=True)
+class OmplParams:
+    """Our OMPL planners' settings (the rest of ``[planner]``)."""
+
+    iterations: int = param(4000, minimum=1, doc="counting budget (reproducible)")
+    time_s: float = param(0.0, minimum=0.0,
+                          doc="> 0: a wall-clock budget instead (not reproducible)")
+    simplify: bool = param(True, doc="OMPL's PathSimplifier.simplifyMax after planning")
+    range_m: float = param(1.0, minimum=0.0, doc="longest tree edge [m]; 0: OMPL's default")
+    # OMPL's default, a fifth of the space's extent, is 1.9 m in the office, where edges that
+    # long mostly hit something and RRT* then missed the doors in a few runs of 4000 iterations
+
+
+@dataclass(frozen=True)
+class ReplanConfig:
+    stray: float = 0.25  # [m] replan when the estimate is this far from the route
+    stall_s: float = 6.0  # [s] or when the robot has come no closer to the goal for this long
+    progress: float = 0.05  # [m] "closer" means closer by at least this much
+    max_replans: int = 5
+
+
+@dataclass(frozen=True)
+class FollowerParams:
+    """The route follower's settings (``[controller]``)."""
+
+    speed_m_s: float = param(1.0, positive=True, doc="cruise speed [m/s]")
+    max_turn_rate_deg_s: float = param(79.5, positive=True,
+                                       doc="the paper's 1.59 degrees per 50 Hz tick")
+    max_accel_m_s2: float = param(3.5, positive=True,
+                                  doc="forward acceleration and braking limit [m/s^2]")
+    max_turn_accel_deg_s2: float = param(720.0, positive=True)
+    heading_gain: float = param(4.0, positive=True,
+                                doc="turn rate [rad/s] per radian of heading error")
+    turn_in_place_deg: float = param(45.0, positive=True, maximum=180.0,
+                                     doc="heading error above which it stops and turns")
+    turn_exit_share: float = param(0.25, positive=True, maximum=1.0,
+                                   doc="it turns on the spot until the error is this share "
+                                       "of turn_in_place_deg")
+    turn_on_spot_speed_m_s: float = param(0.05, minimum=0.0,
+                                          doc="below this forward speed a turn on the spot "
+                                              "may begin")
+    waypoint_tolerance_m: float = param(0.05, positive=True,
+                                        doc="an intermediate waypoint counts as passed this "
+                                            "close")
+    pass_radius_factor: float = param(4.0, minimum=1.0,
+                                      doc="a waypoint already behind counts as passed within "
+                                          "this many waypoint tolerances")
+    lookahead_m: float = param(0.25, positive=True,
+                               doc="it steers for a point this far ahead along the route")
+    corner_swing_m: float = param(0.02, positive=True,
+                                  doc="how far it may swing wide of the route after a corner")
+    arrival_share: float = param(0.5, positive=True, maximum=1.0,
+                                 doc="it stops this share of the goal tolerance away: braking "
+                                     "takes the rest")
+    min_accel_share: float = param(0.2, positive=True, maximum=1.0,
+                                   doc="share of max_accel_m_s2 left at the largest turn rate")
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    controller: ComponentSpec
+    goal_tolerance: float = 0.05  # [m] the robot has arrived when its estimate is this close
+
+
+# -- the scenario -----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    path: Path
+    world: World
+    seed: int
+    duration_s: float  # [s] time limit
+    start: tuple[float, float, float]  # [m, m, rad]
+    goal: tuple[float, float]  # [m]
+    waypoints: tuple[tuple[float, float], ...]  # [m] a fixed route instead of a plan, goal
+    # excluded; empty: plan from start to goal
+    rates: Rates
+    robot: RobotConfig
+    lidar: LidarConfig
+    controller: ControllerConfig
+    estimators: EstimatorsConfig
+    planner: PlanningConfig
+    replan: ReplanConfig
+    reference: dict[str, dict[str, float]]  # published numbers to print beside ours
+    reference_source: str
+
+    @property
+    def route(self) -> tuple[tuple[float, float], ...]:
+        """The waypoints followed by the goal."""
+        return (*self.waypoints, self.goal)

@@ -1,0 +1,124 @@
+"""The estimation stage: every estimator of the run on the identical readings, each one's CPU
+time measured around its own calls, and its diagnostics gathered after each update."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from testbed import models, registry
+from testbed.config import ComponentSpec, EstimatorsConfig, ProcessNoiseConfig
+from testbed.errors import ConfigError
+from testbed.estimators.base import EstimatorSetup
+from testbed.estimators.common import (
+    InputNoise,
+    ProcessCovariance,
+    SpeedTurnNoise,
+    WheelNoise,
+    process_covariance,
+)
+from testbed.sensors import Reading
+from testbed.streams import stream
+
+Array = NDArray[np.float64]
+
+
+def input_noise(config: ProcessNoiseConfig, wheel_base: float, dt: float) -> InputNoise:
+    """The noise on the wheel distances that the scenario's process noise model states."""
+    if config.model == "wheel":
+        return WheelNoise(config.wheel_k, config.wheel_floor)
+    return SpeedTurnNoise(config.sigma_v, config.sigma_gamma, dt, wheel_base)
+
+
+def estimator_setups(config: EstimatorsConfig, x0: Array, wheel_base: float, dt: float,
+                     noise: Mapping[str, Array], seed: int) -> list[EstimatorSetup]:
+    """What each estimator of ``config.run`` is given: the same for all, but name and stream."""
+    P0 = np.diag(np.square(config.initial_sigma))
+    q: ProcessCovariance = process_covariance(input_noise(config.process_noise, wheel_base, dt),
+                                              models.motion_jacobians, wheel_base)
+    return [EstimatorSetup(spec.name, x0, P0, wheel_base, dt, q, noise, config.gate_probability,
+                           config.sigma_points, stream(seed, "estimators", spec.name))
+            for spec in config.run]
+
+
+def build_estimator(spec: ComponentSpec, setup: EstimatorSetup, file: Path) -> Any:
+    """Build one estimator through its factory and check that it meets the protocol; a
+    plug-in that does not is a one-line ConfigError naming the scenario and the field."""
+    where = f"estimators.{spec.name}"
+    try:
+        estimator = registry.build(spec.factory, setup, spec.params)
+    except Exception as err:
+        raise ConfigError(file, where, f"building {spec.name} ({spec.source}) failed: "
+                          f"{type(err).__name__}: {err}") from None
+    missing = [name for name in ("predict", "update") if not callable(getattr(estimator, name,
+                                                                               None))]
+    missing += [name for name in ("x", "P") if not hasattr(estimator, name)]
+    if missing:
+        raise ConfigError(file, where, f"{spec.name} ({spec.source}) is not an estimator: it "
+                          f"has no {', '.join(missing)}")
+    for name, shape in (("x", (3,)), ("P", (3, 3))):
+        if np.shape(getattr(estimator, name)) != shape:
+            raise ConfigError(file, where, f"{spec.name} ({spec.source}): its {name} must "
+                              f"have shape {shape}, not {np.shape(getattr(estimator, name))}")
+    return estimator
+
+
+@dataclass
+class DiagnosticSeries:
+    """One diagnostic of one estimator at each update that reported it."""
+
+    times: list[float] = field(default_factory=list)  # [s]
+    values: list[float] = field(default_factory=list)
+
+
+class Estimation:
+    """The run's estimators, by name in run order; one of them is in the loop."""
+
+    def __init__(self, estimators: dict[str, Any], in_loop: str) -> None:
+        self.estimators = estimators
+        self.in_loop = estimators[in_loop]
+        self.in_loop_name = in_loop
+        self.cpu = {name: 0.0 for name in estimators}  # [s] process time in each
+        self.diagnostics: dict[str, dict[str, DiagnosticSeries]] = {n: {} for n in estimators}
+
+    def process(self, k: int, readings: list[Reading]) -> None:
+        """Predict every estimator with the tick's wheel distances (from the second tick on:
+        the first reading is the rest before the clock started), then update every one with
+        each measurement, in the order the sensors were read."""
+        for reading in readings:
+            if reading.odometry is not None and k > 0:
+                for name, estimator in self.estimators.items():
+                    began = time.process_time()
+                    estimator.predict(reading.odometry)
+                    self.cpu[name] += time.process_time() - began
+        for reading in readings:
+            measurement = reading.measurement
+            if measurement is None:
+                continue
+            for name, estimator in self.estimators.items():
+                began = time.process_time()
+                estimator.update(measurement)
+                self.cpu[name] += time.process_time() - began
+                if len(measurement):
+                    self._note_diagnostics(name, estimator, measurement.t)
+
+    def _note_diagnostics(self, name: str, estimator: Any, t: float) -> None:
+        report = getattr(estimator, "diagnostics", None)
+        if report is None:
+            return
+        for key, value in report().items():
+            if np.isfinite(value):
+                series = self.diagnostics[name].setdefault(key, DiagnosticSeries())
+                series.times.append(t)
+                series.values.append(float(value))
+
+    def estimates(self) -> dict[str, tuple[Array, Array]]:
+        """Each estimator's ``(x, P)`` now, copied."""
+        return {name: (np.array(e.x, dtype=float), np.array(e.P, dtype=float))
+                for name, e in self.estimators.items()}

@@ -1,0 +1,169 @@
+"""The navigation stage: the route (a fixed one, or the first plan), the replanning policy, and
+the controller that drives along it on the in-loop estimate.
+
+Before anything moves, the start and the goal are checked: the robot must fit there, and, when
+the route is planned, they must be free in the configuration space and joined by a passage
+wide enough. Each problem is a one-line error naming the scenario's field.
+
+The replanning policy: plan again from the estimate when it is more than ``replan_stray_m``
+from the route still ahead, or has come no closer to the goal (by ``replan_progress_m``) for
+``replan_stall_s``, at most ``max_replans`` times a run.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from testbed import registry
+from testbed.config import Scenario
+from testbed.control import ControllerSetup
+from testbed.cspace import ConfigurationSpace
+from testbed.errors import ConfigError
+from testbed.footprint import Footprint, placement_problem, world_footprint
+from testbed.geometry import distance_to_polyline, path_length
+from testbed.planning import Plan, PlannerSetup, plan_seed
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class PlanRecord:
+    """One plan of a run."""
+
+    t: float  # [s] sim time at which the plan was made
+    plan: Plan
+    planner: str  # the scenario's name for the planner
+    planning_s: float  # [s] wall time of the planner's call
+
+
+def configuration_space(scenario: Scenario, robot_radius: float) -> ConfigurationSpace:
+    """The world's footprint inflated by the robot's radius and the planner's margin, on the
+    scenario's grid."""
+    return ConfigurationSpace(world_footprint(scenario.world),
+                              robot_radius + scenario.planner.margin,
+                              scenario.planner.resolution)
+
+
+def check_robot_fits(scenario: Scenario, footprint: Footprint, robot_radius: float) -> None:
+    """The robot, a disc of ``robot_radius`` [m], fits at the start and at the goal."""
+    for key, xy in (("start", scenario.start[:2]), ("goal", scenario.goal)):
+        clearance = float(footprint.clearance([xy])[0])
+        problem = placement_problem(footprint, xy, clearance, robot_radius,
+                                    "the robot's radius: it would touch an obstacle or leave "
+                                    "the bounds")
+        if problem:
+            raise ConfigError(scenario.path, key, problem)
+
+
+def check_plannable(scenario: Scenario, cspace: ConfigurationSpace) -> None:
+    """Start and goal are free in the configuration space and joined by free space."""
+    for key, xy in (("start", scenario.start[:2]), ("goal", scenario.goal)):
+        if not cspace.is_free(*xy):
+            problem = placement_problem(cspace.footprint, xy, cspace.clearance_at(*xy),
+                                        cspace.inflation + cspace.margin,
+                                        "the robot's radius plus planner.margin_m")
+            raise ConfigError(scenario.path, key, problem or "is not free for the planner")
+    if not cspace.connected(scenario.start[:2], scenario.goal):
+        raise ConfigError(scenario.path, "goal", "cannot be reached from the start: no free "
+                          "passage wide enough for the robot joins them")
+
+
+def build_controller(scenario: Scenario, wheel_base: float, dt: float) -> Any:
+    spec = scenario.controller.controller
+    setup = ControllerSetup(wheel_base, dt, scenario.goal, scenario.controller.goal_tolerance)
+    try:
+        return registry.build(spec.factory, setup, spec.params)
+    except Exception as err:
+        raise ConfigError(scenario.path, "controller", f"building {spec.name} ({spec.source}) "
+                          f"failed: {type(err).__name__}: {err}") from None
+
+
+def build_planner(scenario: Scenario, cspace: ConfigurationSpace) -> Any:
+    spec = scenario.planner.planner
+    try:
+        return registry.build(spec.factory, PlannerSetup(cspace), spec.params)
+    except Exception as err:
+        raise ConfigError(scenario.path, "planner", f"building {spec.name} ({spec.source}) "
+                          f"failed: {type(err).__name__}: {err}") from None
+
+
+class Navigation:
+    """Where the robot goes and how: the route, the replans, the controller."""
+
+    def __init__(self, scenario: Scenario, robot_radius: float, wheel_base: float, dt: float,
+                 seed: int) -> None:
+        self.scenario = scenario
+        self.seed = seed
+        self.replan = scenario.replan
+        self.goal = np.asarray(scenario.goal, dtype=float)
+        check_robot_fits(scenario, world_footprint(scenario.world), robot_radius)
+        self.controller = build_controller(scenario, wheel_base, dt)
+        self.plans: list[PlanRecord] = []
+        self.cspace: ConfigurationSpace | None = None
+        self.planner: Any = None
+        start = np.asarray(scenario.start[:2], dtype=float)
+        if scenario.waypoints:
+            route = np.array(scenario.route, dtype=float)
+            self.route_length = path_length(np.array([scenario.start[:2], *scenario.route]))
+        else:
+            self.cspace = configuration_space(scenario, robot_radius)
+            check_plannable(scenario, self.cspace)
+            self.planner = build_planner(scenario, self.cspace)
+            first = self._plan(0.0, scenario.start[:2])
+            if first is None:
+                raise ConfigError(scenario.path, "planner", f"{scenario.planner.planner.name} "
+                                  "found no path from the start to the goal")
+            route = first.path[1:]
+            self.route_length = first.length
+        self.controller.follow(route, start)
+        self.arrived_at: float | None = None  # [s]
+        self._best_to_goal, self._best_at = np.inf, 0.0
+
+    def _plan(self, t: float, here: tuple[float, float]) -> Plan | None:
+        """A plan from ``here`` (recorded), or None if the planner found no exact path."""
+        spec = self.scenario.planner.planner
+        began = time.perf_counter()
+        plan = self.planner.plan(here, self.scenario.goal, plan_seed(self.seed, len(self.plans)))
+        if not plan.exact:
+            return None
+        self.plans.append(PlanRecord(t, plan, spec.name, time.perf_counter() - began))
+        return plan
+
+    @property
+    def target(self) -> Array:
+        """The point [m] the controller steered for at its last step."""
+        return np.asarray(self.controller.target, dtype=float)
+
+    def finished(self, t: float) -> bool:
+        """Whether the robot has stopped at the goal (by its estimate); notes when it arrived."""
+        if self.controller.arrived and self.arrived_at is None:
+            self.arrived_at = t
+        return bool(self.controller.stopped)
+
+    def step(self, t: float, estimate: Array) -> tuple[float, float]:
+        """Replan if the policy says so, then the controller's wheel speeds [m/s]."""
+        if (self.cspace is not None and not self.controller.arrived
+                and len(self.plans) <= self.replan.max_replans):
+            self._maybe_replan(t, estimate)
+        v_left, v_right = self.controller.step(estimate)
+        return float(v_left), float(v_right)
+
+    def _maybe_replan(self, t: float, estimate: Array) -> None:
+        assert self.cspace is not None
+        to_goal = float(np.hypot(*(estimate[:2] - self.goal)))
+        if to_goal < self._best_to_goal - self.replan.progress:
+            self._best_to_goal, self._best_at = to_goal, t
+        strayed = distance_to_polyline(estimate[:2], self.controller.remaining()) > \
+            self.replan.stray
+        stalled = t - self._best_at > self.replan.stall_s
+        here = (float(estimate[0]), float(estimate[1]))
+        if (strayed or stalled) and self.cspace.is_free(*here):
+            fresh = self._plan(t, here)
+            if fresh is not None:
+                self.controller.follow(fresh.path[1:], np.array(here))
+            self._best_to_goal, self._best_at = to_goal, t

@@ -1,0 +1,48 @@
+"""The sensing stage: every sensor of the run, each read at its own rate."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from testbed.config import Scenario
+from testbed.sensors import Reading, Sensor
+from testbed.sensors.encoders import WheelEncoders
+from testbed.sensors.lidar import Lidar, LidarSensor
+from testbed.sim import Simulation
+from testbed.streams import stream
+
+
+def lidar_noise(scenario: Scenario) -> NDArray[np.float64]:
+    """The per-landmark R (2, 2) the filters are told the lidar has: ``[estimators]
+    range_sigma_m`` and ``bearing_sigma_deg``."""
+    config = scenario.estimators
+    return np.diag([config.range_sigma**2, config.bearing_sigma**2])
+
+
+def sensors_for(scenario: Scenario, sim: Simulation, seed: int) -> list[Sensor]:
+    """The sensors of a run, in the order they are read each tick: the wheel encoders every
+    tick, the lidar every ``ticks_per_scan`` ticks, its noise from the run's sensor stream."""
+    lidar = Lidar(sim.client, sim.robot, sim.scene, scenario.lidar)
+    return [WheelEncoders(sim.robot, scenario.robot.encoder_ticks_per_rev),
+            LidarSensor(lidar, scenario.rates.ticks_per_scan, scenario.world.landmarks,
+                        lidar_noise(scenario), stream(seed, "sensors"))]
+
+
+class Sensing:
+    """Reads the sensors that are due at each control tick."""
+
+    def __init__(self, sensors: list[Sensor]) -> None:
+        self.sensors = sensors
+
+    @property
+    def noise(self) -> dict[str, NDArray[np.float64]]:
+        """Measurement model name -> the R the sensors state for it, for the estimators."""
+        noise: dict[str, NDArray[np.float64]] = {}
+        for sensor in self.sensors:
+            noise.update(sensor.noise)
+        return noise
+
+    def read(self, k: int, t: float) -> list[Reading]:
+        """The readings of control tick ``k`` at sim time ``t`` [s]."""
+        return [sensor.read(t) for sensor in self.sensors if k % sensor.period == 0]

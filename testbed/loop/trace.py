@@ -1,0 +1,162 @@
+"""The trace of a run: each control tick's rows, gathered into the :class:`RunResult`, whose
+:class:`~testbed.summary.RunSummary` is built here and nowhere else."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from testbed import palette
+from testbed.config import Scenario
+from testbed.cspace import ConfigurationSpace
+from testbed.footprint import world_footprint
+from testbed.geometry import path_length
+from testbed.loop.actuation import Actuation, TruthSample
+from testbed.loop.estimation import DiagnosticSeries, Estimation
+from testbed.loop.navigation import Navigation, PlanRecord
+from testbed.metrics import error_summary, nees
+from testbed.sensors import Reading
+from testbed.sensors.lidar import ScanRecord
+from testbed.summary import DiagnosticSummary, EstimatorSummary, LidarSummary, RunSummary
+
+Array = NDArray[np.float64]
+
+
+@dataclass
+class RunResult:
+    """Everything one run produced: per-tick trajectories, the readings and the summary."""
+
+    scenario: Scenario
+    seed: int
+    times: Array  # (k,) [s] the control ticks
+    truth: Array  # (k, 3) true poses
+    truth_3d: Array  # (k, 7) true 3-D base pose: x, y, z, qx, qy, qz, qw
+    estimates: dict[str, Array]  # name -> (k, 3)
+    covariances: dict[str, Array]  # name -> (k, 3, 3)
+    diagnostics: dict[str, dict[str, DiagnosticSeries]]  # name -> what it reported, by key
+    colours: dict[str, palette.Colour]  # name -> its colour in the recording
+    readings: dict[str, list[Reading]]  # sensor name -> its readings, in order
+    wheel_commands: Array  # (k, 2) [m/s] rim speeds commanded at each tick
+    wheel_speeds: Array  # (k, 2) [m/s] rim speeds measured at each tick
+    targets: Array  # (k, 2) [m] the point the controller steered for at each tick
+    plans: list[PlanRecord]  # the first plan and every replan; empty for a fixed route
+    cspace: ConfigurationSpace | None  # what the plans were made in
+    summary: RunSummary = field(init=False)  # set once the result is whole
+
+    @property
+    def encoders(self) -> Array:
+        """(k, 2) [m] ds_l, ds_r read at each tick (0 at t_0)."""
+        return np.array([r.odometry for r in self.readings.get("encoders", [])]).reshape(-1, 2)
+
+    @property
+    def scans(self) -> list[ScanRecord]:
+        """The lidar's scans, with the observations as the estimators received them."""
+        return [r.raw for r in self.readings.get("lidar", [])]
+
+
+@dataclass
+class Trace:
+    """Rows of one run, appended tick by tick."""
+
+    scenario: Scenario
+    seed: int
+    times: list[float] = field(default_factory=list)
+    truth: list[TruthSample] = field(default_factory=list)
+    estimates: dict[str, list[tuple[Array, Array]]] = field(default_factory=dict)
+    readings: dict[str, list[Reading]] = field(default_factory=dict)
+    commands: list[tuple[float, float]] = field(default_factory=list)
+    targets: list[Array] = field(default_factory=list)
+
+    def record(self, t: float, readings: list[Reading], truth: TruthSample,
+               estimation: Estimation) -> None:
+        """The tick's readings, the truth and every estimate at sim time ``t`` [s]."""
+        self.times.append(t)
+        self.truth.append(truth)
+        for reading in readings:
+            self.readings.setdefault(reading.sensor, []).append(reading)
+        for name, estimate in estimation.estimates().items():
+            self.estimates.setdefault(name, []).append(estimate)
+
+    def command(self, wheels: tuple[float, float], target: Array) -> None:
+        """The wheel speeds commanded after the tick's record, and the point steered for."""
+        self.commands.append(wheels)
+        self.targets.append(target.copy())
+
+    def result(self, estimation: Estimation, navigation: Navigation, actuation: Actuation,
+               wall_s: float) -> RunResult:
+        colours = _colours(estimation)
+        result = RunResult(
+            scenario=self.scenario, seed=self.seed, times=np.array(self.times),
+            truth=np.array([s.pose for s in self.truth]),
+            truth_3d=np.array([s.pose_3d for s in self.truth]),
+            estimates={n: np.array([x for x, _ in rows]) for n, rows in self.estimates.items()},
+            covariances={n: np.array([P for _, P in rows]) for n, rows in self.estimates.items()},
+            diagnostics=estimation.diagnostics, colours=colours, readings=self.readings,
+            wheel_commands=np.array(self.commands),
+            wheel_speeds=np.array([s.wheel_speeds for s in self.truth]),
+            targets=np.array(self.targets).reshape(-1, 2), plans=navigation.plans,
+            cspace=navigation.cspace)
+        result.summary = summarize(result, estimation, navigation, actuation, wall_s)
+        return result
+
+
+def _colours(estimation: Estimation) -> dict[str, palette.Colour]:
+    """Each estimator's own colour, or the next spare one for those that bring none."""
+    spare = iter(palette.MORE_ESTIMATORS * (1 + len(estimation.estimators)))
+    return {name: getattr(e, "colour", None) or next(spare)
+            for name, e in estimation.estimators.items()}
+
+
+def _diagnostic_summaries(series: dict[str, DiagnosticSeries],
+                          estimator: Any) -> dict[str, DiagnosticSummary]:
+    summaries = {key: DiagnosticSummary(s.values[-1], float(np.mean(s.values)))
+                 for key, s in series.items() if s.values}
+    report = getattr(estimator, "diagnostics", None)
+    for key, value in (report() if report is not None else {}).items():
+        if key not in summaries and np.isfinite(value):  # never updated: as it stands now
+            summaries[key] = DiagnosticSummary(float(value), float(value))
+    return summaries
+
+
+def summarize(result: RunResult, estimation: Estimation, navigation: Navigation,
+              actuation: Actuation, wall_s: float) -> RunSummary:
+    """The run's summary, from its rows."""
+    scenario = result.scenario
+    truth = result.truth
+    final_distance = float(np.hypot(*(truth[-1, :2] - np.asarray(scenario.goal))))
+    scans = result.scans
+    seen_at = [s.t for s in scans if len(s.observations)]
+    gaps = np.diff([0.0, *seen_at, result.times[-1]]) if scans else np.array([0.0])
+    rows: dict[str, EstimatorSummary] = {}
+    for name, estimate in result.estimates.items():
+        P = result.covariances[name]
+        estimator = estimation.estimators[name]
+        rows[name] = EstimatorSummary(
+            **error_summary(truth, estimate), cpu_s=estimation.cpu[name],
+            nees_mean=float(np.mean(nees(truth, estimate, P, 2))),
+            nees3_mean=float(np.mean(nees(truth, estimate, P, 3))),
+            updates=int(getattr(estimator, "updates", 0)),
+            rejected=int(getattr(estimator, "rejected", 0)),
+            diagnostics=_diagnostic_summaries(result.diagnostics[name], estimator))
+    first = result.plans[0] if result.plans else None
+    arrived = bool(navigation.controller.arrived)
+    return RunSummary(
+        scenario=scenario.name, world=scenario.world.name, seed=result.seed,
+        sim_s=float(result.times[-1]), wall_s=wall_s, physics_steps=actuation.physics_steps,
+        distance_m=path_length(truth),
+        goal_reached=arrived and final_distance <= scenario.controller.goal_tolerance,
+        goal_distance_m=final_distance, collisions=actuation.collisions,
+        max_tilt_deg=actuation.max_tilt_deg, estimator_in_loop=estimation.in_loop_name,
+        lidar=LidarSummary(scans=len(scans),
+                           observations=int(sum(len(s.observations) for s in scans)),
+                           scans_with_landmark=len(seen_at),
+                           longest_blind_s=float(np.max(gaps))),
+        estimators=rows, time_to_goal_s=navigation.arrived_at,
+        planner=first.planner if first else None, path_length_m=navigation.route_length,
+        path_length_raw_m=first.plan.raw_length if first else None,
+        planning_s=float(sum(r.planning_s for r in result.plans)),
+        replans=max(len(result.plans) - 1, 0),
+        min_clearance_m=float(np.min(world_footprint(scenario.world).distance(truth[:, :2]))))

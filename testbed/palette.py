@@ -1,0 +1,35 @@
+"""Colours, one palette for the PyBullet bodies and the Rerun recordings alike: RGB 0-255."""
+
+from __future__ import annotations
+
+Colour = tuple[int, int, int]
+
+TRUTH: Colour = (40, 200, 60)
+WALL: Colour = (140, 140, 155)
+OBSTACLE: Colour = (190, 140, 90)
+LANDMARK: Colour = (245, 190, 25)
+BOUNDS: Colour = (90, 90, 90)
+ROUTE: Colour = (220, 60, 60)
+TARGET: Colour = (255, 60, 60)
+OBSERVATION: Colour = (255, 0, 200)
+CHASSIS: Colour = (50, 100, 205)
+TYRE: Colour = (25, 25, 25)
+ZONE_RGBA = (80, 150, 255, 90)
+FOOTPRINT_RGBA = (255, 120, 60, 160)
+TREE_RGBA = (120, 120, 160, 90)
+RAY_HIT_RGBA = (255, 60, 60, 110)
+RAY_MISS_RGBA = (255, 140, 140, 40)
+
+# the shipped estimators' own colours, and those handed in turn to estimators without one
+ODOMETRY: Colour = (235, 235, 235)
+EKF: Colour = (230, 140, 20)
+UKF: Colour = (60, 120, 230)
+FAUKF: Colour = (0, 200, 220)
+AUKF: Colour = (170, 60, 200)
+MORE_ESTIMATORS: tuple[Colour, ...] = ((240, 90, 120), (150, 210, 70), (250, 210, 60),
+                                       (120, 110, 255), (120, 70, 30), (255, 150, 200))
+
+
+def unit_rgba(colour: Colour, alpha: float = 1.0) -> tuple[float, float, float, float]:
+    """A colour as PyBullet takes it: four floats in [0, 1]."""
+    return colour[0] / 255.0, colour[1] / 255.0, colour[2] / 255.0, alpha

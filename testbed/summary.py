@@ -1,0 +1,187 @@
+"""The results of a run and of a sweep, as typed objects: what the results JSON holds.
+
+:class:`RunSummary` is built once, by the run's trace (:mod:`testbed.loop.trace`), and read
+by the terminal report, the recording, the sweep and the tests through its fields;
+``to_json()`` gives the results document (README, "Outputs") and ``from_json()`` reads one back.
+:class:`SweepSummary` is the same for a sweep's ``summary.json``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+
+class ResultsFormatError(ValueError):
+    """A results document that is not one the testbed wrote."""
+
+
+def _plain(value: Any) -> Any:
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, dict):
+        return {key: _plain(item) for key, item in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(item) for item in value]
+    return value
+
+
+def _read(kind: type, data: Any, where: str) -> Any:
+    """A dataclass ``kind`` from its JSON form. ``kind.nested`` names the fields that hold
+    another such dataclass (False) or a table of them by name (True)."""
+    if not isinstance(data, dict):
+        raise ResultsFormatError(f"{where}: must be a table, not {type(data).__name__}")
+    nested: dict[str, Any] = getattr(kind, "nested", {})
+    values = {}
+    for f in dataclasses.fields(kind):
+        if f.name not in data:
+            if f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING:
+                continue
+            raise ResultsFormatError(f"{where}: has no field {f.name!r}")
+        value = data[f.name]
+        inner = nested.get(f.name)
+        if inner is not None:
+            reader, table = inner
+            value = ({k: _read(reader, v, f"{where}.{f.name}.{k}") for k, v in value.items()}
+                     if table else _read(reader, value, f"{where}.{f.name}"))
+        values[f.name] = value
+    return kind(**values)
+
+
+@dataclass(frozen=True)
+class DiagnosticSummary:
+    """One diagnostic of an estimator over a run: its last value and its mean over the updates
+    that reported it."""
+
+    final: float
+    mean: float
+
+
+@dataclass(frozen=True)
+class EstimatorSummary:
+    rmse_x: float  # [m]
+    rmse_y: float  # [m]
+    rmse_theta: float  # [rad]
+    rmse_pos: float  # [m]
+    mae_x: float  # [m]
+    mae_y: float  # [m]
+    mae_theta: float  # [rad]
+    final_error_m: float  # [m] position error at the end
+    cpu_s: float  # [s] process time spent in this estimator
+    nees_mean: float  # the position's NEES averaged over the run (2 if consistent)
+    nees3_mean: float  # the full pose's (3 if consistent)
+    updates: int  # measurement items used
+    rejected: int  # and turned away by the gate
+    diagnostics: dict[str, DiagnosticSummary] = field(default_factory=dict)
+
+    nested: ClassVar[dict[str, tuple[type, bool]]] = {"diagnostics": (DiagnosticSummary, True)}
+
+
+@dataclass(frozen=True)
+class LidarSummary:
+    scans: int
+    observations: int  # landmark observations, all scans together
+    scans_with_landmark: int
+    longest_blind_s: float  # [s] the longest stretch without an observation
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """The headline numbers of one run; ``to_json()`` is the results JSON."""
+
+    scenario: str
+    world: str
+    seed: int
+    sim_s: float  # [s] simulated
+    wall_s: float  # [s] wall-clock time of the run
+    physics_steps: int
+    distance_m: float  # [m] driven (true)
+    goal_reached: bool  # stopped at the goal by its estimate and truly within the tolerance
+    goal_distance_m: float  # [m] true distance from the goal at the end
+    collisions: int  # times the robot came into contact with a wall, obstacle or pole
+    max_tilt_deg: float
+    estimator_in_loop: str
+    lidar: LidarSummary
+    estimators: dict[str, EstimatorSummary]
+    time_to_goal_s: float | None  # [s] when it stopped at the goal; None if it did not
+    planner: str | None  # None for a fixed route
+    path_length_m: float  # [m] the first plan (simplified), or the fixed route
+    path_length_raw_m: float | None  # [m] the first plan before simplification
+    planning_s: float  # [s] wall time of all plans
+    replans: int
+    min_clearance_m: float  # [m] smallest distance from the true pose to an obstacle
+
+    nested: ClassVar[dict[str, tuple[type, bool]]] = {"lidar": (LidarSummary, False),
+                                                      "estimators": (EstimatorSummary, True)}
+
+    def to_json(self) -> dict[str, Any]:
+        """The results document: plain dicts, lists, numbers and strings, in field order."""
+        data: dict[str, Any] = _plain(self)
+        return data
+
+    @classmethod
+    def from_json(cls, data: Any) -> RunSummary:
+        """Read a results document back; ResultsFormatError if it is not one."""
+        summary: RunSummary = _read(cls, data, "results")
+        return summary
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Two estimators' position RMSE over the same seeds, paired."""
+
+    ours: str  # the in-loop estimator
+    other: str
+    win_rate: float  # share of seeds on which the first has the lower rmse_pos
+    p_value: float  # Wilcoxon signed-rank test of the paired differences (two-sided)
+
+
+@dataclass(frozen=True)
+class SweepEstimatorSummary:
+    rmse_pos_mean: float
+    rmse_pos_std: float
+    mae_x_mean: float
+    mae_x_std: float
+    mae_y_mean: float
+    mae_y_std: float
+    mae_theta_mean: float
+    mae_theta_std: float
+    cpu_s_mean: float
+    cpu_s_std: float
+    anees: float  # the position NEES averaged over the runs at each step, then over the steps
+    anees_low: float  # its two-sided 95% chi-square interval for N runs
+    anees_high: float
+    anees_in_bounds: float  # share of the steps inside the interval
+    anees_consistent: bool  # at least CONSISTENT_SHARE of them
+    anees3: float  # the same for the full pose
+    anees3_low: float
+    anees3_high: float
+    anees3_in_bounds: float
+    anees3_consistent: bool
+    diagnostics: dict[str, float] = field(default_factory=dict)  # mean over runs of each run's
+
+
+@dataclass(frozen=True)
+class FailedRun:
+    seed: int
+    error: str
+
+
+@dataclass(frozen=True)
+class SweepSummary:
+    """A sweep's ``summary.json``."""
+
+    runs: int  # runs that finished
+    failed: list[FailedRun]
+    seeds: list[int]
+    scenario: str | None = None
+    estimators: dict[str, SweepEstimatorSummary] = field(default_factory=dict)
+    comparisons: dict[str, Comparison] = field(default_factory=dict)  # "a_vs_b"
+    goal_rate: float | None = None
+    collisions: int = 0
+    time_to_goal_mean_s: float | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        data: dict[str, Any] = _plain(self)
+        return data
