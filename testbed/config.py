@@ -328,7 +328,7 @@ class SageHusaParams:
 class PlanningConfig:
     """The planner of a scenario and the configuration space it plans in."""
 
-    planner: ComponentSpec
+    spec: ComponentSpec  # the planner
     margin: float = 0.08  # [m] safety margin beyond the robot's radius
     resolution: float = 0.01  # [m] grid of the configuration space's clearance
 
@@ -393,7 +393,7 @@ class FollowerParams:
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    controller: ComponentSpec
+    spec: ComponentSpec  # the controller
     goal_tolerance: float = 0.05  # [m] the robot has arrived when its estimate is this close
 
 

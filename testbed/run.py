@@ -19,7 +19,7 @@ import numpy as np
 
 from testbed.config import Scenario
 from testbed.loop.actuation import Actuation
-from testbed.loop.estimation import Estimation, build_estimator, estimator_setups
+from testbed.loop.estimation import Estimation, build_estimators
 from testbed.loop.navigation import Navigation
 from testbed.loop.sensing import Sensing, sensors_for
 from testbed.loop.trace import RunResult, Trace
@@ -40,11 +40,9 @@ def run_scenario(scenario: Scenario, seed: int | None = None,
     with Simulation(scenario) as sim:
         geometry = sim.robot.geometry
         sensing = Sensing(sensors_for(scenario, sim, seed))
-        setups = estimator_setups(scenario.estimators, np.array(scenario.start),
-                                  geometry.wheel_base, dt, sensing.noise, seed)
-        estimation = Estimation({s.name: build_estimator(spec, s, scenario.path) for spec, s
-                                 in zip(scenario.estimators.run, setups, strict=True)},
-                                scenario.estimators.in_loop)
+        estimation = Estimation(build_estimators(scenario.estimators, np.array(scenario.start),
+                                                 geometry.wheel_base, dt, sensing.noise, seed,
+                                                 scenario.path), scenario.estimators.in_loop)
         navigation = Navigation(scenario, geometry.radius, geometry.wheel_base, dt, seed)
         actuation = Actuation(sim)
         trace = Trace(scenario, seed)

@@ -91,7 +91,7 @@ SCENARIO_CASES = {
                                  "start", "inside an obstacle"),
     "robot does not fit at the start": (lambda s: _replace(s, "start = [0.3, 0.3, 0.0]",
                                                            "start = [0.97, 0.3, 0.0]"),
-                                        "start", "does not fit"),
+                                        "start", "needs more than 0.043 m (the robot's radius"),
     "unknown key deep": (lambda s: s + "[lidar]\nrange_sigma = 0.1\n", "lidar.range_sigma",
                          "did you mean 'range_sigma_m'?"),
     "wrong type": (lambda s: _replace(s, "duration_s = 5.0", 'duration_s = "long"'), "duration_s",

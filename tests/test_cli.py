@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import re
 import shutil
 import subprocess
@@ -65,9 +66,16 @@ def test_run_writes_results_json_with_the_documented_fields(short_run):
         assert e["cpu_s"] > 0
         assert e["updates"] + e["rejected"] == (0 if name == "odometry"
                                                 else result["lidar"]["observations"])
+    # each estimator's diagnostics: the adaptive filters' R, the FAUKF's degree of match
+    assert result["estimators"]["odometry"]["diagnostics"] == {}
+    assert set(result["estimators"]["aukf"]["diagnostics"]) == {"r_trace"}
+    assert set(result["estimators"]["faukf"]["diagnostics"]) == {"dom", "alpha", "r_trace"}
+    r0 = 0.05**2 + math.radians(0.05) ** 2  # tr(R) the adaptive filters start from
     for name in ("faukf", "aukf"):
-        assert result["estimators"][name]["r_trace_final"] > 0
-        assert result["estimators"][name]["r_trace_mean"] > 0
+        r_trace = result["estimators"][name]["diagnostics"]["r_trace"]
+        assert 0.01 * r0 <= r_trace["final"] <= 100 * r0  # within the clamps
+        assert 0.01 * r0 <= r_trace["mean"] <= 100 * r0
+    assert -0.6 <= result["estimators"]["faukf"]["diagnostics"]["alpha"]["final"] <= 0.6
 
 
 def test_tum_files_hold_exactly_the_ticks_the_errors_were_computed_over(short_run):
@@ -105,9 +113,12 @@ def test_recording_verifies_and_holds_the_run(short_run):
                        f"/errors/position/{name}", f"/errors/heading/{name}", f"/nees/{name}"):
             assert rows.get(series) == ticks, series
     updates = result["lidar"]["scans_with_landmark"]  # the adaptive filters log each one
-    for series in ("/adaptation/faukf/dom", "/adaptation/faukf/alpha",
-                   "/adaptation/faukf/trace_R", "/adaptation/aukf/trace_R"):
+    for series in ("/diagnostics/faukf/r_trace", "/diagnostics/aukf/r_trace"):
         assert rows.get(series) == updates, series
+    # the degree of match exists once the FAUKF's window (20 innovations) has filled
+    assert 0 < rows.get("/diagnostics/faukf/dom") == rows.get("/diagnostics/faukf/alpha") < updates
+    assert not any(entity.startswith(("/diagnostics/ekf", "/diagnostics/odometry"))
+                   for entity in rows)
     scans = result["lidar"]["scans"]
     assert rows.get("/world/lidar/rays") == scans
     assert rows.get("/world/robot/observations") == scans
@@ -156,6 +167,6 @@ def test_the_recording_opens_in_its_own_layout(short_run):
     _, out = short_run
     listing = subprocess.run([RERUN, "rrd", "print", "-vvv", str(out / "r.rrd")],
                              capture_output=True, text=True, timeout=120, check=True).stdout
-    for view in ("world", "map (from above)", "summary", "position error [m]",
-                 "FAUKF: DOM and alpha", "adaptive filters: tr(R)", "wheel rim speeds [m/s]"):
+    for view in ("world", "map (from above)", "summary", "position error [m]", "dom (faukf)",
+                 "alpha (faukf)", "r_trace (faukf, aukf)", "wheel rim speeds [m/s]"):
         assert view in listing, view

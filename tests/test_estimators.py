@@ -10,12 +10,25 @@ import pytest
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
 from testbed import models
-from testbed.estimators.common import SpeedTurnNoise, process_covariance, residual
-from testbed.estimators.ukf import UKF, SigmaPoints, measurement_mean, state_mean
+from testbed.estimators.common import SpeedTurnNoise, process_covariance
+from testbed.estimators.ekf import EKF
+from testbed.estimators.ukf import UKF, SigmaPoints, state_mean
+from testbed.models import (
+    RANGE_BEARING,
+    Measurement,
+    MeasurementModel,
+    range_bearing_mean,
+    range_bearing_residual,
+)
 
 L = 0.05  # [m] wheel base
 DT = 0.02  # [s]
 LANDMARKS = np.array([[0.5, 0.3], [0.9, -0.2], [1.4, 0.4], [0.2, -0.4], [1.8, -0.1]])
+
+
+def landmark_measurement(z: np.ndarray, at: np.ndarray, R: np.ndarray) -> Measurement:
+    """Range-bearing observations ``z`` of the landmarks at ``at``, as the lidar hands them."""
+    return Measurement(RANGE_BEARING, z, at, R, np.arange(len(z)), 0.0)
 
 
 def _stream(rng: np.random.Generator, steps: int):
@@ -37,8 +50,8 @@ def test_ukf_agrees_with_filterpy(alpha, beta, kappa):
                            models.motion_jacobians, L)
     R = np.diag([0.02**2, 0.01**2])
     x0, P0 = np.array([0.0, 0.0, 0.1]), np.diag([1e-4, 1e-4, 1e-3])
-    ours = UKF(x0, P0, R, L, models.motion, models.measure, q,
-               SigmaPoints(3, alpha, beta, kappa), gate_probability=None)
+    ours = UKF(x0, P0, L, models.motion, q, SigmaPoints(3, alpha, beta, kappa),
+               gate_probability=None)
 
     def x_residual(a, b):
         d = a - b
@@ -46,10 +59,10 @@ def test_ukf_agrees_with_filterpy(alpha, beta, kappa):
         return d
 
     def z_mean(sigmas, weights):
-        return measurement_mean(sigmas.reshape(len(sigmas), -1, 2), weights).ravel()
+        return range_bearing_mean(sigmas.reshape(len(sigmas), -1, 2), weights).ravel()
 
     def z_residual(a, b):
-        return residual(a.reshape(-1, 2), b.reshape(-1, 2)).ravel()
+        return range_bearing_residual(a.reshape(-1, 2), b.reshape(-1, 2)).ravel()
 
     theirs = UnscentedKalmanFilter(
         dim_x=3, dim_z=2, dt=DT, fx=lambda x, dt, u: models.motion(x, u, L),
@@ -63,7 +76,7 @@ def test_ukf_agrees_with_filterpy(alpha, beta, kappa):
         theirs.predict(u=u)
         ours.predict(u)
         theirs.update(z.ravel(), R=np.kron(np.eye(len(z)), R), at=at)
-        ours.update(z, at)
+        ours.update(landmark_measurement(z, at, R))
         np.testing.assert_allclose(ours.x, theirs.x, rtol=0, atol=1e-9)
         np.testing.assert_allclose(ours.P, theirs.P, rtol=1e-9, atol=1e-15)
     assert ours.updates == sum(1 + k % 3 for k in range(60))
@@ -79,14 +92,13 @@ def test_ukf_equals_the_kalman_filter_on_a_linear_model():
     def motion(x, u, _):
         return x @ A.T + B @ u
 
-    def measure(x, _):
-        return (x @ H.T)[..., None, :]  # one "landmark": a direct linear measurement
-
-    linear = {"x_mean": lambda X, w: w @ X, "x_residual": lambda a, b: a - b,
-              "z_mean": lambda Z, w: np.tensordot(w, Z, axes=1), "z_residual": lambda a, b: a - b}
+    # one "item": a direct linear measurement of the state, a sensor model of our own
+    linear_sensor = MeasurementModel(
+        "linear", 2, h=lambda x, _: (x @ H.T)[..., None, :], jacobian=lambda x, _: H,
+        residual=lambda a, b: a - b, mean=lambda Z, w: np.tensordot(w, Z, axes=1))
     x0, P0 = np.array([0.3, -0.2, 0.1]), np.diag([0.05, 0.04, 0.03])
-    ukf = UKF(x0, P0, R, L, motion, measure, lambda x, u: Q, SigmaPoints(3, 0.7, 2.0, 0.0),
-              gate_probability=None, **linear)
+    ukf = UKF(x0, P0, L, motion, lambda x, u: Q, SigmaPoints(3, 0.7, 2.0, 0.0),
+              gate_probability=None, x_mean=lambda X, w: w @ X, x_residual=lambda a, b: a - b)
     x, P = x0.copy(), P0.copy()
     rng = np.random.default_rng(3)
     for _ in range(40):
@@ -94,12 +106,43 @@ def test_ukf_equals_the_kalman_filter_on_a_linear_model():
         z = rng.normal(0, 1.0, (1, 2))
         ukf.predict(u)
         x, P = A @ x + B @ u, A @ P @ A.T + Q
-        ukf.update(z, np.zeros((1, 2)))
+        ukf.update(Measurement(linear_sensor, z, np.zeros((1, 0)), R, np.zeros(1, int), 0.0))
         S = H @ P @ H.T + R
         K = P @ H.T @ np.linalg.inv(S)
         x, P = x + K @ (z[0] - H @ x), P - K @ S @ K.T
         np.testing.assert_allclose(ukf.x, x, atol=1e-10)
         np.testing.assert_allclose(ukf.P, P, atol=1e-12)
+
+
+def test_ekf_equals_the_kalman_filter_on_a_linear_model():
+    # the same linear system as above, through the EKF: its Jacobians are the matrices
+    A = np.array([[1.0, 0.02, 0.0], [0.0, 1.0, 0.01], [0.01, 0.0, 0.98]])
+    B = np.array([[1.0, 0.0], [0.0, 1.0], [0.5, -0.5]])
+    H = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.5]])
+    Q = np.diag([1e-4, 2e-4, 5e-5])
+    R = np.diag([0.01, 0.02])
+    linear_sensor = MeasurementModel(
+        "linear", 2, h=lambda x, _: (x @ H.T)[..., None, :], jacobian=lambda x, _: H,
+        residual=lambda a, b: a - b, mean=lambda Z, w: np.tensordot(w, Z, axes=1))
+    x0, P0 = np.array([0.3, -0.2, 0.1]), np.diag([0.05, 0.04, 0.03])
+    ekf = EKF(x0, P0, L, lambda x, u, _: A @ x + B @ u, lambda x, u, _: (A, B),
+              lambda x, u: Q, gate_probability=None)
+    x, P = x0.copy(), P0.copy()
+    rng = np.random.default_rng(4)
+    for _ in range(40):
+        u = rng.normal(0, 0.1, 2)
+        z = rng.normal(0, 1.0, (1, 2))
+        ekf.predict(u)
+        x, P = A @ x + B @ u, A @ P @ A.T + Q
+        x[2] = models.wrap_angle(x[2])
+        ekf.update(Measurement(linear_sensor, z, np.zeros((1, 0)), R, np.zeros(1, int), 0.0))
+        S = H @ P @ H.T + R
+        K = P @ H.T @ np.linalg.inv(S)
+        x, P = x + K @ (z[0] - H @ x), P - K @ S @ K.T
+        x[2] = models.wrap_angle(x[2])
+        np.testing.assert_allclose(ekf.x, x, atol=1e-10)
+        np.testing.assert_allclose(ekf.P, P, atol=1e-12)
+    assert ekf.updates == 40 and ekf.rejected == 0
 
 
 def _numeric_jacobian(f, at, eps=1e-6):

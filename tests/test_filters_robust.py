@@ -3,22 +3,33 @@ scenario the filters beat dead reckoning with errors the size their covariance c
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from testbed import models
-from testbed.estimators import build_estimators
+from testbed.loop.estimation import build_estimators
+from testbed.loop.sensing import lidar_noise
 from testbed.run import run_scenario
 from testbed.scenario import find_scenario, load_scenario
 
-from .test_estimators import DT, LANDMARKS, L
+from .test_estimators import DT, LANDMARKS, L, landmark_measurement
+
+
+def paper_estimators(x0: np.ndarray) -> dict:
+    """The paper scenario's estimators, as a run builds them, outside a run."""
+    scenario = load_scenario(find_scenario("paper"))
+    return build_estimators(scenario.estimators, x0, L, DT,
+                            {models.RANGE_BEARING.name: lidar_noise(scenario)}, 0, scenario.path)
 
 
 def test_every_estimator_survives_blackouts_and_outliers():
-    config = load_scenario(find_scenario("paper")).estimators
     x = np.array([0.0, 0.0, 0.0])
-    estimators = build_estimators(config, x, L, DT)
-    assert [e.name for e in estimators] == ["odometry", "ekf", "ukf", "faukf", "aukf"]
+    named = paper_estimators(x)
+    assert list(named) == ["odometry", "ekf", "ukf", "faukf", "aukf"]
+    estimators = list(named.values())
+    R = lidar_noise(load_scenario(find_scenario("paper")))
     rng = np.random.default_rng(5)
     outliers = 0
     for k in range(15000):  # 300 s at 50 Hz
@@ -40,26 +51,26 @@ def test_every_estimator_survives_blackouts_and_outliers():
                     z[0] += [rng.uniform(0.5, 2.0), rng.uniform(-3.0, 3.0)]
                     outliers += 1
             for e in estimators:
-                e.update(z, at)
+                e.update(landmark_measurement(z, at, R))
         if k % 100 == 0:
             for e in estimators:
                 assert np.all(np.isfinite(e.x)) and np.all(np.isfinite(e.P)), e.name
                 assert np.allclose(e.P, e.P.T), e.name
-                assert np.all(np.linalg.eigvalsh(e.P) > 0), e.name
+                assert np.all(np.linalg.eigvalsh(e.P) > 0)
                 assert -np.pi < e.x[2] <= np.pi
     assert outliers > 50
-    for e in estimators[1:]:
-        assert e.rejected >= outliers // 2, e.name
-        assert e.updates > 2500, e.name  # of 3000 observations, a tenth of the scans wild
-        R = e.measurement_noise
-        assert np.all(np.isfinite(R)) and np.all(np.linalg.eigvalsh(R) > 0), e.name
+    for name, e in list(named.items())[1:]:
+        assert e.rejected >= outliers // 2, name
+        assert e.updates > 2500, name  # of 3000 observations, a tenth of the scans wild
+    for name in ("faukf", "aukf"):  # the adapted R stays a covariance
+        adapted = named[name].R
+        assert np.all(np.isfinite(adapted)) and np.all(np.linalg.eigvalsh(adapted) > 0), name
 
 
 def test_updates_with_no_landmarks_change_nothing():
-    config = load_scenario(find_scenario("paper")).estimators
-    for e in build_estimators(config, np.array([1.0, 2.0, 0.5]), L, DT):
+    for e in paper_estimators(np.array([1.0, 2.0, 0.5])).values():
         x, P = e.x.copy(), e.P.copy()
-        e.update(np.zeros((0, 2)), np.zeros((0, 2)))
+        e.update(landmark_measurement(np.zeros((0, 2)), np.zeros((0, 2)), np.eye(2)))
         np.testing.assert_array_equal(e.x, x)
         np.testing.assert_array_equal(e.P, P)
         assert e.innovation.shape == (0,)
@@ -72,24 +83,23 @@ def paper_run(request):
 
 def test_filters_beat_dead_reckoning_on_the_paper_scenario(paper_run):
     s = paper_run.summary
-    assert s["goal_reached"] and s["collisions"] == 0 and s["estimator_in_loop"] == "faukf"
-    odometry = s["estimators"]["odometry"]["rmse_pos"]
+    assert s.goal_reached and s.collisions == 0 and s.estimator_in_loop == "faukf"
+    odometry = s.estimators["odometry"].rmse_pos
     for name in ("ekf", "ukf", "faukf", "aukf"):
-        e = s["estimators"][name]
-        assert e["rmse_pos"] < 0.5 * odometry, name
-        assert e["updates"] > 20, name
+        e = s.estimators[name]
+        assert e.rmse_pos < 0.5 * odometry, name
+        assert e.updates > 20, name
 
 
 def test_errors_are_the_size_the_covariances_claim(paper_run):
-    for name, e in paper_run.summary["estimators"].items():
-        for key, value in e.items():
-            assert np.isfinite(value), (name, key)
+    for name, e in paper_run.summary.estimators.items():
+        for key, value in dataclasses.asdict(e).items():
+            if isinstance(value, float):
+                assert np.isfinite(value), (name, key)
         # mean NEES of the position is 2 for a consistent estimator, of the pose 3: errors
         # the size of the covariance within a factor of three (in NEES) for the filters, and
         # loosely for dead reckoning, whose Q is set for the filters' short horizons between
         # scans and so overstates its slow drift
         low, high = (0.02, 20) if name == "odometry" else (2 / 3, 6)
-        assert low < e["nees_mean"] < high, name
-        assert 1.5 * low < e["nees3_mean"] < 1.5 * high, name
-    for name in ("faukf", "aukf"):
-        assert paper_run.summary["estimators"][name]["r_trace_final"] > 0
+        assert low < e.nees_mean < high, name
+        assert 1.5 * low < e.nees3_mean < 1.5 * high, name

@@ -11,13 +11,16 @@ import skfuzzy
 from skfuzzy import control
 
 from testbed import models
-from testbed.estimators import build_estimators, fuzzy_system
+from testbed.config import FuzzyParams
+from testbed.estimators import fuzzy_system
 from testbed.estimators.fuzzy import Trapezoid
+from testbed.loop.estimation import build_estimators
 from testbed.scenario import find_scenario, load_scenario
 
-from .test_estimators import DT, LANDMARKS, L
+from .test_estimators import DT, LANDMARKS, L, landmark_measurement
 
-FUZZY = load_scenario(find_scenario("paper")).estimators.fuzzy
+PAPER = load_scenario(find_scenario("paper"))
+FUZZY = next(spec.params for spec in PAPER.estimators.run if spec.name == "faukf")
 
 
 def _skfuzzy_system(input_step: float):
@@ -58,6 +61,12 @@ def test_fuzzy_system_shape():
     assert lo <= min(outputs) and max(outputs) <= hi
 
 
+def test_the_paper_scenario_uses_the_documented_fuzzy_defaults():
+    assert FuzzyParams() == FUZZY
+    assert FUZZY.window == 20 and FUZZY.dom == "trace"
+    assert FUZZY.ZE == (0.6, 1.0, 1.0, 1.6) and FUZZY.output_range == (-0.6, 0.6)
+
+
 def test_trapezoid_corners_and_shoulders():
     t = Trapezoid.triangle(0.0, 1.0, 3.0)
     np.testing.assert_allclose(t(np.array([-1, 0, 0.5, 1, 2, 3, 4])), [0, 0, 0.5, 1, 0.5, 0, 0])
@@ -70,14 +79,15 @@ def test_trapezoid_corners_and_shoulders():
 def _adapt(r_scale: float, dom: str, seconds: float = 60.0):
     """Run an FAUKF whose R is ``r_scale`` times the true measurement noise's on a synthetic
     stream with exact odometry; returns its DOM history and tr(R) / tr(R_0)."""
-    config = load_scenario(find_scenario("paper")).estimators
     sigma_r, sigma_b = 0.03, math.radians(0.5)
+    spec = next(spec for spec in PAPER.estimators.run if spec.name == "faukf")
     config = dataclasses.replace(
-        config, names=("faukf",), in_loop="faukf", range_sigma=sigma_r * math.sqrt(r_scale),
-        bearing_sigma=sigma_b * math.sqrt(r_scale),
-        fuzzy=dataclasses.replace(config.fuzzy, dom=dom))
+        PAPER.estimators, in_loop="faukf",
+        run=(dataclasses.replace(spec, params=dataclasses.replace(FUZZY, dom=dom)),))
+    R = np.diag([sigma_r**2, sigma_b**2]) * r_scale  # what the filter is told
     x = np.array([0.0, 0.0, 0.0])
-    (faukf,) = build_estimators(config, x, L, DT)
+    faukf = build_estimators(config, x, L, DT, {models.RANGE_BEARING.name: R}, 0,
+                             PAPER.path)["faukf"]
     trace0 = np.trace(faukf.R)
     rng = np.random.default_rng(11)
     doms, traces = [], []
@@ -89,7 +99,7 @@ def _adapt(r_scale: float, dom: str, seconds: float = 60.0):
             near = np.argsort(np.linalg.norm(LANDMARKS - x[:2], axis=1))[:2]
             z = models.measure(x, LANDMARKS[near])
             z += rng.normal(0, [sigma_r, sigma_b], z.shape)
-            faukf.update(z, LANDMARKS[near])
+            faukf.update(landmark_measurement(z, LANDMARKS[near], R))
             doms.append(faukf.adaptation.dom)
             traces.append(np.trace(faukf.R) / trace0)
     return np.array(doms), np.array(traces)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from testbed import models
-from testbed.footprint import Circle, Footprint, Rectangle
+from testbed.footprint import Circle, Footprint, Rectangle, world_footprint
 from testbed.scenario import find_scenario, load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -55,7 +55,7 @@ def test_footprint_signed_distances():
 
 def test_world_footprint_covers_walls_obstacles_and_poles():
     world = load_scenario(find_scenario("paper")).world
-    fp = world.footprint()
+    fp = world_footprint(world)
     for wall in world.walls:
         mid = np.mean([wall.start, wall.end], axis=0)
         assert fp.distance([mid])[0] < 0

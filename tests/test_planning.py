@@ -12,15 +12,23 @@ import sys
 import numpy as np
 import pytest
 
-from testbed import resources
+from testbed import registry, resources
 from testbed.cli import main
-from testbed.planning import PLANNERS, plan, plan_seed
-from testbed.run import configuration_space, run_scenario
+from testbed.footprint import world_footprint
+from testbed.loop.navigation import configuration_space
+from testbed.planning import PlannerSetup, plan_seed
+from testbed.registry import PLANNERS
+from testbed.run import run_scenario
 from testbed.scenario import find_scenario, load_scenario
 
 from .test_cli import recording_entities
 
 ROBOT_RADIUS = 0.0427  # [m] what PyBullet reports for diffbot (tests/test_robot.py)
+
+
+def plan(cspace, start, goal, spec, seed):
+    """One plan with the planner a scenario names, as the navigation stage makes it."""
+    return registry.build(spec.factory, PlannerSetup(cspace), spec.params).plan(start, goal, seed)
 
 
 def _sample(path: np.ndarray, step: float = 0.001) -> np.ndarray:
@@ -35,12 +43,13 @@ def _sample(path: np.ndarray, step: float = 0.001) -> np.ndarray:
 def test_planned_paths_keep_out_of_the_inflated_footprint(name):
     scenario = load_scenario(find_scenario(name))
     cspace = configuration_space(scenario, ROBOT_RADIUS)
-    result = plan(cspace, scenario.start[:2], scenario.goal, scenario.planner, plan_seed(0, 0))
+    result = plan(cspace, scenario.start[:2], scenario.goal, scenario.planner.spec,
+                  plan_seed(0, 0))
     assert result.exact
     np.testing.assert_allclose(result.path[0], scenario.start[:2])
     np.testing.assert_allclose(result.path[-1], scenario.goal)
     points = _sample(result.path)  # every millimetre along the path
-    footprint = scenario.world.footprint()
+    footprint = world_footprint(scenario.world)
     assert footprint.distance(points).min() > cspace.inflation
     assert footprint.inside_bounds(points, cspace.inflation).all()
     assert result.length <= result.raw_length + 1e-9
@@ -50,21 +59,24 @@ def test_planned_paths_keep_out_of_the_inflated_footprint(name):
 def test_the_same_seed_gives_the_same_path_and_another_seed_another():
     scenario = load_scenario(find_scenario("paper"))
     cspace = configuration_space(scenario, ROBOT_RADIUS)
-    runs = [plan(cspace, scenario.start[:2], scenario.goal, scenario.planner, seed)
+    runs = [plan(cspace, scenario.start[:2], scenario.goal, scenario.planner.spec, seed)
             for seed in (plan_seed(3, 0), plan_seed(3, 0), plan_seed(4, 0))]
     np.testing.assert_array_equal(runs[0].path, runs[1].path)
     np.testing.assert_array_equal(runs[0].tree, runs[1].tree)
     assert runs[0].path.shape != runs[2].path.shape or not np.allclose(runs[0].path, runs[2].path)
 
 
-@pytest.mark.parametrize("name", sorted(PLANNERS))
-def test_every_registered_planner_finds_a_clear_path(name):
+@pytest.mark.parametrize("name", sorted(PLANNERS.shipped))
+def test_every_shipped_planner_finds_a_clear_path(name):
     scenario = load_scenario(find_scenario("paper_route4"))
-    config = dataclasses.replace(scenario.planner, name=name, iterations=1500)
+    spec = scenario.planner.spec
+    found = PLANNERS.resolve(name, None, scenario.path.parent)
+    spec = dataclasses.replace(spec, name=name, factory=found.factory,
+                               params=dataclasses.replace(spec.params, iterations=1500))
     cspace = configuration_space(scenario, ROBOT_RADIUS)
-    result = plan(cspace, scenario.start[:2], scenario.goal, config, plan_seed(1, 0))
-    assert result.exact and result.planner == name
-    assert scenario.world.footprint().distance(_sample(result.path)).min() > cspace.inflation
+    result = plan(cspace, scenario.start[:2], scenario.goal, spec, plan_seed(1, 0))
+    assert result.exact and result.iterations == 1500
+    assert world_footprint(scenario.world).distance(_sample(result.path)).min() > cspace.inflation
     straight = float(np.linalg.norm(np.subtract(scenario.goal, scenario.start[:2])))
     assert straight <= result.length < 2.0 * straight  # quality is benchmarks/planning.py's
 
@@ -84,9 +96,13 @@ position = [0.5, 0.8]
 
 @pytest.mark.parametrize("start, goal, field, problem", [
     ([0.5, 0.5, 0.0], [1.5, 0.5], "goal", "cannot be reached from the start"),
-    ([0.95, 0.5, 0.0], [0.3, 0.3], "start", "does not fit there"),  # touches the wall
-    ([0.9, 0.5, 0.0], [0.3, 0.3], "start", "too close to an obstacle or the edge"),  # margin
-    ([0.5, 0.5, 0.0], [0.85, 0.5], "goal", "too close to an obstacle or the edge"),
+    ([0.95, 0.5, 0.0], [0.3, 0.3], "start",  # touches the wall
+     "too close to an obstacle or the edge: clearance 0.025 m, needs more than 0.043 m (the "
+     "robot's radius"),
+    ([0.9, 0.5, 0.0], [0.3, 0.3], "start",  # the margin
+     "too close to an obstacle or the edge: clearance 0.075 m, needs more than 0.130 m (the "
+     "robot's radius plus planner.margin_m)"),
+    ([0.5, 0.5, 0.0], [0.85, 0.5], "goal", "clearance 0.125 m, needs more than 0.130 m"),
 ])
 def test_start_and_goal_problems_are_one_line_before_anything_moves(write, capsys, start, goal,
                                                                        field, problem):
@@ -126,6 +142,6 @@ def test_a_robot_thrown_off_its_path_replans_and_still_arrives():
     # on the wet corner the slip throws this run off its path; it replans from its estimate
     result = run_scenario(load_scenario(find_scenario("slippery")), seed=3)
     s = result.summary
-    assert s["replans"] >= 1 and len(result.plans) == s["replans"] + 1
+    assert s.replans >= 1 and len(result.plans) == s.replans + 1
     assert all(r.t > 0 for r in result.plans[1:])
-    assert s["goal_reached"] and s["collisions"] == 0
+    assert s.goal_reached and s.collisions == 0

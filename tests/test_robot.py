@@ -74,7 +74,8 @@ def _drive(sim: Simulation, v_left: float, v_right: float, seconds: float) -> tu
 
 def test_robot_stays_upright_at_full_speed_and_full_turn_rate(make_scenario):
     scenario = make_scenario()
-    turn = scenario.controller.max_turn_rate * 0.05 / 2  # rim speed difference at full turn
+    max_turn_rate = math.radians(scenario.controller.spec.params.max_turn_rate_deg_s)
+    turn = max_turn_rate * 0.05 / 2  # rim speed difference at full turn
     top = scenario.robot.max_wheel_speed
     with Simulation(scenario) as sim:
         worst_tilt, worst_lift = 0.0, 0.0

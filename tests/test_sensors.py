@@ -8,21 +8,28 @@ import numpy as np
 import pytest
 
 from testbed import models
+from testbed.sensors.encoders import WheelEncoders
+from testbed.sensors.lidar import Lidar
 from testbed.sim import Simulation
 
 LIDAR_X = 0.022  # [m] the lidar sits this far ahead of the axle (see assets/urdf/diffbot.urdf)
 
 
+def lidar_of(sim: Simulation) -> Lidar:
+    return Lidar(sim.client, sim.robot, sim.scene, sim.scenario.lidar)
+
+
 def test_encoder_distance_matches_true_distance_on_a_straight_line(make_scenario):
     with Simulation(make_scenario(start=(-4.0, 0.0, 0.0))) as sim:
         robot = sim.robot
+        encoders = WheelEncoders(robot)
         start = robot.pose()
         rolled = 0.0
         for k in range(150):  # 3 s at 50 Hz, ramping up to 0.6 m/s
             v = min(0.6, 0.04 * (k + 1))
             robot.command(v, v)
             sim.step(sim.scenario.rates.substeps)
-            rolled += float(np.mean(robot.read_encoders()))
+            rolled += float(np.mean(encoders.distances()))
         travelled = float(np.hypot(*(robot.pose()[:2] - start[:2])))
     assert travelled > 1.5
     assert rolled == pytest.approx(travelled, rel=0.003)
@@ -32,11 +39,12 @@ def test_encoder_quantisation_reports_whole_ticks(make_scenario):
     scenario = make_scenario(extra="[robot]\nencoder_ticks_per_rev = 360\n")
     tick = 2 * math.pi / 360 * 0.015
     with Simulation(scenario) as sim:
+        encoders = WheelEncoders(sim.robot, scenario.robot.encoder_ticks_per_rev)
         increments = []
         for _ in range(50):
             sim.robot.command(0.3, 0.5)
             sim.step(sim.scenario.rates.substeps)
-            increments.append(sim.robot.read_encoders())
+            increments.append(encoders.distances())
     ticks = np.array(increments) / tick
     np.testing.assert_allclose(ticks, np.round(ticks), atol=1e-6)
     assert np.abs(ticks).max() > 5
@@ -58,7 +66,7 @@ position = [-0.9, 0.9]
 
 def test_lidar_range_to_a_wall_at_a_known_distance(make_scenario):
     with Simulation(make_scenario(world=WALL_AHEAD, goal=(0.0, 0.5))) as sim:
-        scan, _ = sim.lidar.scan()
+        scan, _ = lidar_of(sim).scan()
         face = 0.4 - 0.02
         origin_x = float(scan.origin[0])
         assert origin_x == pytest.approx(LIDAR_X, abs=1e-3)
@@ -88,7 +96,7 @@ def test_landmark_observation_matches_the_true_range_and_bearing(make_scenario, 
     world = _world_with([(3, *pole.round(6))])
     with Simulation(make_scenario(world=world, start=pose, goal=(1.5, 1.5))) as sim:
         true_pose = sim.robot.pose()
-        _, seen = sim.lidar.scan()
+        _, seen = lidar_of(sim).scan()
     assert list(seen.ids) == [3]
     expected = models.measure(true_pose, pole[None, :])[0]
     assert seen.ranges[0] == pytest.approx(expected[0], abs=0.005)
@@ -99,7 +107,7 @@ def test_landmark_behind_a_wall_is_not_seen(make_scenario):
     walls = "[[walls]]\nfrom = [0.2, -0.5]\nto = [0.2, 0.5]\nthickness = 0.02\n"
     world = _world_with([(1, 0.35, 0.0), (2, 0.0, 0.3)], walls)
     with Simulation(make_scenario(world=world, goal=(-1.0, -1.0))) as sim:
-        scan, seen = sim.lidar.scan()
+        scan, seen = lidar_of(sim).scan()
     assert 1 not in seen.ids
     assert (scan.landmark < 0).all()
     assert scan.ranges[45] == pytest.approx(0.19 - LIDAR_X, abs=2e-3)
@@ -110,7 +118,7 @@ def test_landmark_outside_the_field_of_view_is_not_seen(make_scenario):
     at = [(ident, LIDAR_X + 0.3 * math.cos(math.radians(a)), 0.3 * math.sin(math.radians(a)))
           for ident, a in ((1, 30.0), (2, -60.0), (3, 120.0))]
     with Simulation(make_scenario(world=_world_with(at), goal=(-1.0, -1.0))) as sim:
-        _, seen = sim.lidar.scan()
+        _, seen = lidar_of(sim).scan()
     assert list(seen.ids) == [1]
 
 
@@ -122,5 +130,5 @@ def test_every_landmark_can_be_seen_beyond_sixteen_per_compound(make_scenario):
         for ident, px, py in poles:
             # stand 0.3 m west of the pole, facing it
             sim.robot.place((px - 0.3 - LIDAR_X, py, 0.0))
-            _, seen = sim.lidar.scan()
+            _, seen = lidar_of(sim).scan()
             assert ident in seen.ids, f"landmark {ident} at ({px}, {py}) not seen"

@@ -25,10 +25,10 @@ def test_every_world_has_a_shipped_scenario():
 
 def test_shipped_scenario_runs_without_collisions(shipped_run):
     s = shipped_run.summary
-    assert s["collisions"] == 0
-    assert s["goal_distance_m"] < 0.3
-    assert s["max_tilt_deg"] < 5.0
-    assert s["distance_m"] > 3.0
+    assert s.collisions == 0
+    assert s.goal_distance_m < 0.3
+    assert s.max_tilt_deg < 5.0
+    assert s.distance_m > 3.0
 
 
 def test_landmarks_are_seen_about_once_a_second(shipped_run):

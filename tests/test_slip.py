@@ -16,7 +16,7 @@ from .conftest import DATA
 
 def _drift(result) -> float:
     """Final dead-reckoning position error per metre driven."""
-    return result.summary["estimators"]["odometry"]["final_error_m"] / result.summary["distance_m"]
+    return result.summary.estimators["odometry"].final_error_m / result.summary.distance_m
 
 
 @pytest.fixture(scope="module")
@@ -26,14 +26,14 @@ def paper_run():
 
 def test_dead_reckoning_drifts_a_realistic_amount_on_a_straight_line():
     result = run_scenario(load_scenario(DATA / "straight.toml"))
-    assert result.summary["distance_m"] > 5.0
+    assert result.summary.distance_m > 5.0
     assert abs(np.ptp(result.truth[:, 1])) < 0.05  # it really drove straight
     assert 0.002 <= _drift(result) <= 0.05
 
 
 def test_dead_reckoning_drifts_a_realistic_amount_with_turns():
     result = run_scenario(load_scenario(DATA / "turns.toml"))
-    assert result.summary["distance_m"] > 6.0
+    assert result.summary.distance_m > 6.0
     assert np.ptp(np.unwrap(result.truth[:, 2])) > 1.5  # it turned through 90 degrees
     assert 0.002 <= _drift(result) <= 0.05
 
@@ -44,7 +44,7 @@ def test_a_low_friction_zone_makes_dead_reckoning_drift_more():
     dry = dataclasses.replace(wet, world=dataclasses.replace(wet.world, zones=()))
     wet_result, dry_result = run_scenario(wet), run_scenario(dry)
     # the same route, with and without the wet patch under its turns
-    assert wet_result.summary["distance_m"] == pytest.approx(dry_result.summary["distance_m"],
+    assert wet_result.summary.distance_m == pytest.approx(dry_result.summary.distance_m,
                                                              rel=0.05)
     assert _drift(wet_result) >= 1.5 * _drift(dry_result)
     assert _drift(dry_result) >= 0.002

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
 import pytest
-from scipy.stats import chi2
 
 from testbed import sweep as sweep_module
 from testbed.cli import main
@@ -16,8 +16,8 @@ from testbed.sweep import anees_test, sweep
 TIMING = ("cpu_s_mean", "cpu_s_std")
 
 
-def _without_timing(summary: dict) -> dict:
-    clean = json.loads(json.dumps(summary))
+def _without_timing(summary) -> dict:
+    clean = json.loads(json.dumps(summary.to_json()))
     for row in clean.get("estimators", {}).values():
         for key in TIMING:
             row.pop(key)
@@ -33,26 +33,35 @@ def swept(tmp_path_factory):
 
 def test_a_sweep_writes_every_run_and_a_summary(swept):
     out, summary = swept
-    assert summary["runs"] == 4 and summary["failed"] == []
+    assert summary.runs == 4 and summary.failed == []
     for seed in range(4):
         run = json.loads((out / f"run-seed{seed}.json").read_text())
         assert run["seed"] == seed and run["goal_reached"]
         assert (out / f"run-seed{seed}.npz").is_file()
-    assert json.loads((out / "summary.json").read_text()) == json.loads(json.dumps(summary))
-    assert summary["goal_rate"] == 1.0 and summary["collisions"] == 0
+    assert json.loads((out / "summary.json").read_text()) == summary.to_json()
+    assert summary.goal_rate == 1.0 and summary.collisions == 0
     for name in ("odometry", "ekf", "ukf", "faukf", "aukf"):
-        e = summary["estimators"][name]
-        for key in ("rmse_pos_mean", "rmse_pos_std", "mae_x_mean", "mae_y_mean", "mae_theta_mean",
-                    "cpu_s_mean", "anees", "anees_low", "anees_high", "anees_in_bounds",
-                    "anees3", "anees3_low", "anees3_high", "anees3_in_bounds"):
-            assert np.isfinite(e[key]), (name, key)
-        low, high = chi2.ppf([0.025, 0.975], 2 * 4) / 4
-        assert e["anees_low"] == pytest.approx(low) and e["anees_high"] == pytest.approx(high)
-        low3, high3 = chi2.ppf([0.025, 0.975], 3 * 4) / 4
-        assert e["anees3_low"] == pytest.approx(low3)
-        assert e["anees3_high"] == pytest.approx(high3)
-        assert e["anees_consistent"] == (e["anees_in_bounds"] >= 0.9)
-    assert set(summary["comparisons"]) == {"faukf_vs_ukf", "faukf_vs_aukf"}
+        e = summary.estimators[name]
+        for key, value in dataclasses.asdict(e).items():
+            if isinstance(value, float):
+                assert np.isfinite(value), (name, key)
+        # chi-square quantiles from the tables: 2.180 and 17.535 at 8 degrees of freedom,
+        # 4.404 and 23.337 at 12, over N = 4 runs
+        assert e.anees_low == pytest.approx(2.180 / 4, abs=1e-3)
+        assert e.anees_high == pytest.approx(17.535 / 4, abs=1e-3)
+        assert e.anees3_low == pytest.approx(4.404 / 4, abs=1e-3)
+        assert e.anees3_high == pytest.approx(23.337 / 4, abs=1e-3)
+        assert e.anees_consistent == (e.anees_in_bounds >= 0.9)
+    # the in-loop estimator against every other, paired over the same seeds
+    assert list(summary.comparisons) == ["faukf_vs_odometry", "faukf_vs_ekf", "faukf_vs_ukf",
+                                         "faukf_vs_aukf"]
+    assert summary.comparisons["faukf_vs_odometry"].win_rate == 1.0
+    # diagnostics averaged over the runs, for the estimators that report them; on this short
+    # route (about a dozen landmark observations) the FAUKF's window of 20 never fills, so it
+    # reports tr(R) but no degree of match
+    assert set(summary.estimators["faukf"].diagnostics) == {"r_trace"}
+    assert set(summary.estimators["aukf"].diagnostics) == {"r_trace"}
+    assert summary.estimators["ekf"].diagnostics == {}
     header = (out / "anees.csv").read_text().splitlines()[0].split(",")
     assert header[0] == "t" and "faukf.anees" in header and "faukf.anees3" in header
 
@@ -88,9 +97,9 @@ def test_a_run_that_crashes_is_recorded_and_the_sweep_goes_on(tmp_path, monkeypa
 
     monkeypatch.setattr(sweep_module, "run_scenario", flaky)  # forked workers inherit it
     summary = sweep(find_scenario("paper_route3"), runs=3, out=tmp_path, jobs=2)
-    assert summary["runs"] == 2
-    assert summary["failed"] == [{"seed": 1,
-                                  "error": "RuntimeError: the simulated robot caught fire"}]
+    assert summary.runs == 2
+    assert summary.to_json()["failed"] == [
+        {"seed": 1, "error": "RuntimeError: the simulated robot caught fire"}]
     assert json.loads((tmp_path / "run-seed1.json").read_text())["error"].startswith(
         "RuntimeError")
 
@@ -116,21 +125,22 @@ def test_the_faukf_r_follows_a_noise_burst_up_and_back_down():
     from testbed.scenario import load_scenario
 
     result = run_scenario(load_scenario(find_scenario("noise_burst")), seed=0)
-    trace = result.adaptation["faukf"]
-    t, r = np.array(trace.times), np.array(trace.r_trace)
+    trace = result.diagnostics["faukf"]["r_trace"]
+    t, r = np.array(trace.times), np.array(trace.values)
     quiet = r[0]  # as configured
     assert r[t < 2.0].max() < 1.2 * quiet  # before the burst (2 s to 6 s) it barely moves
     assert r[(t >= 4.0) & (t < 8.0)].mean() > 3.0 * quiet  # up with the burst
     assert r[-1] < 2.0 * quiet < r.max() / 3.0  # and back down after it
 
 
+@pytest.mark.slow
 def test_on_a_noise_burst_the_faukf_beats_the_ukf(tmp_path):
     summary = sweep(find_scenario("noise_burst"), runs=20, out=tmp_path, jobs=2)
-    faukf, ukf = summary["estimators"]["faukf"], summary["estimators"]["ukf"]
-    assert faukf["rmse_pos_mean"] < ukf["rmse_pos_mean"]
-    comparison = summary["comparisons"]["faukf_vs_ukf"]
-    assert comparison["p_value"] < 0.05 and comparison["win_rate"] > 0.5
-    assert summary["goal_rate"] == 1.0 and summary["collisions"] == 0
+    faukf, ukf = summary.estimators["faukf"], summary.estimators["ukf"]
+    assert faukf.rmse_pos_mean < ukf.rmse_pos_mean
+    comparison = summary.comparisons["faukf_vs_ukf"]
+    assert comparison.p_value < 0.05 and comparison.win_rate > 0.5
+    assert summary.goal_rate == 1.0 and summary.collisions == 0
 
 
 def test_a_sweep_can_write_each_run_s_trajectories(tmp_path):
@@ -142,13 +152,20 @@ def test_a_sweep_can_write_each_run_s_trajectories(tmp_path):
             "aukf.tum", "ekf.tum", "faukf.tum", "odometry.tum", "steps.csv", "truth.tum", "ukf.tum"]
 
 
+@pytest.mark.slow
 def test_twenty_runs_of_the_paper_scenario(tmp_path):
     summary = sweep(find_scenario("paper"), runs=20, out=tmp_path, jobs=2)
-    assert summary["runs"] == 20 and summary["goal_rate"] == 1.0 and summary["collisions"] == 0
-    low, high = chi2.ppf([0.025, 0.975], 2 * 20) / 20
-    assert (round(low, 2), round(high, 2)) == (1.22, 2.97)  # METHOD.md: not [1.3, 2.79]
-    for name, e in summary["estimators"].items():
-        assert e["anees_low"] == pytest.approx(low) and e["anees_high"] == pytest.approx(high)
-        assert np.isfinite(e["anees"]) and 0.0 <= e["anees_in_bounds"] <= 1.0, name
-    filters = [summary["estimators"][n]["rmse_pos_mean"] for n in ("ekf", "ukf", "faukf", "aukf")]
-    assert max(filters) < 0.5 * summary["estimators"]["odometry"]["rmse_pos_mean"]
+    assert summary.runs == 20 and summary.goal_rate == 1.0 and summary.collisions == 0
+    for name, e in summary.estimators.items():
+        # METHOD.md: the two-sided 95% interval for N = 20 is [1.22, 2.97] (the paper's
+        # [1.3, 2.79] is the 90% one); for the pose [2.02, 4.16]
+        assert (round(e.anees_low, 2), round(e.anees_high, 2)) == (1.22, 2.97), name
+        assert (round(e.anees3_low, 2), round(e.anees3_high, 2)) == (2.02, 4.16), name
+    # dead reckoning drifts: its NEES falls far below 2 (its Q is set for the filters' short
+    # horizons between scans), so it is never inside the interval
+    assert summary.estimators["odometry"].anees_in_bounds == 0.0
+    assert summary.estimators["odometry"].anees < 1.22
+    filters = [summary.estimators[n].rmse_pos_mean for n in ("ekf", "ukf", "faukf", "aukf")]
+    assert max(filters) < 0.5 * summary.estimators["odometry"].rmse_pos_mean
+    for name in ("ekf", "ukf", "faukf", "aukf"):
+        assert summary.estimators[name].anees_in_bounds > 0.2, name

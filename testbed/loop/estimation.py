@@ -69,6 +69,15 @@ def build_estimator(spec: ComponentSpec, setup: EstimatorSetup, file: Path) -> A
     return estimator
 
 
+def build_estimators(config: EstimatorsConfig, x0: Array, wheel_base: float, dt: float,
+                     noise: Mapping[str, Array], seed: int, file: Path) -> dict[str, Any]:
+    """The estimators of ``config.run``, by name in that order, all starting from ``x0``
+    (also for replaying a recorded stream through them outside a run)."""
+    setups = estimator_setups(config, x0, wheel_base, dt, noise, seed)
+    return {setup.name: build_estimator(spec, setup, file)
+            for spec, setup in zip(config.run, setups, strict=True)}
+
+
 @dataclass
 class DiagnosticSeries:
     """One diagnostic of one estimator at each update that reported it."""

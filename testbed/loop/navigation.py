@@ -74,7 +74,7 @@ def check_plannable(scenario: Scenario, cspace: ConfigurationSpace) -> None:
 
 
 def build_controller(scenario: Scenario, wheel_base: float, dt: float) -> Any:
-    spec = scenario.controller.controller
+    spec = scenario.controller.spec
     setup = ControllerSetup(wheel_base, dt, scenario.goal, scenario.controller.goal_tolerance)
     try:
         return registry.build(spec.factory, setup, spec.params)
@@ -84,7 +84,7 @@ def build_controller(scenario: Scenario, wheel_base: float, dt: float) -> Any:
 
 
 def build_planner(scenario: Scenario, cspace: ConfigurationSpace) -> Any:
-    spec = scenario.planner.planner
+    spec = scenario.planner.spec
     try:
         return registry.build(spec.factory, PlannerSetup(cspace), spec.params)
     except Exception as err:
@@ -116,7 +116,7 @@ class Navigation:
             self.planner = build_planner(scenario, self.cspace)
             first = self._plan(0.0, scenario.start[:2])
             if first is None:
-                raise ConfigError(scenario.path, "planner", f"{scenario.planner.planner.name} "
+                raise ConfigError(scenario.path, "planner", f"{scenario.planner.spec.name} "
                                   "found no path from the start to the goal")
             route = first.path[1:]
             self.route_length = first.length
@@ -126,7 +126,7 @@ class Navigation:
 
     def _plan(self, t: float, here: tuple[float, float]) -> Plan | None:
         """A plan from ``here`` (recorded), or None if the planner found no exact path."""
-        spec = self.scenario.planner.planner
+        spec = self.scenario.planner.spec
         began = time.perf_counter()
         plan = self.planner.plan(here, self.scenario.goal, plan_seed(self.seed, len(self.plans)))
         if not plan.exact:
