@@ -17,14 +17,17 @@ exactly this path.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import hashlib
 import importlib
 import importlib.metadata
+import importlib.util
 import inspect
 import re
 import sys
 import typing
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -95,9 +98,8 @@ class Registry:
         else:
             known = self.find(name)
             if known is None:
-                raise ComponentError(
-                    f"no {self.kind} named {name!r} (known: {', '.join(self.names())}); a "
-                    f"plug-in of your own is named by its class, 'module:Class'")
+                raise ComponentError(f"no {self.kind} named {name!r} (known: "
+                                     f"{', '.join(self.names())})")
             found = known
         check_factory(found.factory, self.required, self.kind)
         return found
@@ -105,7 +107,9 @@ class Registry:
 
 def import_object(reference: str, folder: Path | None) -> Any:
     """The object a ``module:attribute`` reference names. With ``folder``, a module file there
-    (``module.py`` or ``module/__init__.py``) is imported in preference to one on sys.path."""
+    (``module.py``, or a package ``module/``) is imported in preference to one on sys.path;
+    a single file under a name of its own, so that different folders' same-named plug-ins
+    never meet."""
     if not _REFERENCE.match(reference):
         raise ComponentError(f"{reference!r} is not an import path of the form 'module:Class'")
     module_name, attribute = reference.split(":")
@@ -131,19 +135,47 @@ def _origin(module: Any) -> str:
     return str(getattr(module, "__file__", None) or "built in")
 
 
+@contextlib.contextmanager
+def _on_path(folder: Path) -> Iterator[None]:
+    """``folder`` first on sys.path for the duration, so a plug-in's own imports of modules
+    beside it resolve."""
+    entry = str(folder)
+    sys.path.insert(0, entry)
+    try:
+        yield
+    finally:
+        sys.path.remove(entry)
+
+
+def _load_file(module_name: str, file: Path) -> Any:
+    """The module in ``file``, imported under a name of its own (derived from the file's
+    path), so that two scenarios' folders may each hold a ``filters.py``."""
+    digest = hashlib.sha1(str(file).encode("utf-8")).hexdigest()[:12]
+    private = f"_testbed_plugin_{digest}_{module_name}"
+    if private in sys.modules:
+        return sys.modules[private]
+    spec = importlib.util.spec_from_file_location(private, file)
+    if spec is None or spec.loader is None:
+        raise ComponentError(f"{file} cannot be imported")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[private] = module
+    try:
+        with _on_path(file.parent):
+            spec.loader.exec_module(module)
+    except BaseException:
+        del sys.modules[private]
+        raise
+    return module
+
+
 def _import_module(module_name: str, folder: Path | None) -> Any:
     local = _local_module(folder, module_name) if folder is not None else None
-    loaded = sys.modules.get(module_name)
-    if local is not None and loaded is not None:
-        origin = getattr(loaded, "__file__", None)
-        if origin is None or Path(origin).resolve() != local:
-            raise ComponentError(f"module {module_name} is already imported from "
-                                 f"{_origin(loaded)}, not from {local}; give the plug-in "
-                                 f"module a name of its own")
-    added = local is not None and str(folder) not in sys.path
-    if added:
-        sys.path.insert(0, str(folder))
     try:
+        if local is not None and "." not in module_name and local.name != "__init__.py":
+            return _load_file(module_name, local)
+        if local is not None and folder is not None:
+            with _on_path(folder):
+                return importlib.import_module(module_name)
         return importlib.import_module(module_name)
     except ModuleNotFoundError as err:
         if err.name is not None and (module_name == err.name
@@ -151,12 +183,11 @@ def _import_module(module_name: str, folder: Path | None) -> Any:
             where = f"in {folder} or " if folder is not None else ""
             raise ComponentError(f"no module named {module_name!r} {where}on sys.path") from None
         raise ComponentError(f"importing {module_name} failed: {err}") from None
+    except ComponentError:
+        raise
     except Exception as err:
         raise ComponentError(f"importing {module_name} failed: {type(err).__name__}: "
                              f"{err}") from None
-    finally:
-        if added:
-            sys.path.remove(str(folder))
 
 
 def params_type(factory: Factory) -> type | None:
@@ -196,8 +227,8 @@ def check_factory(factory: Any, required: tuple[str, ...], kind: str) -> None:
     if isinstance(factory, type):
         missing = [m for m in required if not callable(getattr(factory, m, None))]
         if missing:
-            raise ComponentError(f"class {factory.__qualname__} is not a {kind}: it has no "
-                                 f"{', '.join(m + '()' for m in missing)}")
+            raise ComponentError(f"class {factory.__qualname__} does not meet the {kind} "
+                                 f"protocol: it has no {', '.join(m + '()' for m in missing)}")
     params_type(factory)
 
 

@@ -1,0 +1,293 @@
+"""Plug-ins: a user's estimator, planner and controller, by import path, by entry point and by
+registration, run in the same loop as ours and get the same outputs; a plug-in that is not
+there or does not fit is one line naming the file and the field."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from testbed.cli import main
+from testbed.registry import ESTIMATORS
+from testbed.run import run_scenario
+from testbed.scenario import load_scenario
+from testbed.sweep import sweep
+
+from .test_cli import recording_entities
+
+EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "plugins"
+
+
+@pytest.fixture(scope="module")
+def outside(tmp_path_factory):
+    """The example copied to a folder outside the repository, run there as a user would."""
+    folder = tmp_path_factory.mktemp("mine")
+    for item in EXAMPLE.iterdir():
+        if item.suffix in (".py", ".toml"):
+            shutil.copy(item, folder / item.name)
+    done = subprocess.run([sys.executable, "-m", "testbed", "run", "plugins.toml", "--quiet",
+                           "--json", "r.json", "--tum", "tum", "--record", "r.rrd"],
+                          cwd=folder, capture_output=True, text=True, timeout=300)
+    return folder, done
+
+
+def test_the_example_runs_from_a_folder_outside_the_repository(outside):
+    folder, done = outside
+    assert done.returncode == 0, done.stderr
+    assert done.stderr == ""
+    assert "complementary" in done.stdout and "fix_offset_m" in done.stdout
+    result = json.loads((folder / "r.json").read_text())
+    assert result["planner"] == "astar" and result["planning_s"] > 0
+    assert result["goal_reached"] and result["collisions"] == 0
+    assert list(result["estimators"])[-1] == "complementary"
+    mine = result["estimators"]["complementary"]
+    assert mine["updates"] > 20 and 0 < mine["rmse_pos"] < 0.05
+    assert mine["nees_mean"] > 0 and mine["final_error_m"] > 0
+    assert set(mine["diagnostics"]) == {"fix_offset_m"}
+    assert (folder / "tum" / "complementary.tum").is_file()
+    rows = recording_entities(folder / "r.rrd")
+    ticks = round(result["sim_s"] * 50) + 1
+    for series in ("/world/complementary/pose", "/world/complementary/covariance",
+                   "/errors/position/complementary", "/nees/complementary"):
+        assert rows.get(series) == ticks, series
+    assert rows.get("/world/complementary/path") == 1
+    # one diagnostic row per scan that saw a landmark
+    assert rows.get("/diagnostics/complementary/fix_offset_m") == \
+        result["lidar"]["scans_with_landmark"]
+
+
+def test_the_example_planner_keeps_clear_of_the_inflated_footprint(outside):
+    folder, _ = outside
+    scenario = load_scenario(folder / "plugins.toml")
+    assert scenario.planner.spec.name == "astar"
+    assert scenario.planner.spec.params.cell_m == 0.05
+    result = run_scenario(scenario)
+    plan = result.plans[0].plan
+    assert plan.exact and plan.length <= plan.raw_length
+    np.testing.assert_allclose(plan.path[0], scenario.start[:2])
+    np.testing.assert_allclose(plan.path[-1], scenario.goal)
+    cspace = result.cspace
+    for a, b in zip(plan.path[:-1], plan.path[1:], strict=True):
+        assert cspace.segment_free(tuple(a), tuple(b))
+
+
+def test_a_plug_in_estimator_can_be_the_one_in_the_loop(outside):
+    folder, _ = outside
+    scenario = folder / "in_loop.toml"
+    scenario.write_text(textwrap.dedent("""
+        extends = "paper"
+        name = "in_loop"
+        [estimators]
+        run = ["odometry", "faukf", "complementary"]
+        in_loop = "complementary"
+        [estimators.complementary]
+        class = "complementary:ComplementaryFilter"
+        """), encoding="utf-8")
+    result = run_scenario(load_scenario(scenario))
+    s = result.summary
+    assert s.estimator_in_loop == "complementary"
+    assert s.goal_reached and s.collisions == 0
+
+
+def test_a_sweep_compares_the_plug_in_with_ours(outside, tmp_path):
+    folder, _ = outside
+    summary = sweep(folder / "plugins.toml", runs=2, out=tmp_path, jobs=2)
+    assert summary.runs == 2
+    mine = summary.estimators["complementary"]
+    assert np.isfinite(mine.anees) and mine.rmse_pos_mean > 0
+    assert set(mine.diagnostics) == {"fix_offset_m"}
+    assert "faukf_vs_complementary" in summary.comparisons
+
+
+PLAIN = """
+world = "paper_room"
+duration_s = 8.0
+start = [0.4, 0.4, 0.0]
+goal = [1.6, 0.8]
+waypoints = [[1.6, 0.4]]
+"""
+
+ENTRY_FILTER = '''
+from testbed.estimators import ekf
+
+
+def make(setup):
+    """An installed package's estimator: our EKF under another name."""
+    return ekf(setup)
+'''
+
+
+def test_an_installed_package_registers_an_estimator_through_an_entry_point(tmp_path):
+    package = tmp_path / "site"
+    (package / "my_filters").mkdir(parents=True)
+    (package / "my_filters" / "__init__.py").write_text(ENTRY_FILTER, encoding="utf-8")
+    info = package / "my_filters-1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: my-filters\nVersion: 1.0\n",
+                                   encoding="utf-8")
+    (info / "entry_points.txt").write_text("[testbed.estimators]\nmine = my_filters:make\n",
+                                           encoding="utf-8")
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(PLAIN + '[estimators]\nrun = ["ekf", "mine"]\nin_loop = "ekf"\n',
+                        encoding="utf-8")
+    done = subprocess.run([sys.executable, "-m", "testbed", "run", str(scenario), "--quiet",
+                           "--json", str(tmp_path / "r.json")], capture_output=True,
+                          text=True, timeout=300, env={"PYTHONPATH": str(package),
+                                                       "PATH": "/usr/bin:/bin"})
+    assert done.returncode == 0, done.stderr
+    result = json.loads((tmp_path / "r.json").read_text())
+    assert list(result["estimators"]) == ["ekf", "mine"]
+    # the same filter on the same stream gives the same numbers, whatever its name
+    assert result["estimators"]["mine"]["rmse_pos"] == result["estimators"]["ekf"]["rmse_pos"]
+
+
+def test_a_script_registers_an_estimator_by_name(write):
+    from testbed.estimators import ukf
+
+    path = write("s.toml", PLAIN + '[estimators]\nrun = ["ekf", "scripted"]\nin_loop = "ekf"\n')
+    ESTIMATORS.register("scripted", ukf)
+    try:
+        result = run_scenario(load_scenario(path))
+    finally:
+        ESTIMATORS.unregister("scripted")
+    assert list(result.estimates) == ["ekf", "scripted"]
+    assert result.summary.estimators["scripted"].updates > 0
+
+
+SLOW_CONTROLLER = '''
+from dataclasses import dataclass, replace
+
+from testbed.config import FollowerParams
+from testbed.control import WaypointFollower
+from testbed.plugins import param
+
+
+@dataclass(frozen=True)
+class Cautious:
+    speed_m_s: float = param(0.4, positive=True)
+
+
+class CautiousFollower(WaypointFollower):
+    """Our follower, at a speed of its own."""
+
+    def __init__(self, setup, params: Cautious) -> None:
+        super().__init__(setup, replace(FollowerParams(), speed_m_s=params.speed_m_s))
+'''
+
+
+def test_a_plug_in_controller_drives_the_robot(write):
+    write("cautious.py", SLOW_CONTROLLER)
+    fast = run_scenario(load_scenario(write("fast.toml", PLAIN)))
+    slow = run_scenario(load_scenario(write("slow.toml", PLAIN + textwrap.dedent("""
+        [controller]
+        class = "cautious:CautiousFollower"
+        speed_m_s = 0.3
+        """))))
+    assert slow.scenario.controller.spec.name == "CautiousFollower"
+    assert slow.summary.goal_reached and fast.summary.goal_reached
+    assert slow.summary.time_to_goal_s > 1.5 * fast.summary.time_to_goal_s
+
+
+NOT_A_FILTER = '''
+class Halfway:
+    """Has predict but no update."""
+
+    def __init__(self, setup):
+        self.x = setup.x0
+
+    def predict(self, u):
+        pass
+
+
+class NoCovariance:
+    def __init__(self, setup):
+        self.x = setup.x0
+
+    def predict(self, u):
+        pass
+
+    def update(self, measurement):
+        pass
+
+
+class Broken:
+    def __init__(self, setup):
+        raise RuntimeError("the filter could not find its calibration")
+
+    def predict(self, u):
+        pass
+
+    def update(self, measurement):
+        pass
+
+
+def untyped(setup, params):
+    return None
+'''
+
+PLUGIN_CASES = {
+    "unknown name": ('[estimators]\nrun = ["ekf", "mine"]\nin_loop = "ekf"\n',
+                     "estimators.run[1]",
+                     "no estimator named 'mine' (known: odometry, ekf, ukf, faukf, aukf); for a "
+                     'plug-in, set estimators.mine.class = "module:Class"'),
+    "no such module": ('[estimators]\nrun = ["mine"]\nin_loop = "mine"\n'
+                       '[estimators.mine]\nclass = "nowhere:Filter"\n',
+                       "estimators.mine.class", "no module named 'nowhere' in "),
+    "no such class": ('[estimators]\nrun = ["mine"]\nin_loop = "mine"\n'
+                      '[estimators.mine]\nclass = "filters:Nothing"\n',
+                      "estimators.mine.class", "has no attribute 'Nothing'"),
+    "not an import path": ('[estimators]\nrun = ["mine"]\nin_loop = "mine"\n'
+                           '[estimators.mine]\nclass = "filters.Halfway"\n',
+                           "estimators.mine.class", "is not an import path of the form"),
+    "missing a method": ('[estimators]\nrun = ["mine"]\nin_loop = "mine"\n'
+                         '[estimators.mine]\nclass = "filters:Halfway"\n',
+                         "estimators.mine.class",
+                         "class Halfway does not meet the estimator protocol: it has no "
+                         "update()"),
+    "missing its covariance": ('[estimators]\nrun = ["mine"]\nin_loop = "mine"\n'
+                               '[estimators.mine]\nclass = "filters:NoCovariance"\n',
+                               "estimators.mine", "is not an estimator: it has no P"),
+    "failing to build": ('[estimators]\nrun = ["mine"]\nin_loop = "mine"\n'
+                         '[estimators.mine]\nclass = "filters:Broken"\n', "estimators.mine",
+                         "RuntimeError: the filter could not find its calibration"),
+    "params without a dataclass": ('[estimators]\nrun = ["mine"]\nin_loop = "mine"\n'
+                                   '[estimators.mine]\nclass = "filters:untyped"\n',
+                                   "estimators.mine.class", "needs a dataclass type annotation"),
+    "a key its parameters lack": ('[estimators.faukf]\nwindwo = 10\n', "estimators.faukf.windwo",
+                                  "unknown key (did you mean 'window'?)"),
+    "a parameter of the wrong type": ('[estimators.faukf]\ndom = 3\n', "estimators.faukf.dom",
+                                      "must be a string"),
+    "a parameter's own check": ('[estimators.faukf]\nZE = [1.0, 0.6, 1.0, 1.6]\n',
+                                "estimators.faukf.ZE", "corners must be ordered"),
+    "a hostile estimator name": ('[estimators]\nrun = ["../../x"]\nin_loop = "../../x"\n',
+                                 "estimators.run[0]", "is not a usable name"),
+    "an unknown planner": ('[planner]\nname = "dijkstra"\n', "planner.name",
+                           "no planner named 'dijkstra' (known: rrtstar, informed_rrtstar, "
+                           "bitstar, prmstar)"),
+    "a planner without plan()": ('[planner]\nclass = "filters:NoCovariance"\n', "planner.class",
+                                 "does not meet the planner protocol: it has no plan()"),
+    "a controller's unknown key": ('[controller]\nlookahed_m = 0.3\n', "controller.lookahed_m",
+                                   "did you mean 'lookahead_m'?"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(PLUGIN_CASES))
+def test_a_plug_in_that_is_not_there_or_does_not_fit_is_one_clear_line(case, write, capsys):
+    extra, field, problem = PLUGIN_CASES[case]
+    write("filters.py", NOT_A_FILTER)
+    scenario = write("scenario.toml", PLAIN.replace("waypoints = [[1.6, 0.4]]\n", "") + extra)
+    code = main(["run", str(scenario), "--quiet", "--json", str(scenario.parent / "r.json")])
+    out, err = capsys.readouterr()
+    assert code == 2 and out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith(f"testbed: error: {scenario}: {field}: "), lines[0]
+    assert problem in lines[0]
+    assert not (scenario.parent / "r.json").exists()
