@@ -17,9 +17,10 @@ import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
 from testbed import models
-from testbed.estimators import build_estimators
-from testbed.estimators.common import residual
-from testbed.estimators.ukf import measurement_mean, state_mean
+from testbed.estimators.ukf import state_mean
+from testbed.loop.estimation import build_estimators
+from testbed.loop.sensing import lidar_noise
+from testbed.models import range_bearing_mean, range_bearing_residual
 from testbed.run import run_scenario
 from testbed.scenario import find_scenario, load_scenario
 
@@ -27,21 +28,12 @@ REPEATS = 7
 
 
 def record_stream(scenario):
+    """Each control tick's wheel distances and, on a scan, the lidar's measurement."""
     result = run_scenario(scenario)
-    landmarks = {m.id: m.position for m in scenario.world.landmarks}
-    ticks_per_scan = scenario.rates.ticks_per_scan
-    scans = {round(r.t * scenario.rates.control_hz): r.observations for r in result.scans}
-    stream = []
-    for k, u in enumerate(result.encoders):
-        obs = scans.get(k)
-        if obs is None:
-            stream.append((u, None, None))
-            continue
-        z = np.column_stack([obs.ranges, obs.bearings])
-        at = np.array([landmarks[int(i)] for i in obs.ids]).reshape(-1, 2)
-        stream.append((u, z, at))
-    assert sum(s[1] is not None for s in stream) == len(result.scans)
-    del ticks_per_scan
+    scans = {round(r.t * scenario.rates.control_hz): r.measurement
+             for r in result.readings["lidar"]}
+    stream = [(u, scans.get(k)) for k, u in enumerate(result.encoders)]
+    assert sum(m is not None for _, m in stream) == len(result.scans)
     return stream
 
 
@@ -52,15 +44,15 @@ def replay(make, stream) -> tuple[float, float, int, int]:
         estimator = make()
         p_time = u_time = 0.0
         predicts = updates = 0
-        for k, (u, z, at) in enumerate(stream):
+        for k, (u, measurement) in enumerate(stream):
             if k > 0:
                 began = time.perf_counter()
                 estimator.predict(u)
                 p_time += time.perf_counter() - began
                 predicts += 1
-            if z is not None:
+            if measurement is not None:
                 began = time.perf_counter()
-                estimator.update(z, at)
+                estimator.update(measurement)
                 u_time += time.perf_counter() - began
                 updates += 1
         predict_s.append(p_time)
@@ -74,7 +66,6 @@ class FilterpyUKF:
     def __init__(self, ours) -> None:
         sigma = ours.sigma
         self.q = ours.process_cov
-        self.R = ours.R
 
         def x_residual(a, b):
             d = a - b
@@ -87,18 +78,21 @@ class FilterpyUKF:
             points=MerweScaledSigmaPoints(3, sigma.alpha, sigma.beta, sigma.kappa,
                                           subtract=x_residual),
             x_mean_fn=state_mean,
-            z_mean_fn=lambda s, w: measurement_mean(s.reshape(len(s), -1, 2), w).ravel(),
+            z_mean_fn=lambda s, w: range_bearing_mean(s.reshape(len(s), -1, 2), w).ravel(),
             residual_x=x_residual,
-            residual_z=lambda a, b: residual(a.reshape(-1, 2), b.reshape(-1, 2)).ravel())
+            residual_z=lambda a, b: range_bearing_residual(a.reshape(-1, 2),
+                                                           b.reshape(-1, 2)).ravel())
         self.kf.x, self.kf.P = ours.x.copy(), ours.P.copy()
 
     def predict(self, u) -> None:
         self.kf.Q = self.q(self.kf.x, u)
         self.kf.predict(u=u)
 
-    def update(self, z, at) -> None:
-        if len(z):
-            self.kf.update(z.ravel(), R=np.kron(np.eye(len(z)), self.R), at=at)
+    def update(self, measurement) -> None:
+        if len(measurement):
+            self.kf.update(measurement.z.ravel(),
+                           R=np.kron(np.eye(len(measurement)), measurement.R),
+                           at=measurement.args)
 
 
 def main() -> None:
@@ -107,13 +101,15 @@ def main() -> None:
     config = scenario.estimators
     start = np.array(scenario.start)
 
-    def make(name):
-        return lambda: next(e for e in build_estimators(config, start, 0.05, 0.02)
-                            if e.name == name)
+    noise = {models.RANGE_BEARING.name: lidar_noise(scenario)}
 
-    print(f"stream: {len(stream)} ticks, {sum(z is not None for _, z, _ in stream)} scans, "
-          f"{sum(len(z) for _, z, _ in stream if z is not None)} landmark observations; "
-          f"median of {REPEATS} replays")
+    def make(name):
+        return lambda: build_estimators(config, start, 0.05, 0.02, noise, 0,
+                                        scenario.path)[name]
+
+    scans = [m for _, m in stream if m is not None]
+    print(f"stream: {len(stream)} ticks, {len(scans)} scans, "
+          f"{sum(len(m) for m in scans)} landmark observations; median of {REPEATS} replays")
     print(f"{'estimator':<10} {'us/predict':>10} {'us/update':>10} {'total ms':>9}")
     totals = {}
     for name in config.names:

@@ -22,14 +22,16 @@ import dataclasses
 import math
 import statistics
 import time
+from pathlib import Path
 
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from testbed import resources
-from testbed.planning import PLANNERS, plan, plan_seed
-from testbed.run import configuration_space
+from testbed import registry, resources
+from testbed.loop.navigation import configuration_space
+from testbed.planning import PlannerSetup, plan_seed
+from testbed.registry import PLANNERS
 from testbed.scenario import find_scenario, load_scenario
 
 ROBOT_RADIUS = 0.0427  # [m] diffbot's, as PyBullet reports it
@@ -127,16 +129,18 @@ def main() -> None:
         routes.append((name, scenario, cspace, best))
     print(f"\n{args.runs} runs a route, {args.budget:g} s budget, simplified")
     print(f"{'planner':<17} {'median ratio':>12} {'worst ratio':>11} {'median s':>9}")
-    for planner in PLANNERS:
+    for name in PLANNERS.shipped:
         ratios, seconds = [], []
+        factory = PLANNERS.resolve(name, None, Path.cwd()).factory
         for _, scenario, cspace, best in routes:
-            config = dataclasses.replace(scenario.planner, name=planner, time_s=args.budget)
+            params = dataclasses.replace(scenario.planner.spec.params, time_s=args.budget)
+            planner = registry.build(factory, PlannerSetup(cspace), params)
             for run in range(args.runs):
-                result = plan(cspace, scenario.start[:2], scenario.goal, config,
-                              plan_seed(run, 0))
+                began = time.perf_counter()
+                result = planner.plan(scenario.start[:2], scenario.goal, plan_seed(run, 0))
+                seconds.append(time.perf_counter() - began)
                 ratios.append(result.length / best if result.exact else math.inf)
-                seconds.append(result.planning_s)
-        print(f"{planner:<17} {statistics.median(ratios):>12.4f} {max(ratios):>11.4f} "
+        print(f"{name:<17} {statistics.median(ratios):>12.4f} {max(ratios):>11.4f} "
               f"{statistics.median(seconds):>9.2f}", flush=True)
 
 

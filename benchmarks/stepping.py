@@ -59,8 +59,7 @@ def main() -> None:
     for name in resources.shipped_names("scenario"):
         result = run_scenario(load_scenario(find_scenario(name)))
         s = result.summary
-        print(f"{name:<12} {s['sim_s']:>6.2f} {s['wall_s']:>7.2f} "
-              f"{s['sim_s'] / s['wall_s']:>11.1f}")
+        print(f"{name:<12} {s.sim_s:>6.2f} {s.wall_s:>7.2f} {s.sim_s / s.wall_s:>11.1f}")
 
 
 if __name__ == "__main__":

@@ -118,8 +118,12 @@ def _cmd_view(args: argparse.Namespace) -> int:
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
+    from testbed.registry import CONTROLLERS, ESTIMATORS, PLANNERS
+
     for kind in ("scenario", "world"):
         print(f"{kind}s: {', '.join(resources.shipped_names(kind))}")
+    for registry in (ESTIMATORS, PLANNERS, CONTROLLERS):
+        print(f"{registry.kind}s: {', '.join(registry.names())}")
     return 0
 
 
@@ -167,7 +171,8 @@ def _parser() -> argparse.ArgumentParser:
     view.add_argument("file", type=Path, metavar="FILE.rrd")
     view.set_defaults(handler=_cmd_view)
 
-    listing = verbs.add_parser("list", help="list the shipped scenarios and worlds")
+    listing = verbs.add_parser("list", help="list the shipped scenarios and worlds, and the "
+                                            "estimators, planners and controllers by name")
     listing.set_defaults(handler=_cmd_list)
     return parser
 

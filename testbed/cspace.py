@@ -109,10 +109,22 @@ class ConfigurationSpace:
     def connected(self, a: tuple[float, float], b: tuple[float, float]) -> bool:
         """Whether two free points lie in the same connected region of free space."""
         labels, _ = ndimage.label(self.free_mask())
-        ia = np.round((np.asarray(a) - self.origin) / self.resolution).astype(int)
-        ib = np.round((np.asarray(b) - self.origin) / self.resolution).astype(int)
-        la, lb = labels[tuple(ia)], labels[tuple(ib)]
+        la, lb = self._region(labels, a), self._region(labels, b)
         return bool(la != 0 and la == lb)
+
+    def _region(self, labels: NDArray[np.int32], xy: tuple[float, float]) -> int:
+        """The free region a point belongs to (0: none): that of the clearest free node of
+        the grid cell it lies in. A free point's interpolated clearance is a mean of its
+        cell's four nodes, so one of them is free, though the nearest may not be."""
+        g = (np.asarray(xy, dtype=float) - self.origin) / self.resolution
+        nx, ny = self.grid.shape
+        i0 = min(max(int(np.floor(g[0])), 0), nx - 1)
+        j0 = min(max(int(np.floor(g[1])), 0), ny - 1)
+        corners = {(min(i0 + di, nx - 1), min(j0 + dj, ny - 1)) for di in (0, 1) for dj in (0, 1)}
+        free = [c for c in corners if labels[c] != 0]
+        if not free:
+            return 0
+        return int(labels[max(free, key=lambda c: (self.grid[c], c))])
 
 
 def inflated_outlines(cspace: ConfigurationSpace, points_per_arc: int = 8) -> list[Array]:

@@ -257,3 +257,10 @@ PLANNERS = Registry("planner", "testbed.planners", {
 CONTROLLERS = Registry("controller", "testbed.controllers", {
     "follower": "testbed.control:WaypointFollower",
 }, required=("follow", "step"))
+
+# What a scenario runs when it does not say: every shipped estimator, the FAUKF in the loop
+# (the paper's), RRT* and the route follower.
+DEFAULT_ESTIMATORS = tuple(ESTIMATORS.shipped)
+DEFAULT_IN_LOOP = "faukf"
+DEFAULT_PLANNER = "rrtstar"
+DEFAULT_CONTROLLER = "follower"

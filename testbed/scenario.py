@@ -32,13 +32,22 @@ from testbed.config import (
 )
 from testbed.errors import ConfigError
 from testbed.footprint import Footprint, placement_problem, world_footprint
-from testbed.registry import CONTROLLERS, ESTIMATORS, PLANNERS, ComponentError, Registry
+from testbed.registry import (
+    CONTROLLERS,
+    DEFAULT_CONTROLLER,
+    DEFAULT_ESTIMATORS,
+    DEFAULT_IN_LOOP,
+    DEFAULT_PLANNER,
+    ESTIMATORS,
+    PLANNERS,
+    ComponentError,
+    Registry,
+)
 from testbed.registry import params_type as component_params
 from testbed.tomlfields import Fields, load_toml, read_params
 from testbed.world import load_world
 
 DEFAULT_SCENARIO = "paper"
-DEFAULT_ESTIMATORS = ("odometry", "ekf", "ukf", "faukf", "aukf")
 SHARED_ESTIMATOR_TABLES = ("process_noise", "sigma_points")  # not estimators' own tables
 REFERENCE_METRICS = ("mae_x", "mae_y", "mae_theta", "rmse_pos", "cpu_s")
 MAX_GRID_CELLS = 20_000_000  # the configuration space's grid: 160 MB of clearances
@@ -122,7 +131,7 @@ def _read_estimators(f: Fields, lidar: LidarConfig, folder: Path) -> EstimatorsC
         if name in SHARED_ESTIMATOR_TABLES:
             raise f.error(f"run[{i}]", f"{name!r} is the table of a setting every estimator "
                           f"shares, not an estimator")
-    in_loop = f.string("in_loop", "faukf")
+    in_loop = f.string("in_loop", DEFAULT_IN_LOOP)
     if in_loop not in names:
         raise f.error("in_loop", f"{in_loop!r} must be one of the estimators that run "
                       f"({', '.join(names)})")
@@ -181,7 +190,7 @@ def _default_name(f: Fields, fallback: str) -> str:
 
 
 def _read_planner(f: Fields, world: World, folder: Path) -> tuple[PlanningConfig, ReplanConfig]:
-    name = _default_name(f, "rrtstar")
+    name = _default_name(f, DEFAULT_PLANNER)
     margin = f.number("margin_m", 0.08, minimum=0.0)
     resolution = f.number("resolution_m", 0.01, positive=True, maximum=0.1)
     width = world.bounds_max[0] - world.bounds_min[0]
@@ -199,7 +208,7 @@ def _read_planner(f: Fields, world: World, folder: Path) -> tuple[PlanningConfig
 
 
 def _read_controller(f: Fields, folder: Path) -> ControllerConfig:
-    name = _default_name(f, "follower")
+    name = _default_name(f, DEFAULT_CONTROLLER)
     tolerance = f.number("goal_tolerance_m", 0.05, positive=True)
     spec = _component(CONTROLLERS, f, name, folder, f.name("name"), ("name", "goal_tolerance_m"))
     return ControllerConfig(spec, tolerance)

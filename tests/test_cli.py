@@ -170,3 +170,13 @@ def test_the_recording_opens_in_its_own_layout(short_run):
     for view in ("world", "map (from above)", "summary", "position error [m]", "dom (faukf)",
                  "alpha (faukf)", "r_trace (faukf, aukf)", "wheel rim speeds [m/s]"):
         assert view in listing, view
+
+
+def test_list_names_the_shipped_files_and_every_component(capsys):
+    assert main(["list"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("scenarios: noise_burst, office, paper,")
+    assert lines[1] == "worlds: office, paper_room, warehouse"
+    assert lines[2:] == ["estimators: odometry, ekf, ukf, faukf, aukf",
+                         "planners: rrtstar, informed_rrtstar, bitstar, prmstar",
+                         "controllers: follower"]

@@ -245,10 +245,6 @@ def test_a_wall_across_the_room_disconnects_and_a_wide_door_reconnects():
     assert not narrow.connected(left, right)
 
 
-@pytest.mark.xfail(strict=True, reason="connected() looks up the grid node nearest each point; "
-                   "a free point within half a cell of the free boundary can round to a node "
-                   "that is not free, so connected() says no even for a free segment (run.py "
-                   "then rejects a valid start as unreachable)")
 def test_a_free_point_is_connected_to_itself_and_to_what_a_free_segment_reaches():
     # empty room; inflation 0.195 puts the free boundary at x = 0.20207, between the grid
     # columns at 0.20 (not free) and 0.21 (free); x = 0.2025 is free but rounds to 0.20

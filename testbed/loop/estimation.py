@@ -3,6 +3,7 @@ time measured around its own calls, and its diagnostics gathered after each upda
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -122,7 +123,7 @@ class Estimation:
         if report is None:
             return
         for key, value in report().items():
-            if np.isfinite(value):
+            if math.isfinite(value):
                 series = self.diagnostics[name].setdefault(key, DiagnosticSeries())
                 series.times.append(t)
                 series.values.append(float(value))
