@@ -212,8 +212,8 @@ def diagnostic_keys(result: RunResult) -> dict[str, list[str]]:
 
 
 def blueprint(world: World, diagnostics: dict[str, list[str]] | None = None) -> rrb.Blueprint:
-    """The layout a recording opens with: the summary and the time series on the left (one
-    panel per diagnostic the estimators report); on the right the world, looked at from behind
+    """The layout a recording opens with: the summary and the time series on the left (a tab
+    for each diagnostic the estimators report); on the right the world, looked at from behind
     its lower edge, with a second tab looking straight down on it like a map. Without
     ``diagnostics`` (None), the world alone."""
     (x0, y0), (x1, y1) = world.bounds_min, world.bounds_max
@@ -232,13 +232,13 @@ def blueprint(world: World, diagnostics: dict[str, list[str]] | None = None) -> 
     panels = [rrb.TimeSeriesView(origin="diagnostics", name=f"{key} ({', '.join(names)})",
                                  contents=[f"+ $origin/{name}/{key}" for name in names])
               for key, names in diagnostics.items()]
-    side = rrb.Vertical(
-        rrb.TextDocumentView(origin="summary", name="summary"),
-        rrb.TimeSeriesView(origin="errors/position", name="position error [m]"),
-        *panels,
-        rrb.TimeSeriesView(origin="wheels", name="wheel rim speeds [m/s]"),
-        rrb.TimeSeriesView(origin="encoders", name="encoder increments [m]"),
-        row_shares=[1.2, 1, *([1] * len(panels)), 1, 1])
+    rows: list[Any] = [rrb.TextDocumentView(origin="summary", name="summary"),
+                       rrb.TimeSeriesView(origin="errors/position", name="position error [m]")]
+    if panels:
+        rows.append(rrb.Tabs(*panels))  # one tab per diagnostic, in one row
+    rows += [rrb.TimeSeriesView(origin="wheels", name="wheel rim speeds [m/s]"),
+             rrb.TimeSeriesView(origin="encoders", name="encoder increments [m]")]
+    side = rrb.Vertical(*rows, row_shares=[1.6, *([1] * (len(rows) - 1))])
     return rrb.Blueprint(rrb.Horizontal(side, rrb.Tabs(world_view, map_view),
                                         column_shares=[1, 2]), collapse_panels=True)
 
