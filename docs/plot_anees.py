@@ -18,9 +18,6 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-COLOURS = {"odometry": "#777777", "ekf": "#e68a14", "ukf": "#3c78e6", "faukf": "#00b4c8",
-           "aukf": "#aa3cc8"}
-
 
 def main(runs_dir: Path, out: Path) -> None:
     data = np.genfromtxt(runs_dir / "anees.csv", delimiter=",", names=True)
@@ -28,9 +25,8 @@ def main(runs_dir: Path, out: Path) -> None:
     figure, axes = plt.subplots(1, 2, figsize=(11, 3.6), sharex=True)
     for axis, key, title in ((axes[0], "anees", "position (2 dof)"),
                              (axes[1], "anees3", "pose (3 dof)")):
-        for name, colour in COLOURS.items():
-            if name in summary["estimators"]:
-                axis.plot(data["t"], data[f"{name}{key}"], color=colour, lw=1.2, label=name)
+        for name in summary["estimators"]:  # every estimator of the sweep, plug-ins too
+            axis.plot(data["t"], data[f"{name}{key}"], lw=1.2, label=name)
         e = next(iter(summary["estimators"].values()))
         axis.axhspan(e[f"{key}_low"], e[f"{key}_high"], color="#2a9d2a", alpha=0.15,
                      label="95% interval")

@@ -71,11 +71,13 @@ def test_run_writes_results_json_with_the_documented_fields(short_run):
     assert set(result["estimators"]["aukf"]["diagnostics"]) == {"r_trace"}
     assert set(result["estimators"]["faukf"]["diagnostics"]) == {"dom", "alpha", "r_trace"}
     r0 = 0.05**2 + math.radians(0.05) ** 2  # tr(R) the adaptive filters start from
-    for name in ("faukf", "aukf"):
+    for name in ("faukf", "aukf"):  # both have moved R away from where it started
         r_trace = result["estimators"][name]["diagnostics"]["r_trace"]
-        assert 0.01 * r0 <= r_trace["final"] <= 100 * r0  # within the clamps
-        assert 0.01 * r0 <= r_trace["mean"] <= 100 * r0
-    assert -0.6 <= result["estimators"]["faukf"]["diagnostics"]["alpha"]["final"] <= 0.6
+        assert abs(r_trace["final"] / r0 - 1.0) > 0.01, name
+    # the FAUKF's R changes by (1 + alpha^3) an update once its window has filled, so a
+    # degree of match reported means R has moved with it
+    faukf = result["estimators"]["faukf"]["diagnostics"]
+    assert faukf["dom"]["final"] > 0 and faukf["alpha"]["final"] != 0.0
 
 
 def test_tum_files_hold_exactly_the_ticks_the_errors_were_computed_over(short_run):

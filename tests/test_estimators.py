@@ -82,67 +82,44 @@ def test_ukf_agrees_with_filterpy(alpha, beta, kappa):
     assert ours.updates == sum(1 + k % 3 for k in range(60))
 
 
-def test_ukf_equals_the_kalman_filter_on_a_linear_model():
-    A = np.array([[1.0, 0.02, 0.0], [0.0, 1.0, 0.01], [0.01, 0.0, 0.98]])
-    B = np.array([[1.0, 0.0], [0.0, 1.0], [0.5, -0.5]])
-    H = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.5]])
-    Q = np.diag([1e-4, 2e-4, 5e-5])
+# a linear system, and a sensor model of our own: one "item", a direct linear measurement
+A = np.array([[1.0, 0.02, 0.0], [0.0, 1.0, 0.01], [0.01, 0.0, 0.98]])
+B = np.array([[1.0, 0.0], [0.0, 1.0], [0.5, -0.5]])
+H = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.5]])
+Q = np.diag([1e-4, 2e-4, 5e-5])
+LINEAR_SENSOR = MeasurementModel(
+    "linear", 2, h=lambda x, _: (x @ H.T)[..., None, :], jacobian=lambda x, _: H,
+    residual=lambda a, b: a - b, mean=lambda Z, w: np.tensordot(w, Z, axes=1))
+
+
+def _linear_filter(kind: str, x0: np.ndarray, P0: np.ndarray):
+    if kind == "ukf":
+        return UKF(x0, P0, L, lambda x, u, _: x @ A.T + B @ u, lambda x, u: Q,
+                   SigmaPoints(3, 0.7, 2.0, 0.0), gate_probability=None,
+                   x_mean=lambda X, w: w @ X, x_residual=lambda a, b: a - b)
+    return EKF(x0, P0, L, lambda x, u, _: A @ x + B @ u, lambda x, u, _: (A, B), lambda x, u: Q,
+               gate_probability=None)  # its Jacobians are the system's matrices
+
+
+@pytest.mark.parametrize("kind", ["ukf", "ekf"])
+def test_the_filters_equal_the_kalman_filter_on_a_linear_model(kind):
     R = np.diag([0.01, 0.02])
-
-    def motion(x, u, _):
-        return x @ A.T + B @ u
-
-    # one "item": a direct linear measurement of the state, a sensor model of our own
-    linear_sensor = MeasurementModel(
-        "linear", 2, h=lambda x, _: (x @ H.T)[..., None, :], jacobian=lambda x, _: H,
-        residual=lambda a, b: a - b, mean=lambda Z, w: np.tensordot(w, Z, axes=1))
     x0, P0 = np.array([0.3, -0.2, 0.1]), np.diag([0.05, 0.04, 0.03])
-    ukf = UKF(x0, P0, L, motion, lambda x, u: Q, SigmaPoints(3, 0.7, 2.0, 0.0),
-              gate_probability=None, x_mean=lambda X, w: w @ X, x_residual=lambda a, b: a - b)
+    ours = _linear_filter(kind, x0, P0)
     x, P = x0.copy(), P0.copy()
     rng = np.random.default_rng(3)
     for _ in range(40):
         u = rng.normal(0, 0.1, 2)
         z = rng.normal(0, 1.0, (1, 2))
-        ukf.predict(u)
+        ours.predict(u)
         x, P = A @ x + B @ u, A @ P @ A.T + Q
-        ukf.update(Measurement(linear_sensor, z, np.zeros((1, 0)), R, np.zeros(1, int), 0.0))
+        ours.update(Measurement(LINEAR_SENSOR, z, np.zeros((1, 0)), R, np.zeros(1, int), 0.0))
         S = H @ P @ H.T + R
         K = P @ H.T @ np.linalg.inv(S)
         x, P = x + K @ (z[0] - H @ x), P - K @ S @ K.T
-        np.testing.assert_allclose(ukf.x, x, atol=1e-10)
-        np.testing.assert_allclose(ukf.P, P, atol=1e-12)
-
-
-def test_ekf_equals_the_kalman_filter_on_a_linear_model():
-    # the same linear system as above, through the EKF: its Jacobians are the matrices
-    A = np.array([[1.0, 0.02, 0.0], [0.0, 1.0, 0.01], [0.01, 0.0, 0.98]])
-    B = np.array([[1.0, 0.0], [0.0, 1.0], [0.5, -0.5]])
-    H = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.5]])
-    Q = np.diag([1e-4, 2e-4, 5e-5])
-    R = np.diag([0.01, 0.02])
-    linear_sensor = MeasurementModel(
-        "linear", 2, h=lambda x, _: (x @ H.T)[..., None, :], jacobian=lambda x, _: H,
-        residual=lambda a, b: a - b, mean=lambda Z, w: np.tensordot(w, Z, axes=1))
-    x0, P0 = np.array([0.3, -0.2, 0.1]), np.diag([0.05, 0.04, 0.03])
-    ekf = EKF(x0, P0, L, lambda x, u, _: A @ x + B @ u, lambda x, u, _: (A, B),
-              lambda x, u: Q, gate_probability=None)
-    x, P = x0.copy(), P0.copy()
-    rng = np.random.default_rng(4)
-    for _ in range(40):
-        u = rng.normal(0, 0.1, 2)
-        z = rng.normal(0, 1.0, (1, 2))
-        ekf.predict(u)
-        x, P = A @ x + B @ u, A @ P @ A.T + Q
-        x[2] = models.wrap_angle(x[2])
-        ekf.update(Measurement(linear_sensor, z, np.zeros((1, 0)), R, np.zeros(1, int), 0.0))
-        S = H @ P @ H.T + R
-        K = P @ H.T @ np.linalg.inv(S)
-        x, P = x + K @ (z[0] - H @ x), P - K @ S @ K.T
-        x[2] = models.wrap_angle(x[2])
-        np.testing.assert_allclose(ekf.x, x, atol=1e-10)
-        np.testing.assert_allclose(ekf.P, P, atol=1e-12)
-    assert ekf.updates == 40 and ekf.rejected == 0
+        np.testing.assert_allclose(ours.x, x, atol=1e-10)
+        np.testing.assert_allclose(ours.P, P, atol=1e-12)
+    assert ours.updates == 40 and ours.rejected == 0
 
 
 def _numeric_jacobian(f, at, eps=1e-6):

@@ -67,6 +67,7 @@ def test_world_footprint_covers_walls_obstacles_and_poles():
 
 
 def test_the_code_is_ruff_clean():
-    done = subprocess.run([sys.executable, "-m", "ruff", "check", "testbed", "tests",
-                           "benchmarks"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    done = subprocess.run([sys.executable, "-m", "ruff", "check", "testbed", "tests", "examples",
+                           "docs", "benchmarks"], cwd=ROOT, capture_output=True, text=True,
+                          timeout=120)
     assert done.returncode == 0, done.stdout + done.stderr
