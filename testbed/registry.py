@@ -45,6 +45,7 @@ class ComponentError(Exception):
 class Found:
     factory: Factory
     source: str  # "testbed", "entry point NAME = VALUE", "module X (path)", "registered"
+    params: type | None = None  # the parameter dataclass it takes (once resolved)
 
 
 class Registry:
@@ -101,8 +102,8 @@ class Registry:
                 raise ComponentError(f"no {self.kind} named {name!r} (known: "
                                      f"{', '.join(self.names())})")
             found = known
-        check_factory(found.factory, self.required, self.kind)
-        return found
+        kind = check_factory(found.factory, self.required, self.kind)
+        return dataclasses.replace(found, params=kind)
 
 
 def import_object(reference: str, folder: Path | None) -> Any:
@@ -218,9 +219,10 @@ def params_type(factory: Factory) -> type | None:
     return kind
 
 
-def check_factory(factory: Any, required: tuple[str, ...], kind: str) -> None:
+def check_factory(factory: Any, required: tuple[str, ...], kind: str) -> type | None:
     """That ``factory`` can build a component of this kind: callable, with ``(setup)`` or
-    ``(setup, params)``, and, for a class, the methods of the protocol."""
+    ``(setup, params)``, and, for a class, the methods of the protocol. Returns the parameter
+    dataclass it takes, if any."""
     if not callable(factory):
         raise ComponentError(f"{factory!r} is not a class or function, so it cannot build "
                              f"{kind}s")
@@ -229,14 +231,12 @@ def check_factory(factory: Any, required: tuple[str, ...], kind: str) -> None:
         if missing:
             raise ComponentError(f"class {factory.__qualname__} does not meet the {kind} "
                                  f"protocol: it has no {', '.join(m + '()' for m in missing)}")
-    params_type(factory)
+    return params_type(factory)
 
 
-def build(found_factory: Factory, setup: Any, params: Any) -> Any:
-    """Call a factory with what it takes."""
-    if params is None and params_type(found_factory) is None:
-        return found_factory(setup)
-    return found_factory(setup, params)
+def build(factory: Factory, setup: Any, params: Any) -> Any:
+    """Call a factory with what it takes: ``params`` is None for one that takes none."""
+    return factory(setup) if params is None else factory(setup, params)
 
 
 ESTIMATORS = Registry("estimator", "testbed.estimators", {

@@ -43,7 +43,6 @@ from testbed.registry import (
     ComponentError,
     Registry,
 )
-from testbed.registry import params_type as component_params
 from testbed.tomlfields import Fields, load_toml, read_params
 from testbed.world import load_world
 
@@ -68,13 +67,12 @@ def _component(registry: Registry, f: Fields, name: str, folder: Path, name_fiel
     reference = f.string("class") if f.has("class") else None
     try:
         found = registry.resolve(name, reference, folder)
-        kind = component_params(found.factory)
     except ComponentError as err:
         if reference is not None:
             raise f.error("class", str(err)) from None
         hint = f'; for a plug-in, set {f.path}.class = "module:Class"'
         raise ConfigError(f.file, name_field, f"{err}{hint}") from None
-    params = read_params(f, kind, (*shared, "class"))
+    params = read_params(f, found.params, (*shared, "class"))
     return ComponentSpec(name, found.factory, params, found.source)
 
 

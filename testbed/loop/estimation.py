@@ -57,8 +57,8 @@ def build_estimator(spec: ComponentSpec, setup: EstimatorSetup, file: Path) -> A
     except Exception as err:
         raise ConfigError(file, where, f"building {spec.name} ({spec.source}) failed: "
                           f"{type(err).__name__}: {err}") from None
-    missing = [name for name in ("predict", "update") if not callable(getattr(estimator, name,
-                                                                               None))]
+    missing = [name for name in registry.ESTIMATORS.required
+               if not callable(getattr(estimator, name, None))]
     missing += [name for name in ("x", "P") if not hasattr(estimator, name)]
     if missing:
         raise ConfigError(file, where, f"{spec.name} ({spec.source}) is not an estimator: it "
@@ -77,6 +77,15 @@ def build_estimators(config: EstimatorsConfig, x0: Array, wheel_base: float, dt:
     setups = estimator_setups(config, x0, wheel_base, dt, noise, seed)
     return {setup.name: build_estimator(spec, setup, file)
             for spec, setup in zip(config.run, setups, strict=True)}
+
+
+def diagnostics_of(estimator: Any) -> dict[str, float]:
+    """What an estimator reports of itself now (``diagnostics()``, optional for a plug-in),
+    its values that are not finite left out."""
+    report = getattr(estimator, "diagnostics", None)
+    if report is None:
+        return {}
+    return {key: float(value) for key, value in report().items() if math.isfinite(value)}
 
 
 @dataclass
@@ -119,14 +128,10 @@ class Estimation:
                     self._note_diagnostics(name, estimator, measurement.t)
 
     def _note_diagnostics(self, name: str, estimator: Any, t: float) -> None:
-        report = getattr(estimator, "diagnostics", None)
-        if report is None:
-            return
-        for key, value in report().items():
-            if math.isfinite(value):
-                series = self.diagnostics[name].setdefault(key, DiagnosticSeries())
-                series.times.append(t)
-                series.values.append(float(value))
+        for key, value in diagnostics_of(estimator).items():
+            series = self.diagnostics[name].setdefault(key, DiagnosticSeries())
+            series.times.append(t)
+            series.values.append(value)
 
     def estimates(self) -> dict[str, tuple[Array, Array]]:
         """Each estimator's ``(x, P)`` now, copied."""

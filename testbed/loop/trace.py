@@ -15,7 +15,7 @@ from testbed.cspace import ConfigurationSpace
 from testbed.footprint import world_footprint
 from testbed.geometry import path_length
 from testbed.loop.actuation import Actuation, TruthSample
-from testbed.loop.estimation import DiagnosticSeries, Estimation
+from testbed.loop.estimation import DiagnosticSeries, Estimation, diagnostics_of
 from testbed.loop.navigation import Navigation, PlanRecord
 from testbed.metrics import error_summary, nees
 from testbed.sensors import Reading
@@ -114,10 +114,9 @@ def _diagnostic_summaries(series: dict[str, DiagnosticSeries],
                           estimator: Any) -> dict[str, DiagnosticSummary]:
     summaries = {key: DiagnosticSummary(s.values[-1], float(np.mean(s.values)))
                  for key, s in series.items() if s.values}
-    report = getattr(estimator, "diagnostics", None)
-    for key, value in (report() if report is not None else {}).items():
-        if key not in summaries and np.isfinite(value):  # never updated: as it stands now
-            summaries[key] = DiagnosticSummary(float(value), float(value))
+    for key, value in diagnostics_of(estimator).items():
+        if key not in summaries:  # never reported at an update: as it stands now
+            summaries[key] = DiagnosticSummary(value, value)
     return summaries
 
 
