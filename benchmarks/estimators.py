@@ -85,7 +85,7 @@ class FilterpyUKF:
         self.kf.x, self.kf.P = ours.x.copy(), ours.P.copy()
 
     def predict(self, u) -> None:
-        self.kf.Q = self.q(self.kf.x, u)
+        self.kf.Q = self.q(self.kf.x, u, u)  # speed_turn noise: no memory
         self.kf.predict(u=u)
 
     def update(self, measurement) -> None:

@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from testbed import __version__, resources
@@ -68,13 +68,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from testbed.jobs import sweep_job
     from testbed.report import sweep_table
 
-    progress = None
-    if sys.stderr.isatty():
-        def progress(done: int, total: int) -> None:
-            width = 30
-            filled = width * done // max(total, 1)
-            sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} runs")
-            sys.stderr.flush()
+    progress = _run_progress()
     try:
         summary = sweep_job(args.scenario, args.runs, args.out, args.jobs, args.seed0,
                             args.resume, progress, args.tum)
@@ -83,6 +77,43 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             _clear_progress()
     print(sweep_table(summary))
     print(f"wrote {args.out}/summary.json, {args.out}/anees.csv and one run-seedN.json each")
+    return 0
+
+
+def _run_progress() -> Callable[[int, int], None] | None:
+    if not sys.stderr.isatty():
+        return None
+
+    def progress(done: int, total: int) -> None:
+        width = 30
+        filled = width * done // max(total, 1)
+        sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} runs")
+        sys.stderr.flush()
+
+    return progress
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from testbed.calibrate import DEFAULT_RUNS
+    from testbed.jobs import calibrate_job, calibrate_shipped_job
+
+    runs = DEFAULT_RUNS if args.runs is None else args.runs
+    if args.shipped == (args.scenario is not None):
+        raise TestbedError("calibrate: name a scenario (with --out FILE.toml), or --shipped")
+    progress = _run_progress()
+    try:
+        if args.shipped:
+            if args.out is not None:
+                raise TestbedError("calibrate: --shipped writes the shipped files; no --out")
+            written = calibrate_shipped_job(runs, args.jobs, progress)
+        else:
+            if args.out is None:
+                raise TestbedError("calibrate: --out FILE.toml is required")
+            written = [calibrate_job(args.scenario, args.out, runs, args.jobs, progress)]
+    finally:
+        if progress is not None:
+            _clear_progress()
+    print("wrote " + ", ".join(str(path) for path in written))
     return 0
 
 
@@ -156,6 +187,19 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--tum", type=Path, metavar="DIR",
                        help="each run's TUM trajectories and steps.csv in DIR/seedN/")
     sweep.set_defaults(handler=_cmd_sweep)
+
+    calibrate = verbs.add_parser(
+        "calibrate", help="measure a scenario's robot and lidar against ground truth and write "
+                          "the estimators' calibration (R, kinematics, Q)")
+    calibrate.add_argument("scenario", nargs="?", help="shipped scenario name or path")
+    calibrate.add_argument("--out", type=Path, metavar="FILE.toml", help="calibration to write")
+    calibrate.add_argument("--runs", type=int, metavar="N",
+                           help="robots drawn (default 8), seeds of the calibration's own")
+    calibrate.add_argument("--jobs", type=int, metavar="J", help="worker processes "
+                                                                 "(default: cores)")
+    calibrate.add_argument("--shipped", action="store_true",
+                           help="regenerate every shipped calibration file")
+    calibrate.set_defaults(handler=_cmd_calibrate)
 
     worlds = verbs.add_parser("worlds", help="check and look at world files")
     world_verbs = worlds.add_subparsers(dest="worlds_command", required=True, metavar="COMMAND")

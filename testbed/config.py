@@ -278,6 +278,41 @@ class ProcessNoiseConfig:
     sigma_gamma: float  # [rad] per control tick
     wheel_k: float  # [sqrt(m)]
     wheel_floor: float  # [m]
+    wheel_c: float = 0.0  # slip per unit change of a wheel's increment (acceleration)
+    per_friction: bool = False  # the slip terms grow with 1/mu of the floor under the estimate
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """The odometry's geometry as the estimators know it. ``None`` stands for the nominal
+    robot's value (its URDF, measured when it is loaded); a calibration measures them."""
+
+    wheel_radius_l: float | None = None  # [m] the encoders turn wheel angles into distances
+    wheel_radius_r: float | None = None  # [m] with these
+    wheel_base: float | None = None  # [m] the motion model's L
+
+    def radii(self, nominal_radius: float) -> tuple[float, float]:
+        return (self.wheel_radius_l or nominal_radius, self.wheel_radius_r or nominal_radius)
+
+    def base(self, nominal_base: float) -> float:
+        return self.wheel_base or nominal_base
+
+
+NOMINAL_KINEMATICS = Kinematics()
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """What ``testbed calibrate`` measured of a robot in a world (a calibration file's
+    ``[lidar]``, ``[kinematics]`` and ``[process_noise]``): the estimators' R, odometry and Q."""
+
+    path: Path
+    range_sigma: float  # [m] standard deviation of a landmark's range, its bias taken off
+    bearing_sigma: float  # [rad]
+    range_bias: float  # [m] mean error of a landmark's range (observed minus true)
+    bearing_bias: float  # [rad]
+    kinematics: Kinematics  # every field set
+    process_noise: ProcessNoiseConfig
 
 
 @dataclass(frozen=True)
@@ -302,6 +337,10 @@ class EstimatorsConfig:
     process_noise: ProcessNoiseConfig
     sigma_points: SigmaPointsConfig
     initial: str = "draw"  # "draw": start at a draw from N(start, P0); "truth": at the start
+    kinematics: Kinematics = NOMINAL_KINEMATICS
+    range_bias: float = 0.0  # [m] the lidar's range bias, taken off each range before the filters
+    bearing_bias: float = 0.0  # [rad] and its bearing bias
+    calibration: Path | None = None  # the calibration file these came from, if any
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -487,3 +526,8 @@ class Scenario:
     def route(self) -> tuple[tuple[float, float], ...]:
         """The waypoints followed by the goal."""
         return (*self.waypoints, self.goal)
+
+    def friction_at(self, x: float, y: float) -> float:
+        """The tyre-floor friction coefficient at a point [m] as the robot is told it: the
+        world's map of its floors times its nominal tyres' friction."""
+        return self.robot.wheel_friction * self.world.friction_at(x, y)

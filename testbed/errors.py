@@ -24,3 +24,7 @@ class ConfigError(TestbedError):
         self.problem = problem
         where = f"{self.file}: {field}" if field else str(self.file)
         super().__init__(f"{where}: {problem}")
+
+    def __reduce__(self) -> tuple[type[ConfigError], tuple[Path, str, str]]:
+        """So that one raised in a worker process reaches the parent whole."""
+        return (ConfigError, (self.file, self.field, self.problem))

@@ -70,6 +70,43 @@ def sweep_job(scenario: str | None, runs: int, out: Path, jobs: int | None = Non
         raise TestbedError(f"{out}: cannot write: {err.strerror or err}") from None
 
 
+MAX_CALIBRATION_RUNS = 1000
+
+
+def _check_calibration_counts(runs: int, jobs: int | None) -> None:
+    if not 1 <= runs <= MAX_CALIBRATION_RUNS:
+        raise TestbedError(f"--runs: must be from 1 to {MAX_CALIBRATION_RUNS}, not {runs}")
+    if jobs is not None and jobs < 1:
+        raise TestbedError(f"--jobs: must be at least 1, not {jobs}")
+
+
+def calibrate_job(scenario: str | None, out: Path, runs: int, jobs: int | None = None,
+                  progress: Callable[[int, int], None] | None = None) -> Path:
+    """Calibrate a scenario's robot and lidar (``testbed calibrate``) into the file ``out``."""
+    from testbed.calibrate import calibrate, write_calibration
+
+    _check_calibration_counts(runs, jobs)
+    if out.is_dir():
+        raise TestbedError(f"--out: {out} is a folder; name the calibration file to write")
+    found = calibrate(find_scenario(scenario), runs, jobs, progress)
+    _writing(out, lambda: write_calibration(found, out))
+    return out
+
+
+def calibrate_shipped_job(runs: int, jobs: int | None = None,
+                          progress: Callable[[int, int], None] | None = None) -> list[Path]:
+    """Regenerate every shipped calibration file from the shipped scenario of its name."""
+    from testbed.calibrate import calibrate, shipped_calibrations, write_calibration
+
+    _check_calibration_counts(runs, jobs)
+    written = []
+    for source, target in shipped_calibrations():
+        found = calibrate(source, runs, jobs, progress)
+        _writing(target, lambda found=found, target=target: write_calibration(found, target))
+        written.append(target)
+    return written
+
+
 def validate_worlds(files: Iterable[str]) -> list[tuple[str, World | TestbedError]]:
     """Load each world file (path or shipped name); returns each one's world or its error."""
     checked: list[tuple[str, World | TestbedError]] = []

@@ -13,11 +13,12 @@ from pathlib import Path
 from testbed.errors import ConfigError, TestbedError
 
 _KINDS = {"urdf": ("assets/urdf", ".urdf"), "world": ("worlds", ".toml"),
-          "scenario": ("scenarios", ".toml")}
+          "scenario": ("scenarios", ".toml"), "calibration": ("scenarios/calibration", ".toml")}
 
 
 def data_dir(kind: str) -> Path:
-    """The folder that holds the shipped files of one kind: ``urdf``, ``world`` or ``scenario``."""
+    """The folder that holds the shipped files of one kind: ``urdf``, ``world``, ``scenario``
+    or ``calibration``."""
     relative, _ = _KINDS[kind]
     packaged = Path(str(resources.files("testbed"))) / "_data" / relative
     if packaged.is_dir():

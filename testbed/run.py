@@ -32,8 +32,11 @@ Progress = Callable[[float, float], None]  # (sim time, time limit) [s]
 
 
 def run_scenario(scenario: Scenario, seed: int | None = None,
-                 progress: Progress | None = None) -> RunResult:
-    """Run ``scenario`` headless with ``seed`` (default: the scenario's) and return the result."""
+                 progress: Progress | None = None, steer_by_truth: bool = False) -> RunResult:
+    """Run ``scenario`` headless with ``seed`` (default: the scenario's) and return the result.
+
+    With ``steer_by_truth`` the controller and the replanning follow the true pose, as in a
+    lab with motion capture (``testbed calibrate``); the estimators still run beside it."""
     seed = scenario.seed if seed is None else seed
     dt = 1.0 / scenario.rates.control_hz
     ticks = math.floor(scenario.duration_s * scenario.rates.control_hz + 1e-9)
@@ -42,9 +45,11 @@ def run_scenario(scenario: Scenario, seed: int | None = None,
         geometry = sim.robot.nominal  # the robot's software knows its drawing
         sensing = Sensing(sensors_for(scenario, sim, seed))
         x0 = initial_estimate(scenario.estimators, np.array(scenario.start), seed)
-        estimation = Estimation(build_estimators(scenario.estimators, x0,
-                                                 geometry.wheel_base, dt, sensing.noise, seed,
-                                                 scenario.path), scenario.estimators.in_loop)
+        wheel_base = scenario.estimators.kinematics.base(geometry.wheel_base)
+        estimation = Estimation(build_estimators(scenario.estimators, x0, wheel_base, dt,
+                                                 sensing.noise, seed, scenario.path,
+                                                 scenario.friction_at),
+                                scenario.estimators.in_loop)
         navigation = Navigation(scenario, geometry.radius, geometry.wheel_base, dt, seed)
         actuation = Actuation(sim)
         trace = Trace(scenario, seed)
@@ -52,13 +57,14 @@ def run_scenario(scenario: Scenario, seed: int | None = None,
             t = k * dt
             readings = sensing.read(k, t)
             estimation.process(k, readings)
-            trace.record(t, readings, actuation.monitor(), estimation)
+            truth = actuation.monitor()
+            trace.record(t, readings, truth, estimation)
             if progress is not None:
                 progress(t, scenario.duration_s)
             if navigation.finished(t) or k == ticks:
                 trace.command((0.0, 0.0), navigation.target)
                 break
-            wheels = navigation.step(t, estimation.in_loop.x)
+            wheels = navigation.step(t, truth.pose if steer_by_truth else estimation.in_loop.x)
             trace.command(actuation.drive(wheels), navigation.target)
             actuation.advance()
         return trace.result(estimation, navigation, actuation, time.perf_counter() - began)

@@ -15,13 +15,17 @@ from pathlib import Path
 from typing import Any
 
 from testbed import resources
+from testbed.calibration_file import DEFAULT_SIGMA_GAMMA_DEG, DEFAULT_SIGMA_V, read_calibration
 from testbed.config import (
     DEFAULT_PHYSICS_HZ,
     DEFAULT_SOLVER_ITERATIONS,
     NO_VARIATION,
+    NOMINAL_KINEMATICS,
+    Calibration,
     ComponentSpec,
     ControllerConfig,
     EstimatorsConfig,
+    Kinematics,
     LidarConfig,
     NoiseStep,
     PlanningConfig,
@@ -51,7 +55,8 @@ from testbed.tomlfields import Fields, load_toml, read_params
 from testbed.world import load_world
 
 DEFAULT_SCENARIO = "paper"
-SHARED_ESTIMATOR_TABLES = ("process_noise", "sigma_points")  # not estimators' own tables
+# the tables of settings every estimator shares, not estimators' own
+SHARED_ESTIMATOR_TABLES = ("process_noise", "sigma_points", "kinematics")
 REFERENCE_METRICS = ("mae_x", "mae_y", "mae_theta", "rmse_pos", "cpu_s")
 MAX_GRID_CELLS = 20_000_000  # the configuration space's grid: 160 MB of clearances
 _NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,63}$")  # a component's name: in files and paths
@@ -190,7 +195,8 @@ def _read_lidar(f: Fields, rates: Rates) -> LidarConfig:
                        latency=latency)
 
 
-def _read_estimators(f: Fields, lidar: LidarConfig, folder: Path) -> EstimatorsConfig:
+def _read_estimators(f: Fields, lidar: LidarConfig, folder: Path,
+                     calibrated: bool = True) -> EstimatorsConfig:
     names = f.value_list("run", list(DEFAULT_ESTIMATORS))
     for i, name in enumerate(names):
         _check_name(f, f"run[{i}]", name)
@@ -205,14 +211,10 @@ def _read_estimators(f: Fields, lidar: LidarConfig, folder: Path) -> EstimatorsC
     for i, v in enumerate((sx, sy, sth)):
         if v <= 0:
             raise f.error(f"initial_sigma[{i}]", f"must be positive, not {v:g}")
-    noise = f.table("process_noise")
-    process = ProcessNoiseConfig(
-        model=noise.string("model", "speed_turn", choices=("speed_turn", "wheel")),
-        sigma_v=noise.number("sigma_v_m_s", 0.05, positive=True),
-        sigma_gamma=math.radians(noise.number("sigma_gamma_deg", 0.05, positive=True)),
-        wheel_k=noise.number("wheel_k", 0.002, positive=True),
-        wheel_floor=noise.number("wheel_floor_m", 1e-5, positive=True))
-    noise.finish()
+    calibration = _read_calibration_key(f, folder) if calibrated else None
+    if not calibrated:
+        f.string("calibration", "")
+    process = _read_process_noise(f.table("process_noise"), calibration)
     sigma = f.table("sigma_points")
     sigma_points = SigmaPointsConfig(alpha=sigma.number("alpha", 1.0, positive=True),
                                      beta=sigma.number("beta", 2.0),
@@ -222,11 +224,20 @@ def _read_estimators(f: Fields, lidar: LidarConfig, folder: Path) -> EstimatorsC
         raise sigma.error("kappa", "alpha^2 (3 + kappa) must be positive")
     gate = f.number("gate_probability", 0.999, positive=True, maximum=1.0)
     initial = f.string("initial", "draw", choices=("draw", "truth"))
-    base = lidar.landmark_noise[0]
-    range_sigma = f.number("range_sigma_m", base.range_sigma or 0.05, positive=True)
-    bearing_sigma = math.radians(f.number("bearing_sigma_deg",
-                                          math.degrees(base.bearing_sigma) or 0.05,
-                                          positive=True))
+    if calibration is not None:  # what the lab measured
+        told = (calibration.range_sigma, calibration.bearing_sigma)
+        bias = (calibration.range_bias, calibration.bearing_bias)
+    else:  # the sensor's stated noise
+        base = lidar.landmark_noise[0]
+        told = (base.range_sigma or 0.05, base.bearing_sigma or math.radians(0.05))
+        bias = (0.0, 0.0)
+    range_sigma = f.number("range_sigma_m", told[0], positive=True, maximum=1e3)
+    bearing_sigma = math.radians(f.number("bearing_sigma_deg", math.degrees(told[1]),
+                                          positive=True, maximum=180.0))
+    range_bias = f.number("range_bias_m", bias[0], minimum=-1e3, maximum=1e3)
+    bearing_bias = math.radians(f.number("bearing_bias_deg", math.degrees(bias[1]),
+                                         minimum=-180.0, maximum=180.0))
+    kinematics = _read_kinematics(f.table("kinematics"), calibration)
     specs = tuple(_component(ESTIMATORS, f.table(name), name, folder, f.name(f"run[{i}]"))
                   for i, name in enumerate(names))
     for key, value in f.data.items():  # the table of an estimator that does not run this time
@@ -239,7 +250,53 @@ def _read_estimators(f: Fields, lidar: LidarConfig, folder: Path) -> EstimatorsC
         run=specs, in_loop=in_loop, initial_sigma=(sx, sy, math.radians(sth)),
         range_sigma=range_sigma, bearing_sigma=bearing_sigma,
         gate_probability=None if gate >= 1.0 else gate, process_noise=process,
-        sigma_points=sigma_points, initial=initial)
+        sigma_points=sigma_points, initial=initial, kinematics=kinematics,
+        range_bias=range_bias, bearing_bias=bearing_bias,
+        calibration=None if calibration is None else calibration.path)
+
+
+def _read_calibration_key(f: Fields, folder: Path) -> Calibration | None:
+    """The calibration file ``estimators.calibration`` names (a shipped name or a path), read."""
+    if not f.has("calibration"):
+        return None
+    path = resources.resolve("calibration", f.string("calibration"), folder,
+                             (f.file, f.name("calibration")))
+    return read_calibration(path)
+
+
+def _read_process_noise(noise: Fields, calibration: Calibration | None) -> ProcessNoiseConfig:
+    """``[estimators.process_noise]``: each key given overrides the calibration's (or the
+    default, the paper's speed_turn model with sigma_v 0.05 m/s, sigma_gamma 0.05 deg)."""
+    base = calibration.process_noise if calibration is not None else ProcessNoiseConfig(
+        "speed_turn", DEFAULT_SIGMA_V, math.radians(DEFAULT_SIGMA_GAMMA_DEG), 0.002, 1e-5)
+    process = ProcessNoiseConfig(
+        model=noise.string("model", base.model, choices=("speed_turn", "wheel")),
+        sigma_v=noise.number("sigma_v_m_s", base.sigma_v, positive=True, maximum=1e3),
+        sigma_gamma=math.radians(noise.number("sigma_gamma_deg", math.degrees(base.sigma_gamma),
+                                              positive=True, maximum=180.0)),
+        wheel_k=noise.number("wheel_k", base.wheel_k, minimum=0.0, maximum=1e3),
+        wheel_floor=noise.number("wheel_floor_m", base.wheel_floor, positive=True, maximum=1e3),
+        wheel_c=noise.number("wheel_c", base.wheel_c, minimum=0.0, maximum=1e3),
+        per_friction=noise.boolean("per_friction", base.per_friction))
+    noise.finish()
+    return process
+
+
+def _read_kinematics(f: Fields, calibration: Calibration | None) -> Kinematics:
+    """``[estimators.kinematics]``: the odometry's wheel radii and wheel base, each key given
+    overriding the calibration's (or the nominal robot's)."""
+    base = calibration.kinematics if calibration is not None else NOMINAL_KINEMATICS
+
+    def value(key: str, default: float | None) -> float | None:
+        if not f.has(key):
+            return default
+        return f.number(key, positive=True, maximum=100.0)
+
+    kinematics = Kinematics(value("wheel_radius_l_m", base.wheel_radius_l),
+                            value("wheel_radius_r_m", base.wheel_radius_r),
+                            value("wheel_base_m", base.wheel_base))
+    f.finish()
+    return kinematics
 
 
 PLANNING_KEYS = ("name", "margin_m", "resolution_m", "replan_stray_m", "replan_stall_s",
@@ -326,11 +383,12 @@ def _scenario_data(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
     return _merge(inherited, data)
 
 
-def load_scenario(path: Path) -> Scenario:
+def load_scenario(path: Path, calibrated: bool = True) -> Scenario:
     """Read and validate a scenario file (and the world it names). A scenario may say
     ``extends = "other"`` to start from another scenario's settings and change some; its own
     name and description are never inherited, and paths (and plug-in modules) are taken
-    relative to this file."""
+    relative to this file. With ``calibrated`` false the estimators' calibration file is not
+    read (``testbed calibrate`` makes it)."""
     root = Fields(_scenario_data(path), path)
     here = path.parent
     name = root.string("name", path.stem)
@@ -359,12 +417,20 @@ def load_scenario(path: Path) -> Scenario:
         robot=_read_robot(root.table("robot"), here),
         lidar=lidar,
         controller=_read_controller(root.table("controller"), here),
-        estimators=_read_estimators(root.table("estimators"), lidar, here),
+        estimators=_read_estimators(root.table("estimators"), lidar, here, calibrated),
         planner=planner, replan=replan,
         reference=reference, reference_source=reference_source,
     )
     root.finish()
     return scenario
+
+
+def calibration_named(path: Path) -> str | None:
+    """What a scenario file's ``estimators.calibration`` says (inherited through ``extends``),
+    unread; None if it names none."""
+    estimators = _scenario_data(path).get("estimators", {})
+    value = estimators.get("calibration") if isinstance(estimators, dict) else None
+    return value if isinstance(value, str) else None
 
 
 def find_scenario(name_or_path: str | None) -> Path:

@@ -9,10 +9,13 @@ noise of exactly R, and each run's filters start at a draw from P0 around the tr
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from testbed import models
+from testbed.config import ProcessNoiseConfig
 from testbed.loop.estimation import build_estimators, initial_estimate, input_noise
 from testbed.metrics import nees
 from testbed.registry import DEFAULT_ESTIMATORS
@@ -26,12 +29,15 @@ STEPS = 600  # 12 s at 50 Hz
 SCAN_EVERY = 10  # 5 Hz
 POLES = np.array([[x, y] for x in np.arange(-0.2, 2.6, 0.4) for y in (-0.35, 0.35)])
 R = np.diag([0.01**2, np.radians(0.5) ** 2])
+# per-wheel noise growing with the distance and the change of increment (the calibrated model)
+PROCESS_NOISE = ProcessNoiseConfig("wheel", 0.05, 0.001, wheel_k=3e-4, wheel_floor=3e-5,
+                                   wheel_c=0.3)
 
 
 def _run(seed: int) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """One run: per estimator, the truth, its estimates and covariances at every step."""
     scenario = load_scenario(find_scenario("paper"))
-    config = scenario.estimators
+    config = dataclasses.replace(scenario.estimators, process_noise=PROCESS_NOISE)
     rng = np.random.default_rng(seed)
     truth = np.array([0.0, 0.0, 0.0])
     P0 = np.diag(np.square(config.initial_sigma))
@@ -41,11 +47,15 @@ def _run(seed: int) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
     noise = input_noise(config.process_noise, L, DT)
     rows: dict[str, list] = {name: [] for name in estimators}
     truths = []
+    u_previous = np.zeros(2)
     for k in range(STEPS):
         turn = 1.2 * np.sin(0.01 * k)
-        u = np.array([0.012 - turn * L / 2 * DT, 0.012 + turn * L / 2 * DT])
+        launch = min(1.0, (k + 1) / 25)  # from rest, as a robot starts: half a second
+        u = launch * np.array([0.012 - turn * L / 2 * DT, 0.012 + turn * L / 2 * DT])
         truth = models.motion(truth, u, L)
-        measured = u + rng.multivariate_normal(np.zeros(2), noise.input_covariance(u))
+        cov = noise.input_covariance(u, u_previous, 1.0)
+        measured = u + rng.multivariate_normal(np.zeros(2), cov)
+        u_previous = u
         for e in estimators.values():
             e.predict(measured)
         if k % SCAN_EVERY == 0:

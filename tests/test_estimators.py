@@ -72,7 +72,7 @@ def test_ukf_agrees_with_filterpy(alpha, beta, kappa):
     theirs.x, theirs.P = x0.copy(), P0.copy()
     rng = np.random.default_rng(7)
     for u, z, at in _stream(rng, 60):
-        theirs.Q = q(theirs.x, u)
+        theirs.Q = q(theirs.x, u, u)  # speed_turn noise has no memory of the input before
         theirs.predict(u=u)
         ours.predict(u)
         theirs.update(z.ravel(), R=np.kron(np.eye(len(z)), R), at=at)
@@ -94,10 +94,10 @@ LINEAR_SENSOR = MeasurementModel(
 
 def _linear_filter(kind: str, x0: np.ndarray, P0: np.ndarray):
     if kind == "ukf":
-        return UKF(x0, P0, L, lambda x, u, _: x @ A.T + B @ u, lambda x, u: Q,
+        return UKF(x0, P0, L, lambda x, u, _: x @ A.T + B @ u, lambda x, u, _u: Q,
                    SigmaPoints(3, 0.7, 2.0, 0.0), gate_probability=None,
                    x_mean=lambda X, w: w @ X, x_residual=lambda a, b: a - b)
-    return EKF(x0, P0, L, lambda x, u, _: A @ x + B @ u, lambda x, u, _: (A, B), lambda x, u: Q,
+    return EKF(x0, P0, L, lambda x, u, _: A @ x + B @ u, lambda x, u, _: (A, B), lambda x, u, _u: Q,
                gate_probability=None)  # its Jacobians are the system's matrices
 
 

@@ -43,7 +43,8 @@ class ComplementaryFilter(Estimator):
     def predict(self, u: Array) -> None:
         s = self.setup
         F, _ = s.motion_jacobians(self.x, u, s.wheel_base)
-        self.P = F @ self.P @ F.T + s.process_cov(self.x, u)
+        self.P = F @ self.P @ F.T + s.process_cov(self.x, u, self.u_previous)
+        self.remember_input(u)
         self.x = s.motion(self.x, u, s.wheel_base)
 
     def update(self, measurement: Measurement) -> None:

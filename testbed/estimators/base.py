@@ -42,7 +42,8 @@ class EstimatorSetup:
     P0: Array  # (3, 3) its covariance
     wheel_base: float  # [m] as the filters know the robot (nominal)
     dt: float  # [s] the control period: one predict per period
-    process_cov: ProcessCovariance  # Q(x, u) (3, 3): the scenario's process noise model
+    process_cov: ProcessCovariance  # Q(x, u, u_previous) (3, 3): the scenario's process noise
+    # model; u_previous is the u of the predict before (zeros at the first)
     noise: Mapping[str, Array]  # measurement model name -> R (dim, dim) the sensors state
     gate_probability: float | None  # per-item chi-square gate; None: no gate
     sigma_points: SigmaPointsConfig  # for unscented filters
@@ -66,6 +67,12 @@ class Estimator:
         self.innovation_cov = np.zeros((0, 0))
         self.updates = 0
         self.rejected = 0
+        self.u_previous = np.zeros(2)  # the wheel distances of the last predict (for Q)
+
+    def remember_input(self, u: Array) -> None:
+        """Keep ``u`` as the input of the last predict: the process noise of the next one
+        grows with the change from it."""
+        self.u_previous = np.array(u, dtype=float)
 
     def predict(self, u: Array) -> None:
         raise NotImplementedError

@@ -15,7 +15,8 @@ from testbed.linalg import floor_eigenvalues
 Array = NDArray[np.float64]
 MotionModel = Callable[[Array, Array, float], Array]
 MotionJacobians = Callable[[Array, Array, float], tuple[Array, Array]]
-ProcessCovariance = Callable[[Array, Array], Array]  # (x, u) -> Q (3, 3)
+ProcessCovariance = Callable[[Array, Array, Array], Array]  # (x, u, u_previous) -> Q (3, 3)
+Friction = Callable[[float, float], float]  # tyre-floor friction coefficient at a point [m]
 
 COVARIANCE_FLOOR = 1e-12  # smallest eigenvalue a covariance is allowed [state units^2]
 
@@ -38,33 +39,58 @@ class SpeedTurnNoise:
         body = np.diag([(self.sigma_v * self.dt) ** 2, self.sigma_gamma**2])
         object.__setattr__(self, "_covariance", to_wheels @ body @ to_wheels.T)
 
-    def input_covariance(self, u: Array) -> Array:
+    def input_covariance(self, u: Array, u_previous: Array, friction: float) -> Array:
         """Covariance (2, 2) of ``u = [ds_l, ds_r]`` (the same for every tick)."""
         return self._covariance  # type: ignore[attr-defined, no-any-return]
 
 
 @dataclass(frozen=True)
 class WheelNoise:
-    """Independent noise on each wheel's distance, its variance growing with the distance
-    rolled: ``var(ds_i) = floor^2 + k^2 |ds_i|`` (``k`` in sqrt(m), ``floor`` in m)."""
+    """Independent noise on each wheel's distance that follows the physics of slip: its
+    variance grows with the distance rolled and with the acceleration asked of the tyre,
+
+        ``var(ds_i) = floor^2 + (k^2 |ds_i| + (c (ds_i - ds_i_previous))^2) / mu``,
+
+    ``ds_i - ds_i_previous`` being the change of the wheel's increment from the tick before (its
+    acceleration times dt^2). ``floor`` [m] is what the encoder's quantisation leaves, ``k``
+    [sqrt(m)] the slip of rolling, ``c`` the slip per unit change of increment. ``mu`` is the
+    floor's friction where the robot believes it is when ``per_friction`` (slip terms as at
+    mu = 1), and 1 otherwise; ``c = 0`` and no ``per_friction`` is the older distance-only
+    model."""
 
     k: float
     floor: float
+    c: float = 0.0
+    per_friction: bool = False
 
-    def input_covariance(self, u: Array) -> Array:
-        return np.diag(self.floor**2 + self.k**2 * np.abs(np.asarray(u, dtype=float)))
+    def input_covariance(self, u: Array, u_previous: Array, friction: float) -> Array:
+        u = np.asarray(u, dtype=float)
+        change = u - np.asarray(u_previous, dtype=float)
+        slip = self.k**2 * np.abs(u) + (self.c * change) ** 2
+        if self.per_friction:
+            slip = slip / max(friction, 1e-3)
+        return np.diag(self.floor**2 + slip)
 
 
 InputNoise = SpeedTurnNoise | WheelNoise
 
 
-def process_covariance(noise: InputNoise, jacobians: MotionJacobians,
-                       wheel_base: float) -> ProcessCovariance:
-    """``Q(x, u) = G Sigma_u G^T``: the input noise carried through the motion model."""
+def friction_unknown(x: float, y: float) -> float:
+    """For a robot told nothing of its floor: 1 everywhere."""
+    return 1.0
 
-    def q(x: Array, u: Array) -> Array:
+
+def process_covariance(noise: InputNoise, jacobians: MotionJacobians, wheel_base: float,
+                       friction: Friction = friction_unknown) -> ProcessCovariance:
+    """``Q(x, u, u_previous) = G Sigma_u G^T``: the input noise carried through the motion
+    model. ``friction`` is the floor's friction the robot is told it has at a point (for a
+    model that grows with 1/mu)."""
+
+    def q(x: Array, u: Array, u_previous: Array) -> Array:
         _, G = jacobians(x, u, wheel_base)
-        return G @ noise.input_covariance(u) @ G.T
+        scaled = isinstance(noise, WheelNoise) and noise.per_friction
+        mu = friction(float(x[0]), float(x[1])) if scaled else 1.0
+        return G @ noise.input_covariance(u, u_previous, mu) @ G.T
 
     return q
 

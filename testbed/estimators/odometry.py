@@ -30,7 +30,8 @@ class Odometry(Estimator):
 
     def predict(self, u: Array) -> None:
         F, _ = self.jacobians(self.x, u, self.wheel_base)
-        Q = self.process_cov(self.x, u)
+        Q = self.process_cov(self.x, u, self.u_previous)
+        self.remember_input(u)
         self.x = self.motion(self.x, u, self.wheel_base)
         self.P = sound_covariance(F @ self.P @ F.T + Q)
 

@@ -136,7 +136,8 @@ class UKF(Estimator):
             return self.sigma.points(self.x, self.P)
 
     def predict(self, u: Array) -> None:
-        Q = self.process_cov(self.x, u)
+        Q = self.process_cov(self.x, u, self.u_previous)
+        self.remember_input(u)
         X = self.motion(self._points(), u, self.wheel_base)
         x = self.x_mean(X, self.sigma.Wm)
         d = self.x_residual(X, x)

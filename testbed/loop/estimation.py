@@ -18,10 +18,12 @@ from testbed.config import ComponentSpec, EstimatorsConfig, ProcessNoiseConfig
 from testbed.errors import ConfigError
 from testbed.estimators.base import EstimatorSetup
 from testbed.estimators.common import (
+    Friction,
     InputNoise,
     ProcessCovariance,
     SpeedTurnNoise,
     WheelNoise,
+    friction_unknown,
     process_covariance,
 )
 from testbed.sensors import Reading
@@ -33,7 +35,7 @@ Array = NDArray[np.float64]
 def input_noise(config: ProcessNoiseConfig, wheel_base: float, dt: float) -> InputNoise:
     """The noise on the wheel distances that the scenario's process noise model states."""
     if config.model == "wheel":
-        return WheelNoise(config.wheel_k, config.wheel_floor)
+        return WheelNoise(config.wheel_k, config.wheel_floor, config.wheel_c, config.per_friction)
     return SpeedTurnNoise(config.sigma_v, config.sigma_gamma, dt, wheel_base)
 
 
@@ -51,11 +53,14 @@ def initial_estimate(config: EstimatorsConfig, start: Array, seed: int) -> Array
 
 
 def estimator_setups(config: EstimatorsConfig, x0: Array, wheel_base: float, dt: float,
-                     noise: Mapping[str, Array], seed: int) -> list[EstimatorSetup]:
-    """What each estimator of ``config.run`` is given: the same for all, but name and stream."""
+                     noise: Mapping[str, Array], seed: int,
+                     friction: Friction = friction_unknown) -> list[EstimatorSetup]:
+    """What each estimator of ``config.run`` is given: the same for all, but name and stream.
+    ``friction`` is the floor's friction the robot is told it has at a point (for a process
+    noise model that grows with 1/mu)."""
     P0 = np.diag(np.square(config.initial_sigma))
     q: ProcessCovariance = process_covariance(input_noise(config.process_noise, wheel_base, dt),
-                                              models.motion_jacobians, wheel_base)
+                                              models.motion_jacobians, wheel_base, friction)
     return [EstimatorSetup(spec.name, x0, P0, wheel_base, dt, q, noise, config.gate_probability,
                            config.sigma_points, stream(seed, "estimators", spec.name))
             for spec in config.run]
@@ -84,10 +89,11 @@ def build_estimator(spec: ComponentSpec, setup: EstimatorSetup, file: Path) -> A
 
 
 def build_estimators(config: EstimatorsConfig, x0: Array, wheel_base: float, dt: float,
-                     noise: Mapping[str, Array], seed: int, file: Path) -> dict[str, Any]:
+                     noise: Mapping[str, Array], seed: int, file: Path,
+                     friction: Friction = friction_unknown) -> dict[str, Any]:
     """The estimators of ``config.run``, by name in that order, all starting from ``x0``
     (also for replaying a recorded stream through them outside a run)."""
-    setups = estimator_setups(config, x0, wheel_base, dt, noise, seed)
+    setups = estimator_setups(config, x0, wheel_base, dt, noise, seed, friction)
     return {setup.name: build_estimator(spec, setup, file)
             for spec, setup in zip(config.run, setups, strict=True)}
 

@@ -75,13 +75,8 @@ def check_plannable(scenario: Scenario, cspace: ConfigurationSpace) -> None:
 
 def build_controller(scenario: Scenario, wheel_base: float, dt: float) -> Any:
     spec = scenario.controller.spec
-    world, tyres = scenario.world, scenario.robot.wheel_friction
-
-    def friction(x: float, y: float) -> float:
-        return tyres * world.friction_at(x, y)
-
     setup = ControllerSetup(wheel_base, dt, scenario.goal, scenario.controller.goal_tolerance,
-                            friction)
+                            scenario.friction_at)
     try:
         return registry.build(spec.factory, setup, spec.params)
     except Exception as err:

@@ -1,8 +1,9 @@
 """Wheel encoders: the distance each wheel rolled since the last read, from its joint angle.
 
-At each read, the change of each wheel joint angle times the wheel's nominal radius gives
-``ds_l`` and ``ds_r`` [m]: the robot's software knows its drawing, not the wheels it was built
-with. With ``ticks_per_rev`` (by default 358.3: a magnetic encoder of 12 counts per motor
+At each read, the change of each wheel joint angle times the wheel's radius as the software
+knows it gives ``ds_l`` and ``ds_r`` [m]: the nominal radius of the drawing, not of the wheels
+the robot was built with, unless a calibration measured them (``estimators.calibration``).
+With ``ticks_per_rev`` (by default 358.3: a magnetic encoder of 12 counts per motor
 revolution, both edges of both channels, on a 29.86:1 gearmotor) the angle is first quantised
 to whole encoder ticks, as a real incremental encoder counts them. No noise is added: their
 error against the true motion is the slip of the tyres, the wheels' true radii and the counts'
@@ -26,9 +27,12 @@ class WheelEncoders:
     name = "encoders"
     period = 1
 
-    def __init__(self, robot: Robot, ticks_per_rev: float = 0.0) -> None:
+    def __init__(self, robot: Robot, ticks_per_rev: float = 0.0,
+                 radii: tuple[float, float] | None = None) -> None:
         self.robot = robot
         self.ticks_per_rev = ticks_per_rev
+        nominal = robot.nominal.wheel_radius
+        self.radii = np.array(radii if radii is not None else (nominal, nominal))  # [m] l, r
         self._last = self.angles()
 
     @property
@@ -47,7 +51,7 @@ class WheelEncoders:
     def distances(self) -> NDArray[np.float64]:
         """``[ds_l, ds_r]``: distance [m] rolled by each wheel since the last read."""
         angles = self.angles()
-        ds = (angles - self._last) * self.robot.nominal.wheel_radius
+        ds = (angles - self._last) * self.radii
         self._last = angles
         return ds
 

@@ -211,13 +211,16 @@ class LidarSensor:
     ``rng``; the observations made from them get the scenario's per-landmark noise
     (``lidar.landmark_noise``) from ``rng`` too, and reach the estimators ``lidar.latency_s``
     later, stamped with the time the scan began, as a range-bearing measurement of the
-    landmarks they name with the filters' ``R``."""
+    landmarks they name with the filters' ``R``, less the ``bias`` (range [m], bearing [rad]) a
+    calibration measured."""
 
     name = "lidar"
 
     def __init__(self, lidar: Lidar, period: int, landmarks: tuple[Landmark, ...],
-                 R: NDArray[np.float64], rng: np.random.Generator) -> None:
+                 R: NDArray[np.float64], rng: np.random.Generator,
+                 bias: tuple[float, float] = (0.0, 0.0)) -> None:
         self.lidar = lidar
+        self.bias = np.array(bias, dtype=float)
         self.scan_period = period
         config = lidar.config
         self.period = 1 if config.scan_time > 0 or config.latency > 0 else period
@@ -271,7 +274,8 @@ class LidarSensor:
         seen = self.lidar.observe(scan)
         noise = config.landmark_noise_at(began)
         observed = seen.with_noise(noise.range_sigma, noise.bearing_sigma, self.rng)
-        z = np.column_stack([observed.ranges, observed.bearings])
+        z = np.column_stack([observed.ranges, observed.bearings]) - self.bias
+        z[:, 1] = wrap_angle(z[:, 1])
         at = np.array([self._positions[int(i)] for i in observed.ids]).reshape(-1, 2)
         measurement = Measurement(RANGE_BEARING, z, at, self.R, observed.ids, began)
         reading = Reading(self.name, began, measurement=measurement,
