@@ -47,14 +47,24 @@ from scipy.optimize import least_squares, minimize
 from scipy.stats import chi2
 
 from testbed import __version__, resources
-from testbed.calibration_file import calibration_text
-from testbed.config import NOMINAL_KINEMATICS, FollowerParams, Scenario, World
+from testbed.calibration_file import DEFAULT_SIGMA_GAMMA_DEG, DEFAULT_SIGMA_V, calibration_text
+from testbed.config import (
+    NOMINAL_KINEMATICS,
+    ComponentSpec,
+    FollowerParams,
+    ProcessNoiseConfig,
+    Scenario,
+    World,
+)
 from testbed.errors import TestbedError
 from testbed.export import atomic_text
+from testbed.loop.estimation import build_estimators
 from testbed.loop.navigation import build_planner, configuration_space
 from testbed.manoeuvres import odometry_in_loop
-from testbed.models import measure, wrap_angle
+from testbed.metrics import nees
+from testbed.models import RANGE_BEARING, Measurement, measure, wrap_angle
 from testbed.planning import plan_seed
+from testbed.registry import ESTIMATORS
 from testbed.run import run_scenario
 from testbed.scenario import calibration_named, load_scenario
 from testbed.sim import Simulation
@@ -81,6 +91,7 @@ class Drive:
     friction: Array  # (k,) the friction the robot is told it has under its true pose
     lidar_errors: Array  # (n, 2) each landmark observation minus the truth's [m, rad]
     lidar_ranges: Array  # (n,) [m] the true range of each
+    measurements: tuple[tuple[int, Measurement], ...] = ()  # (the tick it arrived, what)
 
 
 def floor_frictions(world: World) -> list[float]:
@@ -176,11 +187,12 @@ def _drive(scenario_path: str, waypoints: Waypoints, route: str, seed: int) -> D
     dt = 1.0 / scenario.rates.control_hz
     positions = scenario.world.landmark_positions()
     index = {m.id: i for i, m in enumerate(scenario.world.landmarks)}
-    errors, ranges = [], []
+    errors, ranges, arrived = [], [], []
     for reading in result.readings.get("lidar", []):
         measurement = reading.measurement
         if measurement is None or len(measurement) == 0:
             continue
+        arrived.append((round((measurement.t + scenario.lidar.latency) / dt), measurement))
         at = truth[min(round(measurement.t / dt), len(truth) - 1)]
         true = measure(at, positions[[index[int(i)] for i in measurement.ids]])
         error = measurement.z - true
@@ -190,7 +202,7 @@ def _drive(scenario_path: str, waypoints: Waypoints, route: str, seed: int) -> D
     friction = np.array([scenario.friction_at(float(x), float(y)) for x, y, _ in truth])
     return Drive(route, seed, truth, result.encoders, friction,
                  np.concatenate(errors) if errors else np.zeros((0, 2)),
-                 np.concatenate(ranges) if ranges else np.zeros(0))
+                 np.concatenate(ranges) if ranges else np.zeros(0), tuple(arrived))
 
 
 def _drive_task(task: tuple[str, Waypoints, str, int]) -> Drive:
@@ -342,6 +354,72 @@ def fit_slip(errors: Array, basis: Array) -> tuple[Array, float]:
     return np.exp(best.x), float(best.fun)
 
 
+TUNING_ESTIMATOR = "ekf"  # the reference filter the slip model's scale is set on
+SCALE_RANGE = (0.01, 100.0)  # the scale on Q is searched within this range
+
+
+def replay_nees(scenario: Scenario, drives: Sequence[Drive], scales: Array, R: Array,
+                bias: Array, noise: ProcessNoiseConfig) -> tuple[float, float]:
+    """The reference filter (the EKF) replayed on each drive that saw landmarks, told what the
+    calibration would tell the estimators (kinematics ``scales`` [left radius, right radius,
+    wheel base], R, the lidar's ``bias``, the process noise), from the true start: its mean
+    position and pose NEES over every tick of them."""
+    found = ESTIMATORS.resolve(TUNING_ESTIMATOR, None, scenario.path.parent)
+    spec = ComponentSpec(TUNING_ESTIMATOR, found.factory, None, found.source)
+    config = dataclasses.replace(scenario.estimators, run=(spec,), in_loop=TUNING_ESTIMATOR,
+                                 process_noise=noise, initial="truth")
+    dt = 1.0 / scenario.rates.control_hz
+    position, pose = [], []
+    for drive in drives:
+        if not drive.measurements:
+            continue
+        arrivals: dict[int, list[Measurement]] = {}
+        for tick, measurement in drive.measurements:
+            z = measurement.z - bias
+            z[:, 1] = wrap_angle(z[:, 1])
+            arrivals.setdefault(tick, []).append(dataclasses.replace(measurement, z=z, R=R))
+        estimator = build_estimators(config, drive.truth[0], float(scales[2]), dt,
+                                     {RANGE_BEARING.name: R}, 0, scenario.path,
+                                     scenario.friction_at)[TUNING_ESTIMATOR]
+        estimates, covariances = [], []
+        for k in range(len(drive.truth)):
+            if k > 0:
+                estimator.predict(drive.odometry[k] * scales[:2])
+            for measurement in arrivals.get(k, []):
+                estimator.update(measurement)
+            estimates.append(np.array(estimator.x))
+            covariances.append(np.array(estimator.P))
+        x, P = np.array(estimates), np.array(covariances)
+        position.append(nees(drive.truth, x, P, 2))
+        pose.append(nees(drive.truth, x, P, 3))
+    return float(np.mean(np.concatenate(position))), float(np.mean(np.concatenate(pose)))
+
+
+def slip_noise(theta: Array, per_friction: bool, scale: float = 1.0) -> ProcessNoiseConfig:
+    """The wheel-slip model with ``[floor^2, k^2, c^2]`` times ``scale``."""
+    floor, k, c = np.sqrt(scale * np.asarray(theta))
+    return ProcessNoiseConfig("wheel", DEFAULT_SIGMA_V, math.radians(DEFAULT_SIGMA_GAMMA_DEG),
+                              wheel_k=float(k), wheel_floor=float(floor), wheel_c=float(c),
+                              per_friction=per_friction)
+
+
+def fit_scale(nees_at: Callable[[float], float], target: float) -> float:
+    """The scale on Q at which ``nees_at(scale)`` is ``target``: bisection in log scale (the
+    NEES falls as Q grows), within :data:`SCALE_RANGE`."""
+    lo, hi = (math.log(v) for v in SCALE_RANGE)
+    if nees_at(math.exp(hi)) > target:
+        return math.exp(hi)
+    if nees_at(math.exp(lo)) < target:
+        return math.exp(lo)
+    for _ in range(16):
+        mid = 0.5 * (lo + hi)
+        if nees_at(math.exp(mid)) > target:
+            lo = mid
+        else:
+            hi = mid
+    return math.exp(0.5 * (lo + hi))
+
+
 @dataclass(frozen=True)
 class CalibrationFit:
     """Everything a calibration found, ready to be written."""
@@ -418,16 +496,36 @@ def fit(scenario: Scenario, drives: Sequence[Drive], nominal_radius: float,
     per_friction = min(found, key=lambda key: found[key][1])
     theta, nll, basis = found[per_friction]
     cov = np.tensordot(theta, basis, axes=1)
-    nees = window_nees(window_errors, cov)
-    process_noise = {"model": "wheel", "wheel_floor_m": _round(math.sqrt(theta[0])),
-                     "wheel_k": _round(math.sqrt(theta[1])), "wheel_c": _round(math.sqrt(theta[2])),
+    window = window_nees(window_errors, cov)
+    R = np.diag(np.square([lidar["range_sigma_m"], math.radians(lidar["bearing_sigma_deg"])]))
+    told_bias = np.array([lidar["range_bias_m"], math.radians(lidar["bearing_bias_deg"])])
+
+    def worse_nees(scale: float) -> float:  # the worse of position and pose, over its mean
+        position, pose = replay_nees(scenario, drives, mean, R, told_bias,
+                                     slip_noise(theta, per_friction, scale))
+        return max(position / 2.0, pose / 3.0)
+
+    scale = _round(fit_scale(worse_nees, 1.0), 3)
+    before = replay_nees(scenario, drives, mean, R, told_bias, slip_noise(theta, per_friction))
+    after = replay_nees(scenario, drives, mean, R, told_bias,
+                        slip_noise(theta, per_friction, scale))
+    noise = slip_noise(theta, per_friction, scale)
+    process_noise = {"model": "wheel", "wheel_floor_m": _round(noise.wheel_floor),
+                     "wheel_k": _round(noise.wheel_k), "wheel_c": _round(noise.wheel_c),
                      "per_friction": per_friction}
+    unscaled = slip_noise(theta, per_friction)
     process_noise_fit = {
         "windows": len(window_errors),
         "window_ticks": windows.ticks,
+        "likelihood_fit_floor_k_c": [_round(unscaled.wheel_floor), _round(unscaled.wheel_k),
+                                     _round(unscaled.wheel_c)],
         "negative_log_likelihood": _round(nll),
-        "window_nees_mean": _round(float(nees.mean())),
-        "window_nees_inside_95": _round(float(np.mean(nees <= chi2.ppf(0.95, 2)))),
+        "window_nees_mean": _round(float(window.mean())),
+        "window_nees_inside_95": _round(float(np.mean(window <= chi2.ppf(0.95, 2)))),
+        "tuning_filter": TUNING_ESTIMATOR,
+        "variance_scale": scale,
+        "replayed_nees_position_pose_unscaled": [_round(v, 4) for v in before],
+        "replayed_nees_position_pose": [_round(v, 4) for v in after],
     }
     if len(found) > 1:
         process_noise_fit["negative_log_likelihood_without_1_over_mu"] = _round(found[False][1])

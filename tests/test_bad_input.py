@@ -117,6 +117,15 @@ SCENARIO_CASES = {
     "rates that do not divide": (lambda s: s + "[rates]\ncontrol_hz = 60\n", "rates.control_hz",
                                  "must divide physics_hz"),
     "syntax error": (lambda s: s + "start = [1, 2, 3]\n", "", "not valid TOML"),
+    "missing calibration file": (lambda s: s + '[estimators]\ncalibration = "cal.toml"\n',
+                                 "estimators.calibration", "no such calibration file"),
+    "unknown shipped calibration": (lambda s: s + '[estimators]\ncalibration = "nope"\n',
+                                    "estimators.calibration",
+                                    "no shipped calibration named 'nope'"),
+    "negative wheel base": (lambda s: s + "[estimators.kinematics]\nwheel_base_m = -0.05\n",
+                            "estimators.kinematics.wheel_base_m", "must be positive"),
+    "unknown process noise model": (lambda s: s + '[estimators.process_noise]\nmodel = "slip"\n',
+                                    "estimators.process_noise.model", "must be one of"),
 }
 
 
