@@ -49,7 +49,6 @@ from scipy.stats import chi2
 from testbed import __version__, resources
 from testbed.calibration_file import DEFAULT_SIGMA_GAMMA_DEG, DEFAULT_SIGMA_V, calibration_text
 from testbed.config import (
-    NOMINAL_KINEMATICS,
     ComponentSpec,
     FollowerParams,
     ProcessNoiseConfig,
@@ -58,7 +57,7 @@ from testbed.config import (
 )
 from testbed.errors import TestbedError
 from testbed.export import atomic_text
-from testbed.loop.estimation import build_estimators
+from testbed.loop.estimation import build_estimators, initial_estimate
 from testbed.loop.navigation import build_planner, configuration_space
 from testbed.manoeuvres import odometry_in_loop
 from testbed.metrics import nees
@@ -72,7 +71,7 @@ from testbed.sim import Simulation
 Array = NDArray[np.float64]
 
 CALIBRATION_SEED0 = 1_000_000_000  # the calibration's robots: seeds from here on
-DEFAULT_RUNS = 8  # robots drawn
+DEFAULT_RUNS = 16  # robots drawn
 ACCELERATION_SHARES = (0.25, 0.5, 1.0)  # of the follower's max_accel_m_s2, for the launches
 FLOOR_SIZE = 6.0  # [m] the open test floors are this square
 SQUARE_SIDE = 2.0  # [m] the UMBmark squares' side
@@ -155,11 +154,7 @@ def calibration_routes(scenario: Scenario, waypoints: Waypoints) -> dict[str, Sc
     ``waypoints``: the :func:`lab_route` through the scenario's world."""
     first = scenario.lidar.landmark_noise[0]
     base = odometry_in_loop(dataclasses.replace(
-        scenario,
-        lidar=dataclasses.replace(scenario.lidar, landmark_noise=(first,)),
-    ))
-    base = dataclasses.replace(base, estimators=dataclasses.replace(
-        base.estimators, kinematics=NOMINAL_KINEMATICS, range_bias=0.0, bearing_bias=0.0))
+        scenario, lidar=dataclasses.replace(scenario.lidar, landmark_noise=(first,))))
     routes = {"route": dataclasses.replace(base, waypoints=waypoints)}
     c, lo, hi = FLOOR_SIZE / 2, (FLOOR_SIZE - SQUARE_SIDE) / 2, (FLOOR_SIZE + SQUARE_SIDE) / 2
     for mu in floor_frictions(scenario.world):
@@ -355,19 +350,20 @@ def fit_slip(errors: Array, basis: Array) -> tuple[Array, float]:
 
 
 TUNING_ESTIMATOR = "ekf"  # the reference filter the slip model's scale is set on
-SCALE_RANGE = (0.01, 100.0)  # the scale on Q is searched within this range
+SCALE_RANGE = (0.01, 1e4)  # the scales on Q are searched within this range
 
 
 def replay_nees(scenario: Scenario, drives: Sequence[Drive], scales: Array, R: Array,
                 bias: Array, noise: ProcessNoiseConfig) -> tuple[float, float]:
     """The reference filter (the EKF) replayed on each drive that saw landmarks, told what the
     calibration would tell the estimators (kinematics ``scales`` [left radius, right radius,
-    wheel base], R, the lidar's ``bias``, the process noise), from the true start: its mean
-    position and pose NEES over every tick of them."""
+    wheel base], R, the lidar's ``bias``, the process noise), from a draw from P0 about the
+    true start as a run's estimators start: its mean position and pose NEES over every tick of
+    them."""
     found = ESTIMATORS.resolve(TUNING_ESTIMATOR, None, scenario.path.parent)
     spec = ComponentSpec(TUNING_ESTIMATOR, found.factory, None, found.source)
     config = dataclasses.replace(scenario.estimators, run=(spec,), in_loop=TUNING_ESTIMATOR,
-                                 process_noise=noise, initial="truth")
+                                 process_noise=noise, initial="draw")
     dt = 1.0 / scenario.rates.control_hz
     position, pose = [], []
     for drive in drives:
@@ -378,7 +374,8 @@ def replay_nees(scenario: Scenario, drives: Sequence[Drive], scales: Array, R: A
             z = measurement.z - bias
             z[:, 1] = wrap_angle(z[:, 1])
             arrivals.setdefault(tick, []).append(dataclasses.replace(measurement, z=z, R=R))
-        estimator = build_estimators(config, drive.truth[0], float(scales[2]), dt,
+        x0 = initial_estimate(config, drive.truth[0], drive.seed)  # as a run starts
+        estimator = build_estimators(config, x0, float(scales[2]), dt,
                                      {RANGE_BEARING.name: R}, 0, scenario.path,
                                      scenario.friction_at)[TUNING_ESTIMATOR]
         estimates, covariances = [], []
@@ -395,29 +392,30 @@ def replay_nees(scenario: Scenario, drives: Sequence[Drive], scales: Array, R: A
     return float(np.mean(np.concatenate(position))), float(np.mean(np.concatenate(pose)))
 
 
-def slip_noise(theta: Array, per_friction: bool, scale: float = 1.0) -> ProcessNoiseConfig:
-    """The wheel-slip model with ``[floor^2, k^2, c^2]`` times ``scale``."""
-    floor, k, c = np.sqrt(scale * np.asarray(theta))
+def slip_noise(theta: Array, per_friction: bool, scales: tuple[float, float] = (1.0, 1.0),
+               common: float = 0.0) -> ProcessNoiseConfig:
+    """The wheel-slip model with ``[floor^2, k^2, c^2]`` times ``scales[0]`` and the common
+    error's variance ``common^2`` times ``scales[1]``."""
+    floor, k, c = np.sqrt(scales[0] * np.asarray(theta))
     return ProcessNoiseConfig("wheel", DEFAULT_SIGMA_V, math.radians(DEFAULT_SIGMA_GAMMA_DEG),
                               wheel_k=float(k), wheel_floor=float(floor), wheel_c=float(c),
-                              per_friction=per_friction)
+                              per_friction=per_friction,
+                              wheel_common=float(math.sqrt(scales[1]) * common))
 
 
-def fit_scale(nees_at: Callable[[float], float], target: float) -> float:
-    """The scale on Q at which ``nees_at(scale)`` is ``target``: bisection in log scale (the
-    NEES falls as Q grows), within :data:`SCALE_RANGE`."""
+def fit_scales(nees_at: Callable[[tuple[float, float]], tuple[float, float]]) -> Array:
+    """The scales on the slip terms' and the common error's variances at which the replayed
+    position and pose NEES are 2 and 3, their expectations (least squares in log scale, each
+    within :data:`SCALE_RANGE`)."""
+
+    def residuals(log_scales: Array) -> Array:
+        position, pose = nees_at((math.exp(log_scales[0]), math.exp(log_scales[1])))
+        return np.log([position / 2.0, pose / 3.0])
+
     lo, hi = (math.log(v) for v in SCALE_RANGE)
-    if nees_at(math.exp(hi)) > target:
-        return math.exp(hi)
-    if nees_at(math.exp(lo)) < target:
-        return math.exp(lo)
-    for _ in range(16):
-        mid = 0.5 * (lo + hi)
-        if nees_at(math.exp(mid)) > target:
-            lo = mid
-        else:
-            hi = mid
-    return math.exp(0.5 * (lo + hi))
+    found = least_squares(residuals, np.zeros(2), bounds=([lo, lo], [hi, hi]), diff_step=0.05,
+                          xtol=1e-3, ftol=1e-4)
+    return np.exp(found.x)
 
 
 @dataclass(frozen=True)
@@ -500,30 +498,31 @@ def fit(scenario: Scenario, drives: Sequence[Drive], nominal_radius: float,
     R = np.diag(np.square([lidar["range_sigma_m"], math.radians(lidar["bearing_sigma_deg"])]))
     told_bias = np.array([lidar["range_bias_m"], math.radians(lidar["bearing_bias_deg"])])
 
-    def worse_nees(scale: float) -> float:  # the worse of position and pose, over its mean
-        position, pose = replay_nees(scenario, drives, mean, R, told_bias,
-                                     slip_noise(theta, per_friction, scale))
-        return max(position / 2.0, pose / 3.0)
+    # the robots' own radii against the average: an error common to both wheels, as large as
+    # their spread; the replay sets how much of it each tick carries
+    common = float(np.std(per_robot[:, :2].mean(axis=1), ddof=1)) if len(per_robot) > 1 else 0.0
 
-    scale = _round(fit_scale(worse_nees, 1.0), 3)
-    before = replay_nees(scenario, drives, mean, R, told_bias, slip_noise(theta, per_friction))
-    after = replay_nees(scenario, drives, mean, R, told_bias,
-                        slip_noise(theta, per_friction, scale))
-    noise = slip_noise(theta, per_friction, scale)
+    def replayed(scales: tuple[float, float]) -> tuple[float, float]:
+        return replay_nees(scenario, drives, mean, R, told_bias,
+                           slip_noise(theta, per_friction, scales, common))
+
+    scales = tuple(_round(float(v), 3) for v in fit_scales(replayed))
+    before = replayed((1.0, 1.0))
+    after = replayed(scales)
+    noise = slip_noise(theta, per_friction, scales, common)
     process_noise = {"model": "wheel", "wheel_floor_m": _round(noise.wheel_floor),
                      "wheel_k": _round(noise.wheel_k), "wheel_c": _round(noise.wheel_c),
-                     "per_friction": per_friction}
-    unscaled = slip_noise(theta, per_friction)
+                     "wheel_common": _round(noise.wheel_common), "per_friction": per_friction}
     process_noise_fit = {
         "windows": len(window_errors),
         "window_ticks": windows.ticks,
-        "likelihood_fit_floor_k_c": [_round(unscaled.wheel_floor), _round(unscaled.wheel_k),
-                                     _round(unscaled.wheel_c)],
+        "likelihood_fit_floor_k_c": [_round(v) for v in np.sqrt(theta)],
+        "robots_radius_spread": _round(common),
         "negative_log_likelihood": _round(nll),
         "window_nees_mean": _round(float(window.mean())),
         "window_nees_inside_95": _round(float(np.mean(window <= chi2.ppf(0.95, 2)))),
         "tuning_filter": TUNING_ESTIMATOR,
-        "variance_scale": scale,
+        "variance_scales_slip_common": list(scales),
         "replayed_nees_position_pose_unscaled": [_round(v, 4) for v in before],
         "replayed_nees_position_pose": [_round(v, 4) for v in after],
     }
@@ -572,7 +571,7 @@ def shipped_calibrations() -> list[tuple[Path, Path]]:
     names = set()
     for name in resources.shipped_names("scenario"):
         named = calibration_named(scenarios / f"{name}.toml")
-        if named is not None and "/" not in named and not named.endswith(".toml"):
+        if named not in (None, "none") and "/" not in named and not named.endswith(".toml"):
             names.add(named)
     pairs = []
     for name in sorted(names):

@@ -42,6 +42,7 @@ def read_calibration(path: Path) -> Calibration:
         wheel_k=noise.number("wheel_k", minimum=0.0, maximum=1e3),
         wheel_floor=noise.number("wheel_floor_m", positive=True, maximum=1e3),
         wheel_c=noise.number("wheel_c", minimum=0.0, maximum=1e3),
+        wheel_common=noise.number("wheel_common", minimum=0.0, maximum=1e3),
         per_friction=noise.boolean("per_friction"))
     noise.finish()
     root.table("fit")  # how it was made: for people, not read

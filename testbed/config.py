@@ -279,6 +279,7 @@ class ProcessNoiseConfig:
     wheel_k: float  # [sqrt(m)]
     wheel_floor: float  # [m]
     wheel_c: float = 0.0  # slip per unit change of a wheel's increment (acceleration)
+    wheel_common: float = 0.0  # sd of an error common to both wheels, per unit of increment
     per_friction: bool = False  # the slip terms grow with 1/mu of the floor under the estimate
 
 

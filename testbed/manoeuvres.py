@@ -13,7 +13,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from testbed.config import ComponentSpec, Scenario
+from testbed.config import NOMINAL_KINEMATICS, ComponentSpec, Scenario
 from testbed.models import wrap_angle
 from testbed.registry import DEAD_RECKONING, ESTIMATORS
 from testbed.run import run_scenario
@@ -39,11 +39,14 @@ class OdometryError:
 
 def odometry_in_loop(scenario: Scenario) -> Scenario:
     """``scenario`` with dead reckoning (the shipped ``odometry``) alone running, in the loop,
-    and starting at the true start, as a lab starts it on its marks."""
+    and starting at the true start, as a lab starts it on its marks; with the nominal robot's
+    kinematics and no lidar bias correction, whatever the scenario's calibration: the robot as
+    it is before it is calibrated."""
     found = ESTIMATORS.resolve(DEAD_RECKONING, None, scenario.path.parent)
     spec = ComponentSpec(DEAD_RECKONING, found.factory, None, found.source)
     return dataclasses.replace(scenario, estimators=dataclasses.replace(
-        scenario.estimators, run=(spec,), in_loop=DEAD_RECKONING, initial="truth"))
+        scenario.estimators, run=(spec,), in_loop=DEAD_RECKONING, initial="truth",
+        kinematics=NOMINAL_KINEMATICS, range_bias=0.0, bearing_bias=0.0))
 
 
 def without_friction_zones(scenario: Scenario) -> Scenario:

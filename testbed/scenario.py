@@ -256,11 +256,14 @@ def _read_estimators(f: Fields, lidar: LidarConfig, folder: Path,
 
 
 def _read_calibration_key(f: Fields, folder: Path) -> Calibration | None:
-    """The calibration file ``estimators.calibration`` names (a shipped name or a path), read."""
+    """The calibration file ``estimators.calibration`` names (a shipped name or a path), read;
+    ``"none"`` (as a scenario that extends a calibrated one may say) for none."""
     if not f.has("calibration"):
         return None
-    path = resources.resolve("calibration", f.string("calibration"), folder,
-                             (f.file, f.name("calibration")))
+    name = f.string("calibration")
+    if name == "none":  # the lidar's stated noise, the default Q, the nominal robot
+        return None
+    path = resources.resolve("calibration", name, folder, (f.file, f.name("calibration")))
     return read_calibration(path)
 
 
@@ -277,6 +280,7 @@ def _read_process_noise(noise: Fields, calibration: Calibration | None) -> Proce
         wheel_k=noise.number("wheel_k", base.wheel_k, minimum=0.0, maximum=1e3),
         wheel_floor=noise.number("wheel_floor_m", base.wheel_floor, positive=True, maximum=1e3),
         wheel_c=noise.number("wheel_c", base.wheel_c, minimum=0.0, maximum=1e3),
+        wheel_common=noise.number("wheel_common", base.wheel_common, minimum=0.0, maximum=1e3),
         per_friction=noise.boolean("per_friction", base.per_friction))
     noise.finish()
     return process

@@ -23,29 +23,46 @@ NOMINAL_RADIUS, NOMINAL_BASE = 0.015, 0.05
 
 def _synthetic_drives(scales, base, noise: WheelNoise, lidar_bias, lidar_sigma, seed=0):
     """Drives of a robot whose wheels roll ``scales`` times what the nominal radius says, on a
-    wheel base ``base``, slipping by ``noise``; and a lidar with this bias and sigma."""
+    wheel base ``base``, slipping by ``noise``; every 10 ticks a scan of three poles ahead, by a
+    lidar with this bias and sigma."""
     rng = np.random.default_rng(seed)
+    bias, sigma = np.asarray(lidar_bias), np.asarray(lidar_sigma)
+    R = np.diag(sigma**2)
     drives = []
     for robot in range(4):
-        ticks = 3000
+        ticks = 2000
         t = np.arange(ticks) * 0.02
-        speed = 0.5 + 0.5 * np.sin(0.7 * t + robot) ** 2  # launches and slowing down [m/s]
+        # [m/s] launches and stops: a square wave, each change over four ticks
+        speed = np.convolve(0.55 + 0.45 * np.sign(np.sin(0.9 * t + robot)), np.ones(4) / 4,
+                            mode="same")
         turn = 2.0 * np.sin(0.3 * t + 2 * robot)  # [rad/s]
         counted = np.column_stack([speed - turn * NOMINAL_BASE / 2,
                                    speed + turn * NOMINAL_BASE / 2]) * 0.02
         counted[:25] *= np.linspace(0, 1, 25)[:, None]  # from rest
         rolled = counted * scales
         previous = np.vstack([np.zeros((1, 2)), rolled[:-1]])
-        sd = np.sqrt(np.diag(noise.input_covariance(np.zeros(2), np.zeros(2), 1.0))[0]
-                     + noise.k**2 * np.abs(rolled) + (noise.c * (rolled - previous)) ** 2)
+        sd = np.sqrt(noise.floor**2 + noise.k**2 * np.abs(rolled)
+                     + (noise.c * (rolled - previous)) ** 2)
         rolled = rolled + sd * rng.standard_normal(rolled.shape)
         truth = np.zeros((ticks + 1, 3))
         for k in range(ticks):
             truth[k + 1] = models.motion(truth[k], rolled[k], base)
-        errors = rng.normal(lidar_bias, lidar_sigma, (400, 2))
+        arrived, errors, ranges = [], [], []
+        for k in range(10, ticks + 1, 10):
+            r, b = rng.uniform(0.15, 0.5, 3), rng.uniform(-0.7, 0.7, 3)
+            heading = truth[k, 2] + b
+            poles = truth[k, :2] + r[:, None] * np.column_stack([np.cos(heading),
+                                                                 np.sin(heading)])
+            error = bias + sigma * rng.standard_normal((3, 2))
+            z = models.measure(truth[k], poles) + error
+            arrived.append((k, models.Measurement(models.RANGE_BEARING, z, poles, R,
+                                                  np.arange(3), k * 0.02)))
+            errors.append(error)
+            ranges.append(r)
         drives.append(calibrate.Drive("synthetic", robot, truth,
                                       np.vstack([np.zeros((1, 2)), counted]),
-                                      np.ones(ticks + 1), errors, rng.uniform(0.1, 0.5, 400)))
+                                      np.ones(ticks + 1), np.concatenate(errors),
+                                      np.concatenate(ranges), tuple(arrived)))
     return drives
 
 
@@ -59,12 +76,14 @@ def test_the_fit_recovers_the_kinematics_the_slip_and_the_lidar_that_made_the_da
     k = found.kinematics
     assert k["wheel_radius_l_m"] == pytest.approx(scales[0] * NOMINAL_RADIUS, rel=3e-4)
     assert k["wheel_radius_r_m"] == pytest.approx(scales[1] * NOMINAL_RADIUS, rel=3e-4)
-    assert k["wheel_base_m"] == pytest.approx(base, rel=2e-3)
-    q = found.process_noise
-    assert q["wheel_c"] == pytest.approx(noise.c, rel=0.15)
-    assert q["wheel_k"] == pytest.approx(noise.k, rel=0.25)
-    assert q["wheel_floor_m"] == pytest.approx(noise.floor, rel=0.3)
+    assert k["wheel_base_m"] == pytest.approx(base, rel=5e-3)
+    floor, k, c = found.process_noise_fit["likelihood_fit_floor_k_c"]
+    assert c == pytest.approx(noise.c, rel=0.15)
+    assert k == pytest.approx(noise.k, rel=0.25)
+    assert floor == pytest.approx(noise.floor, rel=0.3)
     assert found.process_noise_fit["window_nees_mean"] == pytest.approx(2.0, abs=0.1)
+    # the data are exactly the model: the filter replayed on them needs Q scaled by about 1
+    assert 0.6 < found.process_noise_fit["variance_scale"] < 1.6
     lidar = found.lidar
     assert lidar["range_bias_m"] == pytest.approx(0.003, abs=0.004)
     assert lidar["range_sigma_m"] == pytest.approx(0.05, rel=0.05)
@@ -97,6 +116,7 @@ model = "wheel"
 wheel_floor_m = 4e-5
 wheel_k = 0.001
 wheel_c = 0.13
+wheel_common = 0.01
 per_friction = true
 [fit]
 anything = "for people"

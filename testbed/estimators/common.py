@@ -46,22 +46,26 @@ class SpeedTurnNoise:
 
 @dataclass(frozen=True)
 class WheelNoise:
-    """Independent noise on each wheel's distance that follows the physics of slip: its
-    variance grows with the distance rolled and with the acceleration asked of the tyre,
+    """Noise on each wheel's distance that follows the physics of slip: its variance grows with
+    the distance rolled and with the acceleration asked of the tyre,
 
         ``var(ds_i) = floor^2 + (k^2 |ds_i| + (c (ds_i - ds_i_previous))^2) / mu``,
 
-    ``ds_i - ds_i_previous`` being the change of the wheel's increment from the tick before (its
+    independent between the wheels, plus an error common to both, ``common * ds_i``: the
+    wheels' radius as the robot's own differs from the one the odometry uses (a robot of a
+    batch against the batch's calibration), fully correlated between them.
+    ``ds_i - ds_i_previous`` is the change of the wheel's increment from the tick before (its
     acceleration times dt^2). ``floor`` [m] is what the encoder's quantisation leaves, ``k``
     [sqrt(m)] the slip of rolling, ``c`` the slip per unit change of increment. ``mu`` is the
     floor's friction where the robot believes it is when ``per_friction`` (slip terms as at
-    mu = 1), and 1 otherwise; ``c = 0`` and no ``per_friction`` is the older distance-only
-    model."""
+    mu = 1), and 1 otherwise; ``c = common = 0`` and no ``per_friction`` is the older
+    distance-only model."""
 
     k: float
     floor: float
     c: float = 0.0
     per_friction: bool = False
+    common: float = 0.0
 
     def input_covariance(self, u: Array, u_previous: Array, friction: float) -> Array:
         u = np.asarray(u, dtype=float)
@@ -69,7 +73,7 @@ class WheelNoise:
         slip = self.k**2 * np.abs(u) + (self.c * change) ** 2
         if self.per_friction:
             slip = slip / max(friction, 1e-3)
-        return np.diag(self.floor**2 + slip)
+        return np.diag(self.floor**2 + slip) + self.common**2 * np.outer(u, u)
 
 
 InputNoise = SpeedTurnNoise | WheelNoise

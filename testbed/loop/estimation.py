@@ -35,7 +35,8 @@ Array = NDArray[np.float64]
 def input_noise(config: ProcessNoiseConfig, wheel_base: float, dt: float) -> InputNoise:
     """The noise on the wheel distances that the scenario's process noise model states."""
     if config.model == "wheel":
-        return WheelNoise(config.wheel_k, config.wheel_floor, config.wheel_c, config.per_friction)
+        return WheelNoise(config.wheel_k, config.wheel_floor, config.wheel_c, config.per_friction,
+                          config.wheel_common)
     return SpeedTurnNoise(config.sigma_v, config.sigma_gamma, dt, wheel_base)
 
 
