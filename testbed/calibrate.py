@@ -63,7 +63,7 @@ from testbed.manoeuvres import odometry_in_loop
 from testbed.metrics import nees
 from testbed.models import RANGE_BEARING, Measurement, measure, wrap_angle
 from testbed.planning import plan_seed
-from testbed.registry import ESTIMATORS
+from testbed.registry import ESTIMATORS, REFERENCE_FILTER
 from testbed.run import run_scenario
 from testbed.scenario import calibration_named, load_scenario
 from testbed.sim import Simulation
@@ -349,7 +349,7 @@ def fit_slip(errors: Array, basis: Array) -> tuple[Array, float]:
     return np.exp(best.x), float(best.fun)
 
 
-TUNING_ESTIMATOR = "ekf"  # the reference filter the slip model's scale is set on
+TUNING_ESTIMATOR = REFERENCE_FILTER  # the slip model's scales are set on this filter
 SCALE_RANGE = (0.01, 1e4)  # the scales on Q are searched within this range
 
 

@@ -191,7 +191,8 @@ def summary_markdown(summary: RunSummary) -> str:
     lines = [f"# {summary.scenario} (world {summary.world}, seed {summary.seed})", "",
              f"{summary.sim_s:.2f} s simulated, {summary.distance_m:.2f} m driven, "
              f"goal reached: {summary.goal_reached}, collisions: {summary.collisions}, "
-             f"in the loop: {summary.estimator_in_loop}", "",
+             f"in the loop: {summary.estimator_in_loop}, calibration: {summary.calibration}",
+             "",
              robot_line(summary), "",
              "| estimator | rmse x [m] | rmse y [m] | rmse theta [rad] | rmse pos [m] "
              "| final error [m] | NEES | diagnostics (mean) |",

@@ -263,5 +263,6 @@ CONTROLLERS = Registry("controller", "testbed.controllers", {
 DEFAULT_ESTIMATORS = tuple(ESTIMATORS.shipped)
 DEFAULT_IN_LOOP = "faukf"
 DEAD_RECKONING = "odometry"  # the shipped estimator that is the motion model alone
+REFERENCE_FILTER = "ekf"  # the shipped filter ``testbed calibrate`` tunes the process noise on
 DEFAULT_PLANNER = "rrtstar"
 DEFAULT_CONTROLLER = "follower"

@@ -53,7 +53,7 @@ def summary_table(summary: RunSummary, reference: dict[str, dict[str, float]] | 
         f"{summary.distance_m:.2f} m driven",
         f"goal reached: {'yes' if summary.goal_reached else 'no'} "
         f"({summary.goal_distance_m:.3f} m from the goal), collisions: {summary.collisions}, "
-        f"in the loop: {summary.estimator_in_loop}",
+        f"in the loop: {summary.estimator_in_loop} (calibration: {summary.calibration})",
         f"lidar: {lidar.scans} scans, {lidar.observations} landmark observations, "
         f"longest stretch without one {lidar.longest_blind_s:.1f} s",
         robot_line(summary),

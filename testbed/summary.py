@@ -141,6 +141,7 @@ class RunSummary:
     replans: int
     min_clearance_m: float  # [m] smallest distance from the true pose to an obstacle
     robot: RobotSummary
+    calibration: str = "none"  # the calibration file the estimators were told by (its name)
 
     nested: ClassVar[dict[str, tuple[type, bool]]] = {"lidar": (LidarSummary, False),
                                                       "estimators": (EstimatorSummary, True),

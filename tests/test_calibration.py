@@ -82,8 +82,11 @@ def test_the_fit_recovers_the_kinematics_the_slip_and_the_lidar_that_made_the_da
     assert k == pytest.approx(noise.k, rel=0.25)
     assert floor == pytest.approx(noise.floor, rel=0.3)
     assert found.process_noise_fit["window_nees_mean"] == pytest.approx(2.0, abs=0.1)
-    # the data are exactly the model: the filter replayed on them needs Q scaled by about 1
-    assert 0.6 < found.process_noise_fit["variance_scale"] < 1.6
+    # the data are exactly the model, robots all alike: the filter replayed on them needs the
+    # slip terms about as fitted, and nothing of a common error (the robots' radii agree)
+    slip, _ = found.process_noise_fit["variance_scales_slip_common"]
+    assert 0.6 < slip < 1.6
+    assert found.process_noise["wheel_common"] < 1e-3
     lidar = found.lidar
     assert lidar["range_bias_m"] == pytest.approx(0.003, abs=0.004)
     assert lidar["range_sigma_m"] == pytest.approx(0.05, rel=0.05)

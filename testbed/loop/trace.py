@@ -150,6 +150,8 @@ def summarize(result: RunResult, estimation: Estimation, navigation: Navigation,
             diagnostics=_diagnostic_summaries(result.diagnostics[name], estimator))
     first = result.plans[0] if result.plans else None
     arrived = bool(navigation.controller.arrived)
+    told = scenario.estimators.calibration
+    calibration = told.stem if told is not None else "none"
     return RunSummary(
         scenario=scenario.name, world=scenario.world.name, seed=result.seed,
         sim_s=float(result.times[-1]), wall_s=wall_s, physics_steps=actuation.physics_steps,
@@ -167,7 +169,7 @@ def summarize(result: RunResult, estimation: Estimation, navigation: Navigation,
         planning_s=float(sum(r.planning_s for r in result.plans)),
         replans=max(len(result.plans) - 1, 0),
         min_clearance_m=float(np.min(world_footprint(scenario.world).distance(truth[:, :2]))),
-        robot=robot_summary(actuation.robot))
+        robot=robot_summary(actuation.robot), calibration=calibration)
 
 
 def robot_summary(robot: Robot) -> RobotSummary:
