@@ -25,13 +25,15 @@ def main(runs_dir: Path, out: Path) -> None:
     figure, axes = plt.subplots(1, 2, figsize=(11, 3.6), sharex=True)
     for axis, key, title in ((axes[0], "anees", "position (2 dof)"),
                              (axes[1], "anees3", "pose (3 dof)")):
+        lowest = np.inf
         for name in summary["estimators"]:  # every estimator of the sweep, plug-ins too
             axis.plot(data["t"], data[f"{name}{key}"], lw=1.2, label=name)
+            lowest = min(lowest, float(np.nanmin(data[f"{name}{key}"])))
         e = next(iter(summary["estimators"].values()))
         axis.axhspan(e[f"{key}_low"], e[f"{key}_high"], color="#2a9d2a", alpha=0.15,
                      label="95% interval")
         axis.set_yscale("log")
-        axis.set_ylim(1e-2, None)  # the first steps, from an exact start, are far below
+        axis.set_ylim(max(1e-2, 0.5 * min(lowest, e[f"{key}_low"])), None)
         axis.set_xlabel("sim time [s]")
         axis.set_title(f"ANEES of the {title}, {summary['runs']} runs of {summary['scenario']}")
     axes[0].legend(fontsize=8, ncol=2)
