@@ -22,12 +22,21 @@ From the recordings it fits, in this order:
    best turn the encoder counts into the true motion, per robot by least squares over the
    lidar-period windows of every drive, then averaged over the robots.
 3. **its random part**: the wheel-slip model of :class:`~testbed.estimators.common.WheelNoise`,
-   ``var(ds_i) = floor^2 + (k^2 |ds_i| + (c d(ds_i))^2) / mu``, by maximum likelihood of each
-   window's error in distance and heading (after the averaged kinematics) under the variance
-   the model sums over the window's ticks. Windows of a lidar period, because that is the span
-   over which the filters carry the prediction alone; slip comes in bursts of several ticks, and
-   a per-tick fit would miss their correlation. With more than one floor friction in the world
-   the fit tries the 1/mu scaling and keeps it if it explains the data better.
+   ``var(ds_i) = floor^2 + (k^2 |ds_i| + (c d(ds_i))^2) / mu`` plus an error common to both
+   wheels, ``common * ds_i``. ``floor``, ``k`` and ``c`` by maximum likelihood of each window's
+   error in distance and heading (after the averaged kinematics) under the variance the model
+   sums over the window's ticks; windows of a lidar period, the span over which the filters
+   carry the prediction alone. ``common`` starts at the spread of the robots' radii about their
+   mean: each run's robot is one of the batch, and its own radius is a constant error the
+   filters cannot see. With more than one floor friction in the world the fit tries the 1/mu
+   scaling and keeps it if it makes the data more likely.
+4. **the scales**: the reference filter (:data:`~testbed.registry.REFERENCE_FILTER`, the EKF)
+   is replayed on the route drives, told all of the above, from a draw from P0; the variances
+   of the slip terms and of the common term are scaled so that its mean position NEES is 2 and
+   its pose NEES 3 (NEES-based tuning against ground truth, as Bar-Shalom, Li and Kirubarajan
+   describe it).
+
+``testbed calibrate --shipped`` regenerates the shipped calibrations (:func:`shipped_calibrations`).
 """
 
 from __future__ import annotations

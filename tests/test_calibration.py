@@ -207,3 +207,29 @@ def test_the_shipped_calibrations_are_what_testbed_calibrate_shipped_makes():
         assert calibrate.calibration_file_text(found) == target.read_text(), (
             f"{target} is stale: regenerate with `testbed calibrate --shipped`")
         read_calibration(target)  # and it reads back
+
+
+def test_the_calibration_s_radii_scale_the_encoders_and_its_bias_comes_off_the_lidar():
+    from testbed.config import Kinematics
+    from testbed.run import run_scenario
+
+    scenario = load_scenario(find_scenario("paper"), calibrated=False)
+    scenario = dataclasses.replace(scenario, duration_s=1.0)
+    told = dataclasses.replace(scenario, estimators=dataclasses.replace(
+        scenario.estimators, kinematics=Kinematics(0.0149, 0.0152, None), range_bias=0.01,
+        bearing_bias=math.radians(0.1)))
+    # steered by the truth, as calibrate drives: what the estimators are told cannot move it
+    plain = run_scenario(scenario, seed=3, steer_by_truth=True)
+    calibrated = run_scenario(told, seed=3, steer_by_truth=True)
+    np.testing.assert_array_equal(plain.truth, calibrated.truth)
+    assert not np.array_equal(plain.estimates["faukf"], calibrated.estimates["faukf"])
+    moved = plain.encoders[1:]
+    np.testing.assert_allclose(calibrated.encoders[1:], moved * [0.0149 / 0.015, 0.0152 / 0.015],
+                               rtol=1e-12)
+    seen = [(a.measurement.z, b.measurement.z)
+            for a, b in zip(plain.readings["lidar"], calibrated.readings["lidar"], strict=True)
+            if len(a.measurement)]
+    assert seen
+    for z_plain, z_told in seen:
+        np.testing.assert_allclose(z_plain - z_told, [[0.01, math.radians(0.1)]] * len(z_plain),
+                                   atol=1e-12)
