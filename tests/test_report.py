@@ -55,7 +55,7 @@ def test_the_run_table_prints_each_estimator_in_the_paper_s_layout():
     assert lines[0] == ("scenario paper (world paper_room, seed 7): 12.98 s simulated in 1.23 s, "
                         "5.04 m driven")
     assert lines[1] == ("goal reached: yes (0.026 m from the goal), collisions: 0, in the loop: "
-                        "mine")
+                        "mine (calibration: none)")
     assert lines[2] == ("lidar: 65 scans, 64 landmark observations, longest stretch without one "
                         "1.2 s")
     assert lines[3] == ("robot (against nominal): wheel radii +0.20% / -0.10%, wheel base +1.00%, "

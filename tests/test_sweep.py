@@ -134,14 +134,34 @@ def test_the_faukf_r_follows_a_noise_burst_up_and_back_down():
     assert r[-1] < 2.0 * quiet < r.max() / 3.0  # and back down after it
 
 
+def _gated_share(folder, name: str) -> float:
+    """The share of the landmark observations an estimator's gate turned away in a sweep."""
+    runs = [json.loads(p.read_text()) for p in folder.glob("run-seed*.json")]
+    rejected = sum(r["estimators"][name]["rejected"] for r in runs)
+    return rejected / (rejected + sum(r["estimators"][name]["updates"] for r in runs))
+
+
 @pytest.mark.slow
-def test_on_a_noise_burst_the_faukf_beats_the_ukf(tmp_path):
+def test_through_a_noise_burst_only_the_faukf_stays_consistent(tmp_path):
+    # calibrated, the fixed-R filters are told the lidar's usual noise; the burst makes them
+    # over-confident while the FAUKF raises its R (README, "Results")
     summary = sweep(find_scenario("noise_burst"), runs=20, out=tmp_path, jobs=2)
     faukf, ukf = summary.estimators["faukf"], summary.estimators["ukf"]
-    assert faukf.rmse_pos_mean < ukf.rmse_pos_mean
-    comparison = summary.comparisons["faukf_vs_ukf"]
-    assert comparison.p_value < 0.05 and comparison.win_rate > 0.5
+    assert faukf.anees_consistent and faukf.anees3_consistent
+    assert not ukf.anees_consistent and not ukf.anees3_consistent
+    assert _gated_share(tmp_path, "faukf") < _gated_share(tmp_path, "ukf")
     assert summary.goal_rate == 1.0 and summary.collisions == 0
+
+
+@pytest.mark.slow
+def test_twenty_runs_of_slippery_are_consistent_in_position(tmp_path):
+    # issue 10's bound: position ANEES inside its interval on 80% of the steps, and no filter
+    # gating more than 0.5% of the landmarks it truly saw
+    summary = sweep(find_scenario("slippery"), runs=20, out=tmp_path, jobs=2)
+    assert summary.goal_rate == 1.0 and summary.collisions == 0
+    for name in ("ekf", "ukf", "faukf", "aukf"):
+        assert summary.estimators[name].anees_in_bounds >= 0.8, name
+        assert _gated_share(tmp_path, name) <= 0.005, name
 
 
 def test_a_sweep_can_write_each_run_s_trajectories(tmp_path):
@@ -162,12 +182,14 @@ def test_twenty_runs_of_the_paper_scenario(tmp_path):
         # [1.3, 2.79] is the 90% one); for the pose [2.02, 4.16]
         assert (round(e.anees_low, 2), round(e.anees_high, 2)) == (1.22, 2.97), name
         assert (round(e.anees3_low, 2), round(e.anees3_high, 2)) == (2.02, 4.16), name
-    # dead reckoning starts, like every estimator, at a draw from P0: its error is then mostly
-    # the first heading error carried along, which its covariance carries too, so its position
-    # ANEES is inside the interval (if low in it: its Q overstates the slow drift)
-    odometry = summary.estimators["odometry"]
-    assert odometry.anees_in_bounds > 0.5 and 1.22 < odometry.anees < 2.0
+    # calibrated (README, "Calibration"), dead reckoning and the filters are consistent: the
+    # plain filters in position and pose on 90% of the steps (issue 10's bound), none gating
+    # more than 0.5% of the landmarks it truly saw
+    assert summary.estimators["odometry"].anees_consistent
     filters = [summary.estimators[n].rmse_pos_mean for n in ("ekf", "ukf", "faukf", "aukf")]
     assert max(filters) < 0.5 * summary.estimators["odometry"].rmse_pos_mean
+    for name in ("ekf", "ukf", "faukf"):
+        e = summary.estimators[name]
+        assert e.anees_consistent and e.anees3_consistent, name
     for name in ("ekf", "ukf", "faukf", "aukf"):
-        assert summary.estimators[name].anees_in_bounds > 0.2, name
+        assert _gated_share(tmp_path, name) <= 0.005, name
