@@ -68,12 +68,18 @@ class WheelNoise:
     common: float = 0.0
 
     def input_covariance(self, u: Array, u_previous: Array, friction: float) -> Array:
-        u = np.asarray(u, dtype=float)
-        change = u - np.asarray(u_previous, dtype=float)
-        slip = self.k**2 * np.abs(u) + (self.c * change) ** 2
+        # plain floats: this runs at every predict of every filter, and a 2x2 in numpy costs
+        # more in call overhead than in arithmetic
+        left, right = float(u[0]), float(u[1])
+        k2, floor2, common2 = self.k**2, self.floor**2, self.common**2
+        slip_l = k2 * abs(left) + (self.c * (left - float(u_previous[0]))) ** 2
+        slip_r = k2 * abs(right) + (self.c * (right - float(u_previous[1]))) ** 2
         if self.per_friction:
-            slip = slip / max(friction, 1e-3)
-        return np.diag(self.floor**2 + slip) + self.common**2 * np.outer(u, u)
+            mu = max(friction, 1e-3)
+            slip_l, slip_r = slip_l / mu, slip_r / mu
+        shared = common2 * (left * right)
+        return np.array([[floor2 + slip_l + common2 * (left * left), shared],
+                         [shared, floor2 + slip_r + common2 * (right * right)]])
 
 
 InputNoise = SpeedTurnNoise | WheelNoise
