@@ -71,7 +71,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     progress = _run_progress()
     try:
         summary = sweep_job(args.scenario, args.runs, args.out, args.jobs, args.seed0,
-                            args.resume, progress, args.tum)
+                            args.resume, progress, args.tum, args.executor, args.address)
     finally:
         if progress is not None:
             _clear_progress()
@@ -186,6 +186,12 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--resume", action="store_true", help="skip the runs already in DIR")
     sweep.add_argument("--tum", type=Path, metavar="DIR",
                        help="each run's TUM trajectories and steps.csv in DIR/seedN/")
+    sweep.add_argument("--executor", choices=("local", "ray"), default="local",
+                       help="local worker processes (default), or a Ray task per run "
+                            "(pip install '.[ray]')")
+    sweep.add_argument("--address", metavar="ADDR",
+                       help="with --executor ray: the cluster's address (default: a Ray "
+                            "started here)")
     sweep.set_defaults(handler=_cmd_sweep)
 
     calibrate = verbs.add_parser(

@@ -55,17 +55,23 @@ def run_job(scenario: str | None, seed: int | None = None, record: Path | None =
 def sweep_job(scenario: str | None, runs: int, out: Path, jobs: int | None = None,
               seed0: int = 0, resume: bool = False,
               progress: Callable[[int, int], None] | None = None,
-              tum_dir: Path | None = None) -> SweepSummary:
-    """Run a Monte Carlo sweep of a scenario (shipped name or path) into ``out``."""
+              tum_dir: Path | None = None, executor: str = "local",
+              address: str | None = None) -> SweepSummary:
+    """Run a Monte Carlo sweep of a scenario (shipped name or path) into ``out``, in local
+    worker processes or as Ray tasks (``executor = "ray"``, on the cluster at ``address``)."""
     if runs < 1:
         raise TestbedError(f"--runs: must be at least 1, not {runs}")
     if jobs is not None and jobs < 1:
         raise TestbedError(f"--jobs: must be at least 1, not {jobs}")
     if seed0 < 0:
         raise TestbedError(f"--seed0: must be a non-negative integer, not {seed0}")
+    if executor == "ray" and jobs is not None:
+        raise TestbedError("--jobs: is for --executor local; Ray runs a task on each CPU of "
+                           "its cluster")
     path = find_scenario(scenario)
     try:
-        return sweep(path, runs, out, jobs, seed0, resume, progress, tum_dir)
+        return sweep(path, runs, out, jobs, seed0, resume, progress, tum_dir, executor,
+                     address)
     except OSError as err:
         raise TestbedError(f"{out}: cannot write: {err.strerror or err}") from None
 

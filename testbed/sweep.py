@@ -17,15 +17,18 @@ from __future__ import annotations
 
 import json
 import multiprocessing
+import socket
 import traceback
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from scipy.stats import chi2, wilcoxon
 
+from testbed.errors import TestbedError
 from testbed.export import atomic_path, write_json, write_trajectories
 from testbed.metrics import nees
 from testbed.run import run_scenario
@@ -46,11 +49,20 @@ def run_files(out: Path, seed: int) -> tuple[Path, Path]:
     return out / f"run-seed{seed}.json", out / f"run-seed{seed}.npz"
 
 
-def run_one(scenario_path: str, seed: int, out: str,
-            tum: str | None = None) -> tuple[int, str | None]:
-    """Run one seed and write its files (with ``tum``, its trajectories and per-step CSV in
-    ``tum/seedN/``); returns (seed, error or None). Runs in a worker."""
-    json_path, npz_path = run_files(Path(out), seed)
+@dataclass(frozen=True)
+class RunRecord:
+    """What one run of a sweep gives the driver to write: its results JSON (or its error) and
+    its per-step NEES."""
+
+    seed: int
+    results: dict[str, Any]  # the results document, or {"seed": N, "error": "..."}
+    arrays: dict[str, np.ndarray] | None  # times and each estimator's NEES; None if it failed
+
+
+def run_one(scenario_path: str, seed: int, tum: str | None = None) -> RunRecord:
+    """Run one seed (a worker's task, in a local process or on a Ray node); with ``tum``, also
+    write its trajectories and per-step CSV in ``tum/seedN/``. A failure is recorded, not
+    raised: the sweep goes on."""
     try:
         result = run_scenario(load_scenario(Path(scenario_path)), seed=seed)
         if tum is not None:
@@ -61,14 +73,20 @@ def run_one(scenario_path: str, seed: int, out: str,
             P = result.covariances[name]
             arrays[f"{name}.nees"] = nees(result.truth, estimate, P, 2)
             arrays[f"{name}.nees3"] = nees(result.truth, estimate, P, 3)
-        with atomic_path(npz_path) as tmp, tmp.open("wb") as handle:
-            np.savez(handle, **arrays)
-        write_json(json_path, result.summary.to_json())
-        return seed, None
+        return RunRecord(seed, result.summary.to_json(), arrays)
     except Exception as err:  # recorded, and the sweep goes on
         detail = "".join(traceback.format_exception_only(type(err), err)).strip()
-        write_json(json_path, {"seed": seed, "error": detail})
-        return seed, detail
+        return RunRecord(seed, {"seed": seed, "error": detail}, None)
+
+
+def write_run(out: Path, record: RunRecord) -> None:
+    """Write one run's files (by the driver, as its task completes): the NEES first, then the
+    results JSON, each atomically, so a results file on disk always has its NEES beside it."""
+    json_path, npz_path = run_files(out, record.seed)
+    if record.arrays is not None:
+        with atomic_path(npz_path) as tmp, tmp.open("wb") as handle:
+            np.savez(handle, **record.arrays)
+    write_json(json_path, record.results)
 
 
 def _done(out: Path, seed: int) -> bool:
@@ -79,10 +97,83 @@ def _done(out: Path, seed: int) -> bool:
     return "error" in data or npz_path.is_file()
 
 
+Task = tuple[str, int, str | None]  # run_one's arguments
+
+
+def _run_local(tasks: list[Task], jobs: int | None, done: Callable[[RunRecord], None]) -> None:
+    # fork: workers start fast, and none has touched OMPL's RNG (each plan forks again)
+    context = multiprocessing.get_context("fork")
+    with ProcessPoolExecutor(max_workers=jobs or multiprocessing.cpu_count(),
+                             mp_context=context) as pool:
+        for future in as_completed([pool.submit(run_one, *task) for task in tasks]):
+            done(future.result())
+
+
+def _run_on_ray(tasks: list[Task], address: str | None,
+                done: Callable[[RunRecord], None]) -> None:
+    """Each run a Ray task of one CPU, on the cluster at ``address`` (None: a Ray already
+    initialised in this process, else a local one). The scenario's files must be at the same
+    paths on every node (a shared file system or the same checkout)."""
+    try:
+        import ray
+    except ImportError:
+        raise TestbedError("--executor ray needs Ray: pip install '.[ray]'") from None
+    started = not ray.is_initialized()
+    if started and address is not None:
+        _check_reachable(address)
+    if started:
+        try:
+            ray.init(address=address, include_dashboard=False, log_to_driver=False,
+                     configure_logging=False)
+        except (ConnectionError, RuntimeError, ValueError) as err:
+            raise TestbedError(f"--address: cannot reach a Ray cluster at {address}: "
+                               f"{err}") from None
+    try:
+        remote = ray.remote(num_cpus=1)(run_one)
+        pending = {remote.remote(*task): task[1] for task in tasks}
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            seed = pending.pop(ready[0])
+            try:
+                record = ray.get(ready[0])
+            except ray.exceptions.RayError as err:  # the worker died (killed, out of memory)
+                record = RunRecord(seed, {"seed": seed, "error": f"{type(err).__name__}: "
+                                          f"{str(err).splitlines()[0]}"}, None)
+            done(record)
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """A one-line error for a ``host:port`` (or ``ray://host:port``) nothing answers at, before
+    Ray would keep retrying it for minutes; other forms (``auto``) are Ray's to resolve."""
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    if not host or not port.isdigit():
+        return
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout_s).close()
+    except OSError as err:
+        raise TestbedError(f"--address: nothing answers at {address} ({err.strerror or err}); "
+                           "start the cluster with `ray start --head` there") from None
+
+
+EXECUTORS = ("local", "ray")
+
+
 def sweep(scenario_path: Path, runs: int, out: Path, jobs: int | None = None, seed0: int = 0,
           resume: bool = False, progress: SweepProgress | None = None,
-          tum_dir: Path | None = None) -> SweepSummary:
-    """Run the sweep and write ``summary.json``; returns the summary."""
+          tum_dir: Path | None = None, executor: str = "local",
+          address: str | None = None) -> SweepSummary:
+    """Run the sweep and write ``summary.json``; returns the summary. ``executor`` is
+    ``"local"`` (``jobs`` worker processes) or ``"ray"`` (a task per run on the Ray cluster at
+    ``address``); the runs' results are the same either way."""
+    if executor not in EXECUTORS:
+        raise TestbedError(f"--executor: must be one of {', '.join(EXECUTORS)}, not {executor!r}")
+    if executor == "ray" and tum_dir is not None:
+        raise TestbedError("--tum: writes on the workers' disks; use it with --executor local")
+    if executor == "local" and address is not None:
+        raise TestbedError("--address: is for --executor ray")
     load_scenario(scenario_path)  # a bad scenario fails here, once, before any worker starts
     out.mkdir(parents=True, exist_ok=True)
     seeds = list(range(seed0, seed0 + runs))
@@ -90,18 +181,21 @@ def sweep(scenario_path: Path, runs: int, out: Path, jobs: int | None = None, se
     finished = len(seeds) - len(todo)
     if progress is not None:
         progress(finished, len(seeds))
+
+    def done(record: RunRecord) -> None:
+        nonlocal finished
+        write_run(out, record)
+        finished += 1
+        if progress is not None:
+            progress(finished, len(seeds))
+
     if todo:
-        # fork: workers start fast, and none has touched OMPL's RNG (each plan forks again)
-        context = multiprocessing.get_context("fork")
-        with ProcessPoolExecutor(max_workers=jobs or multiprocessing.cpu_count(),
-                                 mp_context=context) as pool:
-            tum = None if tum_dir is None else str(tum_dir)
-            futures = [pool.submit(run_one, str(scenario_path), s, str(out), tum) for s in todo]
-            for future in as_completed(futures):
-                future.result()
-                finished += 1
-                if progress is not None:
-                    progress(finished, len(seeds))
+        tum = None if tum_dir is None else str(tum_dir)
+        tasks: list[Task] = [(str(scenario_path), seed, tum) for seed in todo]
+        if executor == "ray":
+            _run_on_ray(tasks, address, done)
+        else:
+            _run_local(tasks, jobs, done)
     summary = summarize(out, seeds)
     write_json(out / "summary.json", summary.to_json())
     return summary

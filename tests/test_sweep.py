@@ -13,6 +13,8 @@ from testbed.cli import main
 from testbed.scenario import find_scenario
 from testbed.sweep import anees_test, sweep
 
+from .golden import without_timing
+
 TIMING = ("cpu_s_mean", "cpu_s_std")
 
 
@@ -193,3 +195,43 @@ def test_twenty_runs_of_the_paper_scenario(tmp_path):
         assert e.anees_consistent and e.anees3_consistent, name
     for name in ("ekf", "ukf", "faukf", "aukf"):
         assert _gated_share(tmp_path, name) <= 0.005, name
+
+
+def _documents(folder):
+    """Each run's results (timing aside) and per-step NEES in a sweep's folder, by file."""
+    found = {}
+    for path in sorted(folder.glob("run-seed*")):
+        if path.suffix == ".json":
+            found[path.name] = without_timing(json.loads(path.read_text()))
+        else:
+            with np.load(path) as arrays:
+                found[path.name] = {key: arrays[key].tolist() for key in arrays.files}
+    return found
+
+
+def test_a_sweep_on_ray_gives_the_process_pool_s_runs_bit_for_bit(tmp_path):
+    ray = pytest.importorskip("ray")  # in the test extra: CI runs it
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    try:
+        scenario = find_scenario("paper_route3")
+        on_ray = sweep(scenario, runs=4, out=tmp_path / "ray", executor="ray")
+        # it resumes as the pool does: nothing left to run, the same summary
+        again = sweep(scenario, runs=4, out=tmp_path / "ray", executor="ray", resume=True)
+    finally:
+        ray.shutdown()
+    pooled = sweep(scenario, runs=4, out=tmp_path / "pool", jobs=2)
+    assert _documents(tmp_path / "ray") == _documents(tmp_path / "pool")
+    assert len(_documents(tmp_path / "ray")) == 8
+    assert _without_timing(on_ray) == _without_timing(pooled) == _without_timing(again)
+
+
+@pytest.mark.parametrize("argv, problem", [
+    (["--executor", "ray", "--jobs", "2"], "--jobs: is for --executor local"),
+    (["--executor", "ray", "--tum", "t"], "--tum: writes on the workers' disks"),
+    (["--address", "10.0.0.1:6379"], "--address: is for --executor ray"),
+    (["--executor", "ray", "--address", "127.0.0.1:1"], "--address: nothing answers at"),
+])
+def test_executor_options_that_do_not_go_together_are_one_line(tmp_path, capsys, argv, problem):
+    assert main(["sweep", "paper", "--runs", "1", "--out", str(tmp_path), *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and problem in err[0]
