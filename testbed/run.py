@@ -52,7 +52,7 @@ def run_scenario(scenario: Scenario, seed: int | None = None,
                                 scenario.estimators.in_loop)
         navigation = Navigation(scenario, geometry.radius, geometry.wheel_base, dt, seed)
         actuation = Actuation(sim)
-        trace = Trace(scenario, seed)
+        trace = Trace(scenario, seed, ticks + 1, estimation.estimators)
         for k in range(ticks + 1):
             t = k * dt
             readings = sensing.read(k, t)

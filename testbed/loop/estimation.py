@@ -152,8 +152,3 @@ class Estimation:
             series = self.diagnostics[name].setdefault(key, DiagnosticSeries())
             series.times.append(t)
             series.values.append(value)
-
-    def estimates(self) -> dict[str, tuple[Array, Array]]:
-        """Each estimator's ``(x, P)`` now, copied."""
-        return {name: (np.array(e.x, dtype=float), np.array(e.P, dtype=float))
-                for name, e in self.estimators.items()}

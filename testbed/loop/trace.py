@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -65,48 +66,58 @@ class RunResult:
         return [r.raw for r in self.readings.get("lidar", [])]
 
 
-@dataclass
 class Trace:
-    """Rows of one run, appended tick by tick."""
+    """Rows of one run, written tick by tick into arrays allocated for the whole run
+    (``ticks`` rows at most), so that a long run's memory is known from its start; the
+    readings, whose number varies, are kept as lists."""
 
-    scenario: Scenario
-    seed: int
-    times: list[float] = field(default_factory=list)
-    truth: list[TruthSample] = field(default_factory=list)
-    estimates: dict[str, list[tuple[Array, Array]]] = field(default_factory=dict)
-    readings: dict[str, list[Reading]] = field(default_factory=dict)
-    commands: list[tuple[float, float]] = field(default_factory=list)
-    targets: list[Array] = field(default_factory=list)
+    def __init__(self, scenario: Scenario, seed: int, ticks: int,
+                 estimators: Iterable[str]) -> None:
+        self.scenario = scenario
+        self.seed = seed
+        self.k = 0  # rows written
+        self.times = np.zeros(ticks)
+        self.truth = np.zeros((ticks, 3))
+        self.truth_3d = np.zeros((ticks, 7))
+        self.wheel_speeds = np.zeros((ticks, 2))
+        self.estimates = {name: np.zeros((ticks, 3)) for name in estimators}
+        self.covariances = {name: np.zeros((ticks, 3, 3)) for name in self.estimates}
+        self.commands = np.zeros((ticks, 2))
+        self.targets = np.zeros((ticks, 2))
+        self.readings: dict[str, list[Reading]] = {}
 
     def record(self, t: float, readings: list[Reading], truth: TruthSample,
                estimation: Estimation) -> None:
         """The tick's readings, the truth and every estimate at sim time ``t`` [s]."""
-        self.times.append(t)
-        self.truth.append(truth)
+        k = self.k
+        self.times[k] = t
+        self.truth[k], self.truth_3d[k], self.wheel_speeds[k] = (truth.pose, truth.pose_3d,
+                                                                 truth.wheel_speeds)
         for reading in readings:
             self.readings.setdefault(reading.sensor, []).append(reading)
-        for name, estimate in estimation.estimates().items():
-            self.estimates.setdefault(name, []).append(estimate)
+        for name, estimator in estimation.estimators.items():
+            self.estimates[name][k] = estimator.x
+            self.covariances[name][k] = estimator.P
 
     def command(self, wheels: tuple[float, float], target: Array) -> None:
-        """The wheel speeds commanded after the tick's record, and the point steered for."""
-        self.commands.append(wheels)
-        self.targets.append(target.copy())
+        """The wheel speeds commanded after the tick's record, and the point steered for; the
+        tick's row is then complete."""
+        self.commands[self.k] = wheels
+        self.targets[self.k] = target
+        self.k += 1
 
     def result(self, estimation: Estimation, navigation: Navigation, actuation: Actuation,
                wall_s: float) -> RunResult:
         colours = _colours(estimation)
+        n = self.k
         result = RunResult(
-            scenario=self.scenario, seed=self.seed, times=np.array(self.times),
-            truth=np.array([s.pose for s in self.truth]),
-            truth_3d=np.array([s.pose_3d for s in self.truth]),
-            estimates={n: np.array([x for x, _ in rows]) for n, rows in self.estimates.items()},
-            covariances={n: np.array([P for _, P in rows]) for n, rows in self.estimates.items()},
+            scenario=self.scenario, seed=self.seed, times=self.times[:n].copy(),
+            truth=self.truth[:n].copy(), truth_3d=self.truth_3d[:n].copy(),
+            estimates={name: rows[:n].copy() for name, rows in self.estimates.items()},
+            covariances={name: rows[:n].copy() for name, rows in self.covariances.items()},
             diagnostics=estimation.diagnostics, colours=colours, readings=self.readings,
-            wheel_commands=np.array(self.commands),
-            wheel_speeds=np.array([s.wheel_speeds for s in self.truth]),
-            targets=np.array(self.targets).reshape(-1, 2), plans=navigation.plans,
-            cspace=navigation.cspace)
+            wheel_commands=self.commands[:n].copy(), wheel_speeds=self.wheel_speeds[:n].copy(),
+            targets=self.targets[:n].copy(), plans=navigation.plans, cspace=navigation.cspace)
         result.summary = summarize(result, estimation, navigation, actuation, wall_s)
         return result
 
