@@ -151,7 +151,7 @@ def _cmd_view(args: argparse.Namespace) -> int:
 def _cmd_list(args: argparse.Namespace) -> int:
     from testbed.registry import CONTROLLERS, ESTIMATORS, PLANNERS
 
-    for kind in ("scenario", "world"):
+    for kind in ("scenario", "world", "calibration"):
         print(f"{kind}s: {', '.join(resources.shipped_names(kind))}")
     for registry in (ESTIMATORS, PLANNERS, CONTROLLERS):
         print(f"{registry.kind}s: {', '.join(registry.names())}")
@@ -221,8 +221,9 @@ def _parser() -> argparse.ArgumentParser:
     view.add_argument("file", type=Path, metavar="FILE.rrd")
     view.set_defaults(handler=_cmd_view)
 
-    listing = verbs.add_parser("list", help="list the shipped scenarios and worlds, and the "
-                                            "estimators, planners and controllers by name")
+    listing = verbs.add_parser("list", help="list the shipped scenarios, worlds and "
+                                            "calibrations, and the estimators, planners and "
+                                            "controllers by name")
     listing.set_defaults(handler=_cmd_list)
     return parser
 

@@ -179,6 +179,7 @@ def test_list_names_the_shipped_files_and_every_component(capsys):
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].startswith("scenarios: noise_burst, office, paper,")
     assert lines[1] == "worlds: office, paper_room, warehouse"
-    assert lines[2:] == ["estimators: odometry, ekf, ukf, faukf, aukf",
+    assert lines[2] == "calibrations: office, paper, paper_literal, warehouse"
+    assert lines[3:] == ["estimators: odometry, ekf, ukf, faukf, aukf",
                          "planners: rrtstar, informed_rrtstar, bitstar, prmstar",
                          "controllers: follower"]
