@@ -66,15 +66,16 @@ from testbed.config import (
 )
 from testbed.errors import TestbedError
 from testbed.export import atomic_text
-from testbed.loop.estimation import build_estimators, initial_estimate
+from testbed.loop.estimation import Estimation, build_estimators, initial_estimate
 from testbed.loop.navigation import build_planner, configuration_space
 from testbed.manoeuvres import odometry_in_loop
 from testbed.metrics import nees
-from testbed.models import RANGE_BEARING, Measurement, measure, wrap_angle
+from testbed.models import RANGE_BEARING, Measurement, measure, range_bearing_residual, wrap_angle
 from testbed.planning import plan_seed
 from testbed.registry import ESTIMATORS, REFERENCE_FILTER
 from testbed.run import run_scenario
 from testbed.scenario import calibration_named, load_scenario
+from testbed.sensors import Reading
 from testbed.sim import Simulation
 
 Array = NDArray[np.float64]
@@ -199,9 +200,7 @@ def _drive(scenario_path: str, waypoints: Waypoints, route: str, seed: int) -> D
         arrived.append((round((measurement.t + scenario.lidar.latency) / dt), measurement))
         at = truth[min(round(measurement.t / dt), len(truth) - 1)]
         true = measure(at, positions[[index[int(i)] for i in measurement.ids]])
-        error = measurement.z - true
-        error[:, 1] = wrap_angle(error[:, 1])
-        errors.append(error)
+        errors.append(range_bearing_residual(measurement.z, true))
         ranges.append(true[:, 0])
     friction = np.array([scenario.friction_at(float(x), float(y)) for x, y, _ in truth])
     return Drive(route, seed, truth, result.encoders, friction,
@@ -378,21 +377,20 @@ def replay_nees(scenario: Scenario, drives: Sequence[Drive], scales: Array, R: A
     for drive in drives:
         if not drive.measurements:
             continue
-        arrivals: dict[int, list[Measurement]] = {}
+        arrivals: dict[int, list[Reading]] = {}
         for tick, measurement in drive.measurements:
-            z = measurement.z - bias
-            z[:, 1] = wrap_angle(z[:, 1])
-            arrivals.setdefault(tick, []).append(dataclasses.replace(measurement, z=z, R=R))
+            told = dataclasses.replace(measurement, R=R,
+                                       z=range_bearing_residual(measurement.z, bias))
+            arrivals.setdefault(tick, []).append(Reading("lidar", tick * dt, measurement=told))
         x0 = initial_estimate(config, drive.truth[0], drive.seed)  # as a run starts
-        estimator = build_estimators(config, x0, float(scales[2]), dt,
-                                     {RANGE_BEARING.name: R}, 0, scenario.path,
-                                     scenario.friction_at)[TUNING_ESTIMATOR]
+        estimation = Estimation(build_estimators(config, x0, float(scales[2]), dt,
+                                                 {RANGE_BEARING.name: R}, 0, scenario.path,
+                                                 scenario.friction_at), TUNING_ESTIMATOR)
+        estimator = estimation.in_loop
         estimates, covariances = [], []
-        for k in range(len(drive.truth)):
-            if k > 0:
-                estimator.predict(drive.odometry[k] * scales[:2])
-            for measurement in arrivals.get(k, []):
-                estimator.update(measurement)
+        for k in range(len(drive.truth)):  # as the run's estimation stage sees each tick
+            odometry = Reading("encoders", k * dt, odometry=drive.odometry[k] * scales[:2])
+            estimation.process(k, [odometry, *arrivals.get(k, [])])
             estimates.append(np.array(estimator.x))
             covariances.append(np.array(estimator.P))
         x, P = np.array(estimates), np.array(covariances)

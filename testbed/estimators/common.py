@@ -96,9 +96,10 @@ def process_covariance(noise: InputNoise, jacobians: MotionJacobians, wheel_base
     model. ``friction`` is the floor's friction the robot is told it has at a point (for a
     model that grows with 1/mu)."""
 
+    scaled = isinstance(noise, WheelNoise) and noise.per_friction
+
     def q(x: Array, u: Array, u_previous: Array) -> Array:
         _, G = jacobians(x, u, wheel_base)
-        scaled = isinstance(noise, WheelNoise) and noise.per_friction
         mu = friction(float(x[0]), float(x[1])) if scaled else 1.0
         return G @ noise.input_covariance(u, u_previous, mu) @ G.T
 

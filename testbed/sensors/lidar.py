@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 
 from testbed.config import Landmark, LidarConfig
 from testbed.geometry import yaw_from_quaternion
-from testbed.models import RANGE_BEARING, Measurement, wrap_angle
+from testbed.models import RANGE_BEARING, Measurement, range_bearing_residual, wrap_angle
 from testbed.physics import pybullet
 from testbed.robot import RAYS_SKIP_ROBOT, Robot
 from testbed.scene import SceneBodies
@@ -274,8 +274,8 @@ class LidarSensor:
         seen = self.lidar.observe(scan)
         noise = config.landmark_noise_at(began)
         observed = seen.with_noise(noise.range_sigma, noise.bearing_sigma, self.rng)
-        z = np.column_stack([observed.ranges, observed.bearings]) - self.bias
-        z[:, 1] = wrap_angle(z[:, 1])
+        z = range_bearing_residual(np.column_stack([observed.ranges, observed.bearings]),
+                                   self.bias)
         at = np.array([self._positions[int(i)] for i in observed.ids]).reshape(-1, 2)
         measurement = Measurement(RANGE_BEARING, z, at, self.R, observed.ids, began)
         reading = Reading(self.name, began, measurement=measurement,
