@@ -56,8 +56,9 @@ from scipy.optimize import least_squares, minimize
 from scipy.stats import chi2
 
 from testbed import __version__, resources
-from testbed.calibration_file import DEFAULT_SIGMA_GAMMA_DEG, DEFAULT_SIGMA_V, calibration_text
+from testbed.calibration_file import calibration_text
 from testbed.config import (
+    DEFAULT_PROCESS_NOISE,
     ComponentSpec,
     FollowerParams,
     ProcessNoiseConfig,
@@ -404,10 +405,10 @@ def slip_noise(theta: Array, per_friction: bool, scales: tuple[float, float] = (
     """The wheel-slip model with ``[floor^2, k^2, c^2]`` times ``scales[0]`` and the common
     error's variance ``common^2`` times ``scales[1]``."""
     floor, k, c = np.sqrt(scales[0] * np.asarray(theta))
-    return ProcessNoiseConfig("wheel", DEFAULT_SIGMA_V, math.radians(DEFAULT_SIGMA_GAMMA_DEG),
-                              wheel_k=float(k), wheel_floor=float(floor), wheel_c=float(c),
-                              per_friction=per_friction,
-                              wheel_common=float(math.sqrt(scales[1]) * common))
+    return dataclasses.replace(DEFAULT_PROCESS_NOISE, model="wheel", wheel_k=float(k),
+                               wheel_floor=float(floor), wheel_c=float(c),
+                               per_friction=per_friction,
+                               wheel_common=float(math.sqrt(scales[1]) * common))
 
 
 def fit_scales(nees_at: Callable[[tuple[float, float]], tuple[float, float]]) -> Array:

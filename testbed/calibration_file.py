@@ -14,11 +14,8 @@ import math
 from pathlib import Path
 from typing import Any
 
-from testbed.config import Calibration, Kinematics, ProcessNoiseConfig
+from testbed.config import DEFAULT_PROCESS_NOISE, Calibration, Kinematics, ProcessNoiseConfig
 from testbed.tomlfields import Fields, load_toml
-
-DEFAULT_SIGMA_V = 0.05  # [m/s] the speed_turn model's defaults, when a scenario asks for it
-DEFAULT_SIGMA_GAMMA_DEG = 0.05  # [deg]
 
 
 def read_calibration(path: Path) -> Calibration:
@@ -38,7 +35,7 @@ def read_calibration(path: Path) -> Calibration:
     noise = root.table("process_noise", required=True)
     process = ProcessNoiseConfig(
         model=noise.string("model", choices=("wheel",)),
-        sigma_v=DEFAULT_SIGMA_V, sigma_gamma=math.radians(DEFAULT_SIGMA_GAMMA_DEG),
+        sigma_v=DEFAULT_PROCESS_NOISE.sigma_v, sigma_gamma=DEFAULT_PROCESS_NOISE.sigma_gamma,
         wheel_k=noise.number("wheel_k", minimum=0.0, maximum=1e3),
         wheel_floor=noise.number("wheel_floor_m", positive=True, maximum=1e3),
         wheel_c=noise.number("wheel_c", minimum=0.0, maximum=1e3),

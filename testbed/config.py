@@ -283,6 +283,12 @@ class ProcessNoiseConfig:
     per_friction: bool = False  # the slip terms grow with 1/mu of the floor under the estimate
 
 
+# a scenario without a calibration: the paper's speed_turn model at our old guesses
+DEFAULT_PROCESS_NOISE = ProcessNoiseConfig("speed_turn", sigma_v=0.05,
+                                           sigma_gamma=math.radians(0.05), wheel_k=0.002,
+                                           wheel_floor=1e-5)
+
+
 @dataclass(frozen=True)
 class Kinematics:
     """The odometry's geometry as the estimators know it. ``None`` stands for the nominal

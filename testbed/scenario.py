@@ -15,9 +15,10 @@ from pathlib import Path
 from typing import Any
 
 from testbed import resources
-from testbed.calibration_file import DEFAULT_SIGMA_GAMMA_DEG, DEFAULT_SIGMA_V, read_calibration
+from testbed.calibration_file import read_calibration
 from testbed.config import (
     DEFAULT_PHYSICS_HZ,
+    DEFAULT_PROCESS_NOISE,
     DEFAULT_SOLVER_ITERATIONS,
     NO_VARIATION,
     NOMINAL_KINEMATICS,
@@ -270,8 +271,7 @@ def _read_calibration_key(f: Fields, folder: Path) -> Calibration | None:
 def _read_process_noise(noise: Fields, calibration: Calibration | None) -> ProcessNoiseConfig:
     """``[estimators.process_noise]``: each key given overrides the calibration's (or the
     default, the paper's speed_turn model with sigma_v 0.05 m/s, sigma_gamma 0.05 deg)."""
-    base = calibration.process_noise if calibration is not None else ProcessNoiseConfig(
-        "speed_turn", DEFAULT_SIGMA_V, math.radians(DEFAULT_SIGMA_GAMMA_DEG), 0.002, 1e-5)
+    base = calibration.process_noise if calibration is not None else DEFAULT_PROCESS_NOISE
     process = ProcessNoiseConfig(
         model=noise.string("model", base.model, choices=("speed_turn", "wheel")),
         sigma_v=noise.number("sigma_v_m_s", base.sigma_v, positive=True, maximum=1e3),
