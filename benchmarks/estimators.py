@@ -4,7 +4,7 @@ Run on demand: ``python benchmarks/estimators.py``. One run of the ``paper`` sce
 the stream (encoder increments every tick, landmark observations every scan); each estimator
 then replays it several times and the median is printed. Also: the FAUKF's cost against the
 UKF's (budget: at most 1.15 times), and our UKF's predict-update cycle against filterpy's
-``UnscentedKalmanFilter`` on the same stream with the same sigma points (goal: at least 3
+``UnscentedKalmanFilter`` on the same stream with the same sigma points (goal: at least 5
 times cheaper). All figures come from this one run, side by side.
 """
 
@@ -122,8 +122,8 @@ def main() -> None:
     print(f"\nFAUKF / UKF time: {ratio:.3f} (budget 1.15: {'ok' if ratio <= 1.15 else 'OVER'}; "
           f"the paper's was 4.4)")
     speedup = (p + u) / totals["ukf"]
-    print(f"filterpy UKF / our UKF time: {speedup:.2f} (goal >= 3: "
-          f"{'ok' if speedup >= 3 else 'SHORT'})")
+    print(f"filterpy UKF / our UKF time: {speedup:.2f} (goal >= 5: "
+          f"{'ok' if speedup >= 5 else 'SHORT'})")
 
 
 if __name__ == "__main__":

@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from testbed.config import FollowerParams
-from testbed.models import wrap_angle
+from testbed.models import wrap
 from testbed.physics import GRAVITY
 
 Array = NDArray[np.float64]
@@ -102,8 +102,8 @@ class WaypointFollower:
         """The speed [m/s] at which to pass the current waypoint, given the turn after it."""
         if self.index == len(self.route) - 1:
             return 0.0
-        turn = abs(float(wrap_angle(_heading(self.previous, self._waypoint())
-                                    - _heading(self._waypoint(), self.route[self.index + 1]))))
+        turn = abs(wrap(_heading(self.previous, self._waypoint())
+                        - _heading(self._waypoint(), self.route[self.index + 1])))
         if turn >= self.turn_in_place:
             return 0.0
         # the robot starts turning at the waypoint, on an arc of radius v / max_turn_rate, and
@@ -113,17 +113,20 @@ class WaypointFollower:
                   else math.inf)
         return min(self.params.speed_m_s, self.max_turn_rate * radius)
 
-    def _advance(self, position: Array) -> float:
-        """Move on past reached waypoints; returns the distance [m] to the current target."""
+    def _advance(self, x: float, y: float) -> float:
+        """Move on past reached waypoints from the position ``x, y``; returns the distance
+        [m] to the current target."""
         p = self.params
         while True:
-            target = np.asarray(self._waypoint())
-            distance = float(np.linalg.norm(target - position))
+            target_x, target_y = self._waypoint()
+            distance = math.hypot(target_x - x, target_y - y)
             if self.index == len(self.route) - 1:
                 if distance < p.arrival_share * self.goal_tolerance:
                     self.arrived = True
                 return distance
-            behind = np.dot(target - position, target - np.asarray(self.previous)) < 0
+            previous_x, previous_y = self.previous
+            behind = ((target_x - x) * (target_x - previous_x)
+                      + (target_y - y) * (target_y - previous_y)) < 0
             if distance < p.waypoint_tolerance_m or (
                     behind and distance < p.pass_radius_factor * p.waypoint_tolerance_m):
                 self.previous = self._waypoint()
@@ -135,28 +138,32 @@ class WaypointFollower:
         """The point [m] the robot steers for: ``lookahead_m`` beyond its projection onto the
         current segment, never past the segment's end; so it keeps to the route between
         waypoints instead of cutting across."""
-        a, b = np.asarray(self.previous), np.asarray(self._waypoint())
-        along = b - a
-        length = float(np.linalg.norm(along))
+        x, y = self._carrot(float(position[0]), float(position[1]))
+        return np.array([x, y])
+
+    def _carrot(self, x: float, y: float) -> tuple[float, float]:
+        (ax, ay), (bx, by) = self.previous, self._waypoint()
+        along_x, along_y = bx - ax, by - ay
+        length = math.hypot(along_x, along_y)
         if length < 1e-9:
-            return b
-        s = float(np.clip(np.dot(position - a, along) / length, 0.0, length))
-        return a + along * min(s + self.params.lookahead_m, length) / length
+            return bx, by
+        s = min(max(((x - ax) * along_x + (y - ay) * along_y) / length, 0.0), length)
+        share = min(s + self.params.lookahead_m, length) / length
+        return ax + along_x * share, ay + along_y * share
 
     def step(self, pose: Array) -> tuple[float, float]:
         """The wheel rim speeds ``(v_left, v_right)`` [m/s] for the next control tick."""
         p = self.params
-        accel = min(p.max_accel_m_s2,
-                    p.traction_share * self.friction(float(pose[0]), float(pose[1])) * GRAVITY)
-        distance = 0.0 if self.arrived else self._advance(pose[:2])
+        x, y, heading = (float(value) for value in pose[:3])
+        accel = min(p.max_accel_m_s2, p.traction_share * self.friction(x, y) * GRAVITY)
+        distance = 0.0 if self.arrived else self._advance(x, y)
         if self.arrived:
             v_goal, w_goal = 0.0, 0.0
         else:
-            aim = self.carrot(pose[:2])
-            self.aim = aim
-            error = float(wrap_angle(math.atan2(aim[1] - pose[1], aim[0] - pose[0]) - pose[2]))
-            w_goal = float(np.clip(p.heading_gain * error, -self.max_turn_rate,
-                                   self.max_turn_rate))
+            aim_x, aim_y = self._carrot(x, y)
+            self.aim = np.array([aim_x, aim_y])
+            error = wrap(math.atan2(aim_y - y, aim_x - x) - heading)
+            w_goal = min(max(p.heading_gain * error, -self.max_turn_rate), self.max_turn_rate)
             # turn on the spot once the heading is off by more than turn_in_place, and keep
             # turning until it is within a share of that (hysteresis, so it leaves straight)
             exit_at = self.turn_in_place * p.turn_exit_share
@@ -178,9 +185,9 @@ class WaypointFollower:
         # speeding up while turning asks the tyres for both at once and makes them slip, so
         # the robot accelerates the less the faster it turns (braking is never limited so)
         speed_up = accel * max(p.min_accel_share, 1.0 - abs(self.w) / self.max_turn_rate)
-        self.v += float(np.clip(v_goal - self.v, -accel * self.dt, speed_up * self.dt))
-        self.w += float(np.clip(w_goal - self.w, -self.max_turn_accel * self.dt,
-                                self.max_turn_accel * self.dt))
+        self.v += min(max(v_goal - self.v, -accel * self.dt), speed_up * self.dt)
+        self.w += min(max(w_goal - self.w, -self.max_turn_accel * self.dt),
+                      self.max_turn_accel * self.dt)
         half = 0.5 * self.w * self.wheel_base
         return self.v - half, self.v + half
 

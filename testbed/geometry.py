@@ -18,6 +18,9 @@ def yaw_from_quaternion(quaternion: ArrayLike) -> Any:
     One quaternion (4,) gives a float, computed in plain Python (the truth pose and the lidar
     heading of every tick come through here); a stack (k, 4) gives an array (k,).
     """
+    if isinstance(quaternion, tuple):  # PyBullet's, every tick
+        x, y, z, w = quaternion
+        return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     q = np.asarray(quaternion, dtype=float)
     if q.ndim == 1:
         x, y, z, w = (float(v) for v in q)
@@ -42,11 +45,18 @@ def path_length(points: ArrayLike) -> float:
 
 
 def distance_to_polyline(point: ArrayLike, polyline: ArrayLike) -> float:
-    """Distance [m] from ``point`` (2,) to the nearest point of a polyline (k >= 2, 2)."""
-    points = np.asarray(polyline, dtype=float)
-    position = np.asarray(point, dtype=float)
-    a, b = points[:-1], points[1:]
-    along = b - a
-    lengths = np.maximum(np.sum(along**2, axis=1), 1e-12)
-    t = np.clip(np.sum((position - a) * along, axis=1) / lengths, 0.0, 1.0)
-    return float(np.min(np.linalg.norm(a + t[:, None] * along - position, axis=1)))
+    """Distance [m] from ``point`` (2,) to the nearest point of a polyline (k >= 2, 2).
+
+    Plain floats, segment by segment: the replanning policy asks this every control tick of a
+    route of a few waypoints, where numpy's calls cost more than the arithmetic."""
+    x, y = float(point[0]), float(point[1])  # type: ignore[index]
+    vertices = np.asarray(polyline, dtype=float).tolist()
+    nearest = math.inf
+    (ax, ay) = vertices[0]
+    for bx, by in vertices[1:]:
+        along_x, along_y = bx - ax, by - ay
+        length2 = max(along_x * along_x + along_y * along_y, 1e-12)
+        t = min(max(((x - ax) * along_x + (y - ay) * along_y) / length2, 0.0), 1.0)
+        nearest = min(nearest, math.hypot(ax + t * along_x - x, ay + t * along_y - y))
+        ax, ay = bx, by
+    return nearest

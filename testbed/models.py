@@ -14,6 +14,7 @@ sensor's measurement without knowing the sensor; :data:`RANGE_BEARING` is the li
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -21,6 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 Array = NDArray[np.float64]
+TWO_PI = 2.0 * math.pi
 
 
 def wrap_angle(angle: ArrayLike) -> Array:
@@ -30,6 +32,12 @@ def wrap_angle(angle: ArrayLike) -> Array:
         return np.float64(np.pi) if wrapped == -np.pi else wrapped
     wrapped[wrapped == -np.pi] = np.pi
     return wrapped
+
+
+def wrap(angle: float) -> float:
+    """:func:`wrap_angle` of one plain float, for the filters' plain-float kernels."""
+    wrapped = (angle + math.pi) % TWO_PI - math.pi
+    return math.pi if wrapped == -math.pi else wrapped
 
 
 def circular_mean(angles: ArrayLike, weights: ArrayLike) -> Array:

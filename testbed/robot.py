@@ -81,15 +81,16 @@ class Robot:
                 joints = self._load(copy)
         self.actual = self._measure_geometry(joints)
         # The base's reported position is its centre of mass; the pose we mean is the base frame.
-        self._com_offset = np.array(p.getDynamicsInfo(self.body, -1, physicsClientId=client)[3])
+        self._com_offset = tuple(p.getDynamicsInfo(self.body, -1, physicsClientId=client)[3])
         self.place(start)
         self._set_dynamics(joints)
         self._wheel_friction = [math.nan, math.nan]
         self.update_floor_friction()
         lag = config.motor_time_constant
         self._lag_share = 1.0 if lag == 0 else -math.expm1(-time_step / lag)
-        self._target = np.zeros(2)  # [rad/s] commanded wheel speeds, motor gains applied
-        self._set_speed = np.zeros(2)  # [rad/s] the lagged set speeds the motors track
+        self._wheel_list = list(self.wheels)
+        self._target = [0.0, 0.0]  # [rad/s] commanded wheel speeds, motor gains applied
+        self._set_speed = [0.0, 0.0]  # [rad/s] the lagged set speeds the motors track
         self.drive_motors()
 
     def _load(self, urdf: Path) -> dict[str, int]:
@@ -195,55 +196,69 @@ class Robot:
         controller knows the wheels (nominal radius); each motor turns its wheel at its own
         gain times that. Returns the speeds commanded after clipping."""
         limit = self.config.max_wheel_speed
-        v = (float(np.clip(v_left, -limit, limit)), float(np.clip(v_right, -limit, limit)))
-        self._target = np.array(v) / self.nominal.wheel_radius * np.array(
-            self.deviation.motor_gain)
+        v = (min(max(float(v_left), -limit), limit), min(max(float(v_right), -limit), limit))
+        radius, gain = self.nominal.wheel_radius, self.deviation.motor_gain
+        self._target = [v[0] / radius * gain[0], v[1] / radius * gain[1]]
         return v
 
     def drive_motors(self) -> None:
         """One physics step of the motors: the set speeds move towards the commanded ones by
         the first-order lag, never beyond the no-load speed, and each motor may give the
-        torque of its torque-speed line at the wheel's speed now."""
+        torque of its torque-speed line at the wheel's speed now. Plain floats: this runs at
+        every physics step."""
         p = pybullet()
-        stall, no_load = self.config.stall_torque, self.config.no_load_speed
-        self._set_speed += self._lag_share * (self._target - self._set_speed)
-        np.clip(self._set_speed, -no_load, no_load, out=self._set_speed)
-        states = p.getJointStates(self.body, list(self.wheels), physicsClientId=self.client)
-        omega = np.array([states[0][1], states[1][1]])
-        forces = (stall * np.clip(1.0 - np.abs(omega) / no_load, 0.0, 1.0)).tolist()
-        p.setJointMotorControlArray(self.body, list(self.wheels), p.VELOCITY_CONTROL,
-                                    targetVelocities=self._set_speed.tolist(), forces=forces,
+        stall, no_load, share = self.config.stall_torque, self.config.no_load_speed, \
+            self._lag_share
+        (target_l, target_r), (set_l, set_r) = self._target, self._set_speed
+        set_l = min(max(set_l + share * (target_l - set_l), -no_load), no_load)
+        set_r = min(max(set_r + share * (target_r - set_r), -no_load), no_load)
+        self._set_speed = [set_l, set_r]
+        left, right = p.getJointStates(self.body, self._wheel_list, physicsClientId=self.client)
+        forces = [stall * min(max(1.0 - abs(left[1]) / no_load, 0.0), 1.0),
+                  stall * min(max(1.0 - abs(right[1]) / no_load, 0.0), 1.0)]
+        p.setJointMotorControlArray(self.body, self._wheel_list, p.VELOCITY_CONTROL,
+                                    targetVelocities=self._set_speed, forces=forces,
                                     physicsClientId=self.client)
 
     def wheel_angles(self) -> np.ndarray:
         """The two wheel joint angles [rad], as PyBullet reports them."""
         p = pybullet()
-        states = p.getJointStates(self.body, list(self.wheels), physicsClientId=self.client)
-        return np.array([states[0][0], states[1][0]])
+        left, right = p.getJointStates(self.body, self._wheel_list, physicsClientId=self.client)
+        return np.array([left[0], right[0]])
 
     def wheel_speeds(self) -> np.ndarray:
         """True rim speeds [m/s] of the two wheels (actual radii)."""
         p = pybullet()
-        states = p.getJointStates(self.body, list(self.wheels), physicsClientId=self.client)
-        return np.array([states[0][1], states[1][1]]) * np.array(self.actual.wheel_radii)
+        left, right = p.getJointStates(self.body, self._wheel_list, physicsClientId=self.client)
+        radius_l, radius_r = self.actual.wheel_radii
+        return np.array([left[1] * radius_l, right[1] * radius_r])
 
     def pose(self) -> np.ndarray:
         """True pose ``[x, y, theta]`` of the base frame (the axle centre) [m, m, rad]."""
         return planar_pose(*self.pose_3d())
 
+    def base_state(self) -> tuple[tuple[float, float, float], tuple[float, float, float, float],
+                                  float]:
+        """The base frame's true position [m] and orientation quaternion (x, y, z, w), and the
+        cosine of the robot's tilt (the z component of its up axis), in plain floats: the
+        monitor reads them every control tick."""
+        p = pybullet()
+        position, orientation = p.getBasePositionAndOrientation(self.body,
+                                                                physicsClientId=self.client)
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = p.getMatrixFromQuaternion(orientation)
+        ox, oy, oz = self._com_offset
+        x, y, z = position
+        return ((x - (r00 * ox + r01 * oy + r02 * oz), y - (r10 * ox + r11 * oy + r12 * oz),
+                 z - (r20 * ox + r21 * oy + r22 * oz)), orientation, r22)
+
     def pose_3d(self) -> tuple[np.ndarray, np.ndarray]:
         """True base-frame position (3,) [m] and orientation quaternion (x, y, z, w)."""
-        p = pybullet()
-        pos, orn = p.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
-        rot = np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
-        return np.array(pos) - rot @ self._com_offset, np.array(orn)
+        position, orientation, _ = self.base_state()
+        return np.array(position), np.array(orientation)
 
     def tilt(self) -> float:
         """Angle [rad] between the robot's up axis and the world's."""
-        p = pybullet()
-        _, orn = p.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
-        rot = np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
-        return float(math.acos(np.clip(rot[2, 2], -1.0, 1.0)))
+        return math.acos(min(max(self.base_state()[2], -1.0), 1.0))
 
     def touching(self, bodies: frozenset[int]) -> bool:
         """Whether any part of the robot touches any of ``bodies``."""

@@ -7,7 +7,9 @@ estimator with the wheel distances and update every one with the same measuremen
 the truth and every estimate at ``t_k``; let the controller choose wheel speeds from the
 in-loop estimator's estimate, replanning first if the policy says so; step the physics to
 ``t_{k+1}``. The run ends when the robot is at rest at the goal or the time limit is reached.
-The stages are :mod:`testbed.loop`'s.
+The stages are :mod:`testbed.loop`'s; :class:`ClosedLoop` holds them, so that the set-up (the
+world, the robot settling, the first plan) and the ticks can be timed apart
+(``benchmarks/loop.py``).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from types import TracebackType
 
 import numpy as np
 
@@ -26,33 +29,49 @@ from testbed.loop.sensing import Sensing, sensors_for
 from testbed.loop.trace import RunResult, Trace
 from testbed.sim import Simulation
 
-__all__ = ["Progress", "RunResult", "run_scenario"]
+__all__ = ["ClosedLoop", "Progress", "RunResult", "run_scenario"]
 
 Progress = Callable[[float, float], None]  # (sim time, time limit) [s]
 
 
-def run_scenario(scenario: Scenario, seed: int | None = None,
-                 progress: Progress | None = None, steer_by_truth: bool = False) -> RunResult:
-    """Run ``scenario`` headless with ``seed`` (default: the scenario's) and return the result.
+class ClosedLoop:
+    """One run of ``scenario`` with ``seed`` (default: the scenario's), set up: the simulation
+    with the robot settled, the sensors, the estimators at their start, the first plan.
+    :meth:`run` then drives it tick by tick and :meth:`result` gathers what it produced.
 
     With ``steer_by_truth`` the controller and the replanning follow the true pose, as in a
     lab with motion capture (``testbed calibrate``); the estimators still run beside it."""
-    seed = scenario.seed if seed is None else seed
-    dt = 1.0 / scenario.rates.control_hz
-    ticks = math.floor(scenario.duration_s * scenario.rates.control_hz + 1e-9)
-    began = time.perf_counter()
-    with Simulation(scenario, seed) as sim:
-        geometry = sim.robot.nominal  # the robot's software knows its drawing
-        sensing = Sensing(sensors_for(scenario, sim, seed))
-        x0 = initial_estimate(scenario.estimators, np.array(scenario.start), seed)
-        wheel_base = scenario.estimators.kinematics.base(geometry.wheel_base)
-        estimation = Estimation(build_estimators(scenario.estimators, x0, wheel_base, dt,
-                                                 sensing.noise, seed, scenario.path,
-                                                 scenario.friction_at),
-                                scenario.estimators.in_loop)
-        navigation = Navigation(scenario, geometry.radius, geometry.wheel_base, dt, seed)
-        actuation = Actuation(sim)
-        trace = Trace(scenario, seed, ticks + 1, estimation.estimators)
+
+    def __init__(self, scenario: Scenario, seed: int | None = None,
+                 steer_by_truth: bool = False) -> None:
+        self.began = time.perf_counter()
+        self.scenario = scenario
+        self.seed = seed = scenario.seed if seed is None else seed
+        self.steer_by_truth = steer_by_truth
+        self.dt = dt = 1.0 / scenario.rates.control_hz
+        self.ticks = math.floor(scenario.duration_s * scenario.rates.control_hz + 1e-9)
+        self.sim = sim = Simulation(scenario, seed)
+        try:
+            geometry = sim.robot.nominal  # the robot's software knows its drawing
+            self.sensing = Sensing(sensors_for(scenario, sim, seed))
+            x0 = initial_estimate(scenario.estimators, np.array(scenario.start), seed)
+            wheel_base = scenario.estimators.kinematics.base(geometry.wheel_base)
+            self.estimation = Estimation(
+                build_estimators(scenario.estimators, x0, wheel_base, dt, self.sensing.noise,
+                                 seed, scenario.path, scenario.friction_at),
+                scenario.estimators.in_loop)
+            self.navigation = Navigation(scenario, geometry.radius, geometry.wheel_base, dt, seed)
+            self.actuation = Actuation(sim)
+            self.trace = Trace(scenario, seed, self.ticks + 1, self.estimation.estimators)
+        except BaseException:
+            sim.close()
+            raise
+
+    def run(self, progress: Progress | None = None) -> None:
+        """Every tick, until the robot is at rest at the goal or the time limit."""
+        scenario, dt, ticks = self.scenario, self.dt, self.ticks
+        sensing, estimation, navigation = self.sensing, self.estimation, self.navigation
+        actuation, trace = self.actuation, self.trace
         for k in range(ticks + 1):
             t = k * dt
             readings = sensing.read(k, t)
@@ -64,7 +83,31 @@ def run_scenario(scenario: Scenario, seed: int | None = None,
             if navigation.finished(t) or k == ticks:
                 trace.command((0.0, 0.0), navigation.target)
                 break
-            wheels = navigation.step(t, truth.pose if steer_by_truth else estimation.in_loop.x)
+            wheels = navigation.step(t, truth.pose if self.steer_by_truth
+                                     else estimation.in_loop.x)
             trace.command(actuation.drive(wheels), navigation.target)
             actuation.advance()
-        return trace.result(estimation, navigation, actuation, time.perf_counter() - began)
+
+    def result(self) -> RunResult:
+        """The run's result and summary; the wall time counts from the start of the set-up."""
+        return self.trace.result(self.estimation, self.navigation, self.actuation,
+                                 time.perf_counter() - self.began)
+
+    def close(self) -> None:
+        self.sim.close()
+
+    def __enter__(self) -> ClosedLoop:
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, error: BaseException | None,
+                 trace: TracebackType | None) -> None:
+        self.close()
+
+
+def run_scenario(scenario: Scenario, seed: int | None = None,
+                 progress: Progress | None = None, steer_by_truth: bool = False) -> RunResult:
+    """Run ``scenario`` headless with ``seed`` (default: the scenario's) and return the result
+    (:class:`ClosedLoop`, set up, run and gathered)."""
+    with ClosedLoop(scenario, seed, steer_by_truth) as loop:
+        loop.run(progress)
+        return loop.result()

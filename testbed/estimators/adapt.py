@@ -15,11 +15,15 @@ from testbed.linalg import mahalanobis2
 def clamp_diagonal(R: Array, low: Array, high: Array) -> Array:
     """R with its diagonal held within ``low``..``high`` (d,), off-diagonals scaled so that
     the correlations stay as they were."""
-    d = np.sqrt(np.diag(R))
-    target = np.sqrt(np.clip(np.diag(R), low, high))
+    variances = np.diag(R)
+    clamped_variances = np.minimum(np.maximum(variances, low), high)
+    if (clamped_variances == variances).all():
+        return R.copy()
+    d = np.sqrt(variances)
+    target = np.sqrt(clamped_variances)
     scale = np.where(d > 0, target / np.where(d > 0, d, 1.0), 1.0)
     clamped = R * np.outer(scale, scale)
-    clamped[np.diag_indices(len(R))] = np.clip(np.diag(R), low, high)
+    clamped[np.diag_indices(len(R))] = clamped_variances
     return clamped
 
 
@@ -46,30 +50,33 @@ class FuzzyAdaptation:
         self.dom_kind = dom
         self.r_min = np.asarray(r_min, dtype=float)
         self.r_max = np.asarray(r_max, dtype=float)
-        self._e: deque[Array] = deque(maxlen=window)
-        self._S: deque[Array] = deque(maxlen=window)
+        # per innovation of the window: e_i^2 and S_ii of each component, and e^T S^-1 e
+        self._items: deque[tuple[list[float], list[float], float]] = deque(maxlen=window)
         self.dom = float("nan")  # the last degree of match
         self.alpha = 0.0  # the last tuning factor
         self.doms: Array = np.zeros(0)  # per_axis: the last degree of match of each component
         self.alphas: Array = np.zeros(0)
 
     def adapt(self, R: Array, innovations: Array, S: Array, P_pred: Array) -> Array:
-        self._e.extend(innovations)
-        self._S.extend(S)
-        if len(self._e) < self.window:
+        squares = (innovations * innovations).tolist()
+        variances = np.einsum("kii->ki", S).tolist()
+        nis = (mahalanobis2(innovations, S).tolist() if self.dom_kind == "nis"
+               else [0.0] * len(squares))
+        self._items.extend(zip(squares, variances, nis, strict=True))
+        if len(self._items) < self.window:
             return R
-        e = np.array(self._e)
-        S_w = np.array(self._S)
+        dim = len(squares[0])
+        error_sums = [sum(item[0][i] for item in self._items) for i in range(dim)]
+        variance_sums = [sum(item[1][i] for item in self._items) for i in range(dim)]
         if self.dom_kind == "per_axis":
-            variances = np.einsum("kii->ki", S_w)
-            self.doms = np.sum(e * e, axis=0) / np.sum(variances, axis=0)
+            self.doms = np.array(error_sums) / np.array(variance_sums)
             self.alphas = np.array([self.fis(float(d)) for d in self.doms])
             scale = np.sqrt(1.0 + self.alphas**3)
             return clamp_diagonal(R * np.outer(scale, scale), self.r_min, self.r_max)
         if self.dom_kind == "trace":
-            self.dom = float(np.sum(e * e) / sum(S_w[:, i, i].sum() for i in range(e.shape[1])))
+            self.dom = sum(error_sums) / sum(variance_sums)
         else:
-            self.dom = float(np.mean(mahalanobis2(e, S_w)) / e.shape[1])
+            self.dom = sum(item[2] for item in self._items) / len(self._items) / dim
         self.alpha = self.fis(self.dom)
         return clamp_diagonal(R * (1.0 + self.alpha**3), self.r_min, self.r_max)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -35,13 +36,20 @@ class SpeedTurnNoise:
 
     def __post_init__(self) -> None:
         half = 0.5 * self.wheel_base
-        to_wheels = np.array([[1.0, -half], [1.0, half]])  # [ds, dtheta] -> [ds_l, ds_r]
-        body = np.diag([(self.sigma_v * self.dt) ** 2, self.sigma_gamma**2])
-        object.__setattr__(self, "_covariance", to_wheels @ body @ to_wheels.T)
+        # [ds, dtheta] -> [ds_l, ds_r] is [[1, -half], [1, half]]
+        v, g = (self.sigma_v * self.dt) ** 2, self.sigma_gamma**2
+        object.__setattr__(self, "_entries", (v + half * half * g, v - half * half * g,
+                                              v + half * half * g))
+
+    def input_variances(self, u_l: float, u_r: float, previous_l: float, previous_r: float,
+                        friction: float) -> tuple[float, float, float]:
+        """``(var(ds_l), cov(ds_l, ds_r), var(ds_r))`` (the same for every tick)."""
+        return self._entries  # type: ignore[attr-defined, no-any-return]
 
     def input_covariance(self, u: Array, u_previous: Array, friction: float) -> Array:
         """Covariance (2, 2) of ``u = [ds_l, ds_r]`` (the same for every tick)."""
-        return self._covariance  # type: ignore[attr-defined, no-any-return]
+        ll, lr, rr = self._entries  # type: ignore[attr-defined]
+        return np.array([[ll, lr], [lr, rr]])
 
 
 @dataclass(frozen=True)
@@ -67,19 +75,25 @@ class WheelNoise:
     per_friction: bool = False
     common: float = 0.0
 
-    def input_covariance(self, u: Array, u_previous: Array, friction: float) -> Array:
-        # plain floats: this runs at every predict of every filter, and a 2x2 in numpy costs
-        # more in call overhead than in arithmetic
-        left, right = float(u[0]), float(u[1])
+    def input_variances(self, u_l: float, u_r: float, previous_l: float, previous_r: float,
+                        friction: float) -> tuple[float, float, float]:
+        """``(var(ds_l), cov(ds_l, ds_r), var(ds_r))`` for the increments ``u_l, u_r`` after
+        ``previous_l, previous_r`` [m] on a floor of ``friction``, in plain floats: this runs
+        at every predict of every filter."""
         k2, floor2, common2 = self.k**2, self.floor**2, self.common**2
-        slip_l = k2 * abs(left) + (self.c * (left - float(u_previous[0]))) ** 2
-        slip_r = k2 * abs(right) + (self.c * (right - float(u_previous[1]))) ** 2
+        slip_l = k2 * abs(u_l) + (self.c * (u_l - previous_l)) ** 2
+        slip_r = k2 * abs(u_r) + (self.c * (u_r - previous_r)) ** 2
         if self.per_friction:
             mu = max(friction, 1e-3)
             slip_l, slip_r = slip_l / mu, slip_r / mu
-        shared = common2 * (left * right)
-        return np.array([[floor2 + slip_l + common2 * (left * left), shared],
-                         [shared, floor2 + slip_r + common2 * (right * right)]])
+        return (floor2 + slip_l + common2 * (u_l * u_l), common2 * (u_l * u_r),
+                floor2 + slip_r + common2 * (u_r * u_r))
+
+    def input_covariance(self, u: Array, u_previous: Array, friction: float) -> Array:
+        """Covariance (2, 2) of ``u = [ds_l, ds_r]``."""
+        ll, lr, rr = self.input_variances(float(u[0]), float(u[1]), float(u_previous[0]),
+                                          float(u_previous[1]), friction)
+        return np.array([[ll, lr], [lr, rr]])
 
 
 InputNoise = SpeedTurnNoise | WheelNoise
@@ -90,20 +104,41 @@ def friction_unknown(x: float, y: float) -> float:
     return 1.0
 
 
+@dataclass(frozen=True)
+class InputProcessCovariance:
+    """``Q(x, u, u_previous) = G Sigma_u G^T``: the input noise ``noise`` carried through the
+    motion model's input Jacobian ``G`` (from ``jacobians``). ``friction`` is the floor's
+    friction the robot is told it has at a point (for a model that grows with 1/mu)."""
+
+    noise: InputNoise
+    jacobians: MotionJacobians
+    wheel_base: float
+    friction: Friction = friction_unknown
+
+    @property
+    def scaled(self) -> bool:
+        """Whether the noise grows with 1/mu of the floor under the estimate."""
+        return isinstance(self.noise, WheelNoise) and self.noise.per_friction
+
+    def input_variances(self, x: float, y: float, u_l: float, u_r: float, previous_l: float,
+                        previous_r: float) -> tuple[float, float, float]:
+        """``Sigma_u`` of the input at the position ``x, y``, as its three entries."""
+        mu = self.friction(x, y) if self.scaled else 1.0
+        return self.noise.input_variances(u_l, u_r, previous_l, previous_r, mu)
+
+    def __call__(self, x: Array, u: Array, u_previous: Array) -> Array:
+        _, G = self.jacobians(x, u, self.wheel_base)
+        ll, lr, rr = self.input_variances(float(x[0]), float(x[1]), float(u[0]), float(u[1]),
+                                          float(u_previous[0]), float(u_previous[1]))
+        return G @ np.array([[ll, lr], [lr, rr]]) @ G.T
+
+
 def process_covariance(noise: InputNoise, jacobians: MotionJacobians, wheel_base: float,
-                       friction: Friction = friction_unknown) -> ProcessCovariance:
+                       friction: Friction = friction_unknown) -> InputProcessCovariance:
     """``Q(x, u, u_previous) = G Sigma_u G^T``: the input noise carried through the motion
     model. ``friction`` is the floor's friction the robot is told it has at a point (for a
     model that grows with 1/mu)."""
-
-    scaled = isinstance(noise, WheelNoise) and noise.per_friction
-
-    def q(x: Array, u: Array, u_previous: Array) -> Array:
-        _, G = jacobians(x, u, wheel_base)
-        mu = friction(float(x[0]), float(x[1])) if scaled else 1.0
-        return G @ noise.input_covariance(u, u_previous, mu) @ G.T
-
-    return q
+    return InputProcessCovariance(noise, jacobians, wheel_base, friction)
 
 
 @functools.cache
@@ -114,20 +149,29 @@ def gate_threshold(probability: float | None, dof: int = 2) -> float:
 
 def blocks(matrix: Array, m: int, dim: int = 2) -> Array:
     """The m diagonal dim x dim blocks of a (m dim, m dim) matrix: (m, dim, dim)."""
+    if m == 1:
+        return matrix[None]
     idx = np.arange(m)
     return matrix.reshape(m, dim, m, dim)[idx, :, idx, :]
 
 
-def _clearly_positive_definite(P: Array) -> bool:
-    """Sylvester's criterion with a margin, written out for the 3x3 case that runs every tick
-    (numpy's Cholesky costs more in its call overhead than in the arithmetic)."""
-    if P.shape != (3, 3):
-        try:
-            np.linalg.cholesky(P)
-        except np.linalg.LinAlgError:
-            return False
-        return bool(P.diagonal().min() >= COVARIANCE_FLOOR)
-    (a, b, c), (_, d, e), (_, _, f) = P.tolist()
+def block_diagonal(block: Array, m: int) -> Array:
+    """``m`` copies of the square ``block`` along a diagonal, zeros elsewhere (the R of m
+    independent items)."""
+    if m == 1:
+        return block
+    dim = len(block)
+    matrix = np.zeros((m, dim, m, dim))
+    idx = np.arange(m)
+    matrix[idx, :, idx, :] = block
+    return matrix.reshape(m * dim, m * dim)
+
+
+def clearly_positive_definite(a: float, b: float, c: float, d: float, e: float,
+                              f: float) -> bool:
+    """Sylvester's criterion with a margin for the symmetric 3x3 ``[[a, b, c], [b, d, e],
+    [c, e, f]]``, written out for the case that runs every tick (numpy's Cholesky costs more
+    in its call overhead than in the arithmetic); False for any NaN."""
     minor2 = a * d - b * b
     det = a * (d * f - e * e) - b * (b * f - e * c) + c * (b * e - d * c)
     return a >= COVARIANCE_FLOOR and d >= COVARIANCE_FLOOR and f >= COVARIANCE_FLOOR and (
@@ -139,9 +183,29 @@ def sound_covariance(P: Array) -> Array:
     P = 0.5 * (P + P.T)
     if not np.isfinite(P).all():
         raise FloatingPointError("a covariance became infinite or NaN")
-    if _clearly_positive_definite(P):
-        return P
+    if P.shape == (3, 3):
+        (a, b, c), (_, d, e), (_, _, f) = P.tolist()
+        if clearly_positive_definite(a, b, c, d, e, f):
+            return P
+    else:
+        try:
+            np.linalg.cholesky(P)
+            if P.diagonal().min() >= COVARIANCE_FLOOR:
+                return P
+        except np.linalg.LinAlgError:
+            pass
     return floor_eigenvalues(P, COVARIANCE_FLOOR)
+
+
+def sound_covariance3(a: float, b: float, c: float, d: float, e: float, f: float) -> Array:
+    """:func:`sound_covariance` of the symmetric 3x3 ``[[a, b, c], [b, d, e], [c, e, f]]``
+    given as its upper triangle in plain floats."""
+    finite = (math.isfinite(a) and math.isfinite(b) and math.isfinite(c) and math.isfinite(d)
+              and math.isfinite(e) and math.isfinite(f))
+    P = np.array([[a, b, c], [b, d, e], [c, e, f]])
+    if finite and clearly_positive_definite(a, b, c, d, e, f):
+        return P
+    return sound_covariance(P)
 
 
 def flat_indices(accepted: NDArray[np.bool_], dim: int = 2) -> NDArray[np.int64]:

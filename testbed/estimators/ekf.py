@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import cho_factor, cho_solve
 
 from testbed import palette
 from testbed.estimators.common import (
@@ -11,6 +10,7 @@ from testbed.estimators.common import (
     MotionJacobians,
     MotionModel,
     ProcessCovariance,
+    block_diagonal,
     blocks,
     flat_indices,
     gate_threshold,
@@ -18,7 +18,7 @@ from testbed.estimators.common import (
 )
 from testbed.estimators.odometry import Odometry
 from testbed.linalg import mahalanobis2
-from testbed.models import Measurement, wrap_angle
+from testbed.models import Measurement, wrap
 
 
 class EKF(Odometry):
@@ -41,18 +41,20 @@ class EKF(Odometry):
         e = model.residual(measurement.z, model.h(self.x, measurement.args))
         H = model.jacobian(self.x, measurement.args)
         R = measurement.R
-        S = H @ self.P @ H.T + np.kron(np.eye(m), R)
+        S = H @ self.P @ H.T + block_diagonal(R, m)
         accepted = mahalanobis2(e, blocks(S, m, d)) <= gate_threshold(self.gate_probability, d)
         self.rejected += int(m - accepted.sum())
         self.updates += int(accepted.sum())
-        rows = flat_indices(accepted, d)
-        if len(rows) == 0:
+        if not accepted.any():
             return
-        H, S, y = H[rows], S[np.ix_(rows, rows)], e.ravel()[rows]
-        K = cho_solve(cho_factor(S), H @ self.P).T
+        y = e.ravel()
+        if not accepted.all():
+            rows = flat_indices(accepted, d)
+            H, S, y = H[rows], S[np.ix_(rows, rows)], y[rows]
+        K = np.linalg.solve(S, H @ self.P).T  # S is symmetric
         self.x = self.x + K @ y
-        self.x[2] = float(wrap_angle(self.x[2]))
+        self.x[2] = wrap(float(self.x[2]))
         I_KH = np.eye(3) - K @ H
-        R_a = np.kron(np.eye(len(rows) // d), R)
+        R_a = block_diagonal(R, len(y) // d)
         self.P = sound_covariance(I_KH @ self.P @ I_KH.T + K @ R_a @ K.T)  # Joseph form
         self.innovation, self.innovation_cov = y, S

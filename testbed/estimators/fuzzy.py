@@ -69,18 +69,20 @@ class MamdaniFIS:
         self._samples = np.stack([s(self.universe) for s in self.output_sets])  # (k, n)
         self._x0, self._x1 = self.universe[:-1], self.universe[1:]
         self._y0, self._y1 = self._samples[:, :-1], self._samples[:, 1:]
-        corners = np.array([[s.a, s.b, s.c, s.d] for s in self.input_sets])
-        self._a, self._b, self._c, self._d = corners.T
-        self._rise = np.where(self._b > self._a, self._b - self._a, np.inf)  # inf: a wall
-        self._fall = np.where(self._d > self._c, self._d - self._c, np.inf)
+        self._corners = [(s.a, s.b, s.c, s.d) for s in self.input_sets]
 
     def memberships(self, value: float) -> Array:
         """Membership of ``value`` (clamped to the input range) in each input set."""
         v = min(max(value, self.input_range[0]), self.input_range[1])
-        up = np.where(v >= self._b, 1.0, (v - self._a) / self._rise)
-        down = np.where(v <= self._c, 1.0, (self._d - v) / self._fall)
-        inside = (v >= self._a) & (v <= self._d)
-        return np.where(inside, np.clip(np.minimum(up, down), 0.0, 1.0), 0.0)
+        degrees = []
+        for a, b, c, d in self._corners:  # plain floats: a handful of sets, every update
+            if not a <= v <= d:
+                degrees.append(0.0)
+                continue
+            up = 1.0 if v >= b else (v - a) / (b - a)
+            down = 1.0 if v <= c else (d - v) / (d - c)
+            degrees.append(min(max(min(up, down), 0.0), 1.0))
+        return np.array(degrees)
 
     def __call__(self, value: float) -> float:
         cuts = self.memberships(value)

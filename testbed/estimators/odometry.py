@@ -4,6 +4,7 @@ covariance carried along as an EKF's would be."""
 from __future__ import annotations
 
 from testbed import palette
+from testbed.estimators import kernels
 from testbed.estimators.base import Estimator
 from testbed.estimators.common import (
     Array,
@@ -27,8 +28,15 @@ class Odometry(Estimator):
         self.motion = motion
         self.jacobians = jacobians
         self.process_cov = process_cov
+        # the plain-float kernel for the shipped models; False: the generic numpy code
+        self.fused = kernels.fused(motion, process_cov, jacobians)
 
     def predict(self, u: Array) -> None:
+        if self.fused:
+            self.x, self.P = kernels.midpoint_predict(self.x, self.P, u, self.u_previous,
+                                                      self.wheel_base, self.process_cov)
+            self.remember_input(u)
+            return
         F, _ = self.jacobians(self.x, u, self.wheel_base)
         Q = self.process_cov(self.x, u, self.u_previous)
         self.remember_input(u)

@@ -16,14 +16,15 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
-from scipy.linalg import cho_factor, cho_solve
 
 from testbed import palette
+from testbed.estimators import kernels
 from testbed.estimators.base import Estimator
 from testbed.estimators.common import (
     Array,
     MotionModel,
     ProcessCovariance,
+    block_diagonal,
     blocks,
     flat_indices,
     gate_threshold,
@@ -68,7 +69,14 @@ class SigmaPoints:
 
     def points(self, x: Array, P: Array) -> Array:
         """The 2n + 1 sigma points, rows of a (2n + 1, n) array."""
-        root = np.linalg.cholesky(self.scale * P).T  # rows: columns of the lower factor
+        if self.n == 3:
+            factor = kernels.cholesky3(self.scale, P)
+            if factor is None:
+                raise np.linalg.LinAlgError("the sigma points' covariance is not positive "
+                                            "definite")
+            root = np.array(factor).T  # rows: columns of the lower factor
+        else:
+            root = np.linalg.cholesky(self.scale * P).T
         return np.concatenate([x[None, :], x + root, x - root])
 
 
@@ -127,6 +135,10 @@ class UKF(Estimator):
         self.adapts = adapts
         self.R = None if R0 is None else np.array(R0, dtype=float)  # the adapted R
         self.x_mean, self.x_residual = x_mean, x_residual
+        # the plain-float kernel for the shipped models; False: the generic numpy code
+        self.fused = (kernels.fused(motion, process_cov) and x_mean is state_mean
+                      and x_residual is state_residual)
+        self._weights = (self.sigma.scale, self.sigma.Wm.tolist(), self.sigma.Wc.tolist())
 
     def _points(self) -> Array:
         try:
@@ -136,6 +148,14 @@ class UKF(Estimator):
             return self.sigma.points(self.x, self.P)
 
     def predict(self, u: Array) -> None:
+        if self.fused:
+            moved = kernels.unscented_midpoint_predict(self.x, self.P, u, self.u_previous,
+                                                       self.wheel_base, self.process_cov,
+                                                       *self._weights)
+            if moved is not None:
+                self.x, self.P = moved
+                self.remember_input(u)
+                return
         Q = self.process_cov(self.x, u, self.u_previous)
         self.remember_input(u)
         X = self.motion(self._points(), u, self.wheel_base)
@@ -160,20 +180,22 @@ class UKF(Estimator):
         e = model.residual(measurement.z, zbar)
         R = measurement.R
         if self.adaptation is not None and self.R is not None and model.name == self.adapts:
-            S_before = P_pred + np.kron(np.eye(m), self.R)
+            S_before = P_pred + block_diagonal(self.R, m)
             self.R = self.adaptation.adapt(self.R, e, blocks(S_before, m, dim),
                                            blocks(P_pred, m, dim))
             R = self.R
-        S = P_pred + np.kron(np.eye(m), R)
+        S = P_pred + block_diagonal(R, m)
         gate = gate_threshold(self.gate_probability, dim)
         accepted = mahalanobis2(e, blocks(S, m, dim)) <= gate
         self.rejected += int(m - accepted.sum())
         self.updates += int(accepted.sum())
-        rows = flat_indices(accepted, dim)
-        if len(rows) == 0:
+        if not accepted.any():
             return
-        S, P_xz, y = S[np.ix_(rows, rows)], P_xz[:, rows], e.ravel()[rows]
-        K = cho_solve(cho_factor(S), P_xz.T).T
+        y = e.ravel()
+        if not accepted.all():
+            rows = flat_indices(accepted, dim)
+            S, P_xz, y = S[np.ix_(rows, rows)], P_xz[:, rows], y[rows]
+        K = np.linalg.solve(S, P_xz.T).T  # S is symmetric
         self.x = self.x_residual(self.x + K @ y, np.zeros(3))  # heading back in (-pi, pi]
         self.P = sound_covariance(self.P - K @ S @ K.T)
         self.innovation, self.innovation_cov = y, S

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from testbed.robot import planar_pose
+from testbed.geometry import yaw_from_quaternion
 from testbed.sim import Simulation
 
 Array = NDArray[np.float64]
@@ -38,13 +38,14 @@ class Actuation:
 
     def monitor(self) -> TruthSample:
         """The truth now; counts a new contact with a wall, obstacle or pole as a collision."""
-        position, orientation = self.robot.pose_3d()
-        sample = TruthSample(planar_pose(position, orientation),
-                             np.concatenate([position, orientation]), self.robot.wheel_speeds())
+        position, orientation, up = self.robot.base_state()
+        x, y, z = position
+        sample = TruthSample(np.array([x, y, yaw_from_quaternion(orientation)]),
+                             np.array([x, y, z, *orientation]), self.robot.wheel_speeds())
         touching = self.robot.touching(self.solid)
         self.collisions += int(touching and not self._touching)
         self._touching = touching
-        self.max_tilt = max(self.max_tilt, self.robot.tilt())
+        self.max_tilt = max(self.max_tilt, math.acos(min(max(up, -1.0), 1.0)))
         return sample
 
     def drive(self, wheels: tuple[float, float]) -> tuple[float, float]:

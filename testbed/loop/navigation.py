@@ -12,6 +12,7 @@ from the route still ahead, or has come no closer to the goal (by ``replan_progr
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -102,6 +103,7 @@ class Navigation:
         self.seed = seed
         self.replan = scenario.replan
         self.goal = np.asarray(scenario.goal, dtype=float)
+        self._goal_x, self._goal_y = self.goal.tolist()
         check_robot_fits(scenario, world_footprint(scenario.world), robot_radius)
         self.controller = build_controller(scenario, wheel_base, dt)
         self.plans: list[PlanRecord] = []
@@ -156,7 +158,7 @@ class Navigation:
 
     def _maybe_replan(self, t: float, estimate: Array) -> None:
         assert self.cspace is not None
-        to_goal = float(np.hypot(*(estimate[:2] - self.goal)))
+        to_goal = math.hypot(float(estimate[0]) - self._goal_x, float(estimate[1]) - self._goal_y)
         if to_goal < self._best_to_goal - self.replan.progress:
             self._best_to_goal, self._best_at = to_goal, t
         strayed = distance_to_polyline(estimate[:2], self.controller.remaining()) > \

@@ -33,6 +33,7 @@ class WheelEncoders:
         self.ticks_per_rev = ticks_per_rev
         nominal = robot.nominal.wheel_radius
         self.radii = np.array(radii if radii is not None else (nominal, nominal))  # [m] l, r
+        self._radius_l, self._radius_r = self.radii.tolist()
         self._last = self.angles()
 
     @property
@@ -40,20 +41,20 @@ class WheelEncoders:
         """None: the encoders drive the prediction; they are no measurement."""
         return {}
 
-    def angles(self) -> NDArray[np.float64]:
+    def angles(self) -> tuple[float, float]:
         """The two wheel angles [rad] as the encoders count them."""
-        angles = self.robot.wheel_angles()
+        left, right = self.robot.wheel_angles().tolist()
         if self.ticks_per_rev:
             step = 2.0 * math.pi / self.ticks_per_rev
-            angles = np.floor(angles / step) * step
-        return angles
+            return math.floor(left / step) * step, math.floor(right / step) * step
+        return left, right
 
     def distances(self) -> NDArray[np.float64]:
         """``[ds_l, ds_r]``: distance [m] rolled by each wheel since the last read."""
         angles = self.angles()
-        ds = (angles - self._last) * self.radii
+        (left, right), (last_l, last_r) = angles, self._last
         self._last = angles
-        return ds
+        return np.array([(left - last_l) * self._radius_l, (right - last_r) * self._radius_r])
 
     def read(self, t: float) -> Reading:
         return Reading(self.name, t, odometry=self.distances())

@@ -118,7 +118,9 @@ class Lidar:
         self.config = config
         self.min_hits = config.min_hits
         self.angles = np.linspace(-config.fov / 2, config.fov / 2, config.rays)
-        self._landmark_bodies = np.array(scene.landmarks, dtype=int)
+        # body id -> whether it is a landmark's pole (one lookup per ray instead of a search)
+        self._is_landmark = np.zeros(max(scene.landmarks, default=-1) + 2, dtype=bool)
+        self._is_landmark[list(scene.landmarks)] = True
 
     def pose(self) -> tuple[NDArray[np.float64], float]:
         """The lidar's position (3,) [m] and yaw [rad] in the world now."""
@@ -139,14 +141,16 @@ class Lidar:
         results = p.rayTestBatch(origins.tolist(), ends.tolist(), numThreads=1,
                                  collisionFilterMask=RAYS_SKIP_ROBOT,
                                  physicsClientId=self.client)
-        body = np.array([res[0] for res in results], dtype=int)
-        fraction = np.array([res[2] for res in results])
+        # each result is (body, link, fraction, position, normal): transposed in one go
+        bodies, _, fractions, positions, _ = zip(*results, strict=True)
+        body = np.array(bodies, dtype=int)
         hit = body >= 0
-        ranges = np.where(hit, fraction * r, r)
+        ranges = np.where(hit, np.array(fractions) * r, r)
         landmark = np.full(len(results), -1, dtype=np.int64)
-        on_pole = hit & np.isin(body, self._landmark_bodies)
+        lookup = self._is_landmark
+        on_pole = hit & lookup[np.where(hit & (body < len(lookup)), body, -1)]
         if on_pole.any():
-            points = np.array([results[i][3][:2] for i in np.flatnonzero(on_pole)])
+            points = np.array([positions[i][:2] for i in np.flatnonzero(on_pole).tolist()])
             landmark[on_pole] = self.scene.landmark_at(points)
         if rng is not None:
             noise = rng.standard_normal(len(ranges))
