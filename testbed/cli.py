@@ -16,6 +16,7 @@ from testbed.errors import TestbedError
 from testbed.run import Progress
 
 EXIT_USAGE = 2
+DEFAULT_VIEWER_URL = "rerun+http://127.0.0.1:9876/proxy"  # a Rerun viewer's own default
 
 
 def _terminal_progress(label: str) -> Progress | None:
@@ -47,7 +48,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     progress = None if args.quiet else _terminal_progress(args.scenario or "paper")
     try:
         result, json_path = run_job(args.scenario, args.seed, args.record, args.json, args.tum,
-                                    progress, args.csv)
+                                    progress, args.csv, _viewer(args))
     finally:
         if progress is not None:
             _clear_progress()
@@ -62,6 +63,23 @@ def _cmd_run(args: argparse.Namespace) -> int:
         written.append(f"recording {args.record}")
     print("wrote " + ", ".join(written))
     return 0
+
+
+def _viewer(args: argparse.Namespace) -> str | None:
+    """The gRPC URL of the viewer to stream to: ``--connect``'s, or a viewer ``--spawn``
+    starts (at a desk only: it needs a display)."""
+    if args.spawn:
+        from testbed.recording import spawn_viewer
+
+        return spawn_viewer()
+    if args.connect is not None:
+        from testbed.network import unreachable
+
+        why = unreachable(args.connect)
+        if why is not None:
+            raise TestbedError(f"--connect: no Rerun viewer answers at {args.connect} ({why}); "
+                               "start one with `rerun`, or use --spawn")
+    return args.connect
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -174,6 +192,12 @@ def _parser() -> argparse.ArgumentParser:
                      help="write truth.tum and one NAME.tum per estimator")
     run.add_argument("--csv", type=Path, metavar="FILE",
                      help="write one row per control tick: truth, estimates, errors")
+    viewer = run.add_mutually_exclusive_group()
+    viewer.add_argument("--connect", nargs="?", const=DEFAULT_VIEWER_URL, metavar="URL",
+                        help="stream the recording to a running Rerun viewer (default: "
+                             f"{DEFAULT_VIEWER_URL})")
+    viewer.add_argument("--spawn", action="store_true",
+                        help="start a Rerun viewer and stream the recording to it (at a desk)")
     run.add_argument("--quiet", action="store_true", help="no progress display")
     run.set_defaults(handler=_cmd_run)
 

@@ -5,22 +5,26 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable
 from pathlib import Path
+from typing import TypeVar
 
 from testbed import resources
 from testbed.config import World
 from testbed.errors import TestbedError
 from testbed.export import write_json, write_trajectories
-from testbed.run import Progress, RunResult, run_scenario
+from testbed.run import ClosedLoop, Progress, RunResult
 from testbed.scenario import find_scenario, load_scenario
 from testbed.summary import SweepSummary
 from testbed.sweep import sweep
 from testbed.world import load_world
 
+T = TypeVar("T")
 
-def _writing(path: Path, write: Callable[[], None]) -> None:
-    """Run ``write``, turning an OS error into a one-line TestbedError about the file."""
+
+def _writing(path: Path | None, write: Callable[[], T]) -> T:
+    """Run ``write`` and return what it returns, turning an OS error into a one-line
+    TestbedError about the file."""
     try:
-        write()
+        return write()
     except OSError as err:
         raise TestbedError(f"{err.filename or path}: cannot write: "
                            f"{err.strerror or err}") from None
@@ -32,23 +36,35 @@ def default_json_path(scenario_name: str, seed: int) -> Path:
 
 def run_job(scenario: str | None, seed: int | None = None, record: Path | None = None,
             json_path: Path | None = None, tum_dir: Path | None = None,
-            progress: Progress | None = None,
-            csv_path: Path | None = None) -> tuple[RunResult, Path]:
+            progress: Progress | None = None, csv_path: Path | None = None,
+            viewer: str | None = None) -> tuple[RunResult, Path]:
     """Load a scenario (shipped name or path; None: the default), run it, and write the
-    results JSON (default ``results/NAME-seedN.json``), the TUM trajectories, the per-step
-    CSV and the recording, in that order. Returns the result and where the JSON went."""
+    results JSON (default ``results/NAME-seedN.json``), the TUM trajectories and the per-step
+    CSV. The recording (to the file ``record``, to the viewer at the gRPC URL ``viewer``, or
+    both) streams while the run runs; a run that fails or is interrupted leaves it valid up
+    to that point. Returns the result and where the JSON went."""
     if seed is not None and seed < 0:
         raise TestbedError(f"--seed: must be a non-negative integer, not {seed}")
     loaded = load_scenario(find_scenario(scenario))
-    result = run_scenario(loaded, seed=seed, progress=progress)
-    json_path = json_path or default_json_path(loaded.name, result.seed)
+    with ClosedLoop(loaded, seed) as loop:
+        json_path = json_path or default_json_path(loaded.name, loop.seed)
+        recorder = None
+        if record is not None or viewer is not None:
+            from testbed.recording import RunRecorder  # rerun is only loaded when asked
+
+            recorder = _writing(record, lambda: RunRecorder(loop, record, viewer))
+        try:
+            loop.run(progress, None if recorder is None else recorder.tick)
+            result = loop.result()
+        except BaseException as err:
+            if recorder is not None:
+                _writing(record or json_path, lambda error=err: recorder.stop(error))
+            raise
+        if recorder is not None:
+            _writing(record or json_path, lambda: recorder.finish(result))
     _writing(json_path, lambda: write_json(json_path, result.summary.to_json()))
     _writing(tum_dir or csv_path or json_path,
              lambda: write_trajectories(result, tum_dir, csv_path))
-    if record is not None:
-        from testbed.recording import write_run_recording  # rerun is only loaded when asked
-
-        _writing(record, lambda: write_run_recording(record, result))
     return result, json_path
 
 

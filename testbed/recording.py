@@ -5,15 +5,21 @@ Entity paths follow the frame tree: ``world/map/...`` holds the static geometry,
 its landmark observations are its children), ``world/<estimator>/...`` each estimate, and
 ``world/lidar/rays`` each scan; ``diagnostics/<estimator>/<key>`` holds whatever each
 estimator reports of itself. Whole paths are logged as static lines as well, so a
-recording reads well at a glance before the timeline is played. Time series are buffered by
-the run and sent as columns (``send_columns``: under 1 us a row, against 100-270 us for a
-``log`` call, ``../shared/MEASURED.md``).
+recording reads well at a glance once the run is over.
 
-A recording is written to a temporary file and renamed into place when complete.
+A run's recording streams while the run runs (:class:`RunRecorder`): every ``CHUNK_TICKS``
+completed ticks go out as columns (``send_columns``: under 1 us a row, against 100-270 us for
+a ``log`` call, ``../shared/MEASURED.md``), with the scans, plans and diagnostics made
+meanwhile, to a file, to a viewer, or both. The file is written beside its name and renamed
+onto it when the recording stops, so it is always whole: a run that fails or is interrupted
+leaves the recording of what happened until then.
 """
 
 from __future__ import annotations
 
+import os
+from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -22,14 +28,18 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from testbed import palette
-from testbed.config import World
-from testbed.cspace import inflated_outlines
-from testbed.export import atomic_path
+from testbed.config import Scenario, World
+from testbed.cspace import ConfigurationSpace, inflated_outlines
+from testbed.export import atomic_path, temporary_beside
 from testbed.footprint import rectangle_of
 from testbed.geometry import quaternion_from_yaw
-from testbed.loop.trace import RunResult
+from testbed.loop.estimation import DiagnosticSeries
+from testbed.loop.navigation import PlanRecord
+from testbed.loop.trace import RunResult, estimator_colours
 from testbed.metrics import nees, pose_errors
 from testbed.report import robot_line
+from testbed.run import ClosedLoop
+from testbed.sensors.lidar import ScanRecord
 from testbed.summary import RunSummary
 
 TIMELINE = "sim_time"
@@ -106,70 +116,93 @@ def _scalars(rec: rr.RecordingStream, path: str, times: np.ndarray, values: np.n
                      columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=float)))
 
 
-def log_run(rec: rr.RecordingStream, result: RunResult) -> None:
-    """Everything a run produced: poses, paths, scans, observations and time series."""
-    scenario = result.scenario
+@dataclass(frozen=True)
+class Rows:
+    """Consecutive control ticks of a run, as the recording logs them: a finished run's
+    whole trace, or the ticks a run under way has completed since the last chunk."""
+
+    times: np.ndarray  # (k,) [s]
+    truth: np.ndarray  # (k, 3)
+    truth_3d: np.ndarray  # (k, 7)
+    estimates: dict[str, np.ndarray]  # name -> (k, 3)
+    covariances: dict[str, np.ndarray]  # name -> (k, 3, 3)
+    targets: np.ndarray  # (k, 2)
+    commands: np.ndarray  # (k, 2)
+    speeds: np.ndarray  # (k, 2)
+    encoders: np.ndarray  # (k, 2)
+
+
+def log_start(rec: rr.RecordingStream, scenario: Scenario, cspace: ConfigurationSpace | None,
+              colours: dict[str, palette.Colour]) -> None:
+    """What is known before the first tick: the world, the robot's model, the goal, the
+    planner's footprint, a fixed route, and each estimator's series style."""
     log_world(rec, scenario.world)
     _log_robot_model(rec)
-    t = result.times
+    rec.log("world/goal", rr.Points3D(np.array([[*scenario.goal, FLOOR_Z]]),
+                                      radii=scenario.controller.goal_tolerance,
+                                      colors=[palette.ROUTE], labels=["goal"]), static=True)
+    if cspace is not None:
+        rec.log("world/plan/footprint", rr.LineStrips3D(
+            [_flat(o, FLOOR_Z) for o in inflated_outlines(cspace)],
+            colors=[palette.FOOTPRINT_RGBA], radii=0.0015), static=True)
+    else:
+        rec.log("world/route", rr.LineStrips3D(
+            [_flat(np.array([scenario.start[:2], *scenario.route]), FLOOR_Z)],
+            colors=[palette.ROUTE], radii=0.003), static=True)
+    for name, colour in colours.items():
+        for series in ("errors/position", "errors/heading", "nees"):
+            rec.log(f"{series}/{name}", rr.SeriesLines(colors=[colour], names=[name]),
+                    static=True)
+
+
+def log_rows(rec: rr.RecordingStream, rows: Rows, colours: dict[str, palette.Colour]) -> None:
+    """The ticks of ``rows``, sent as columns: the true pose, each estimate with its
+    covariance ellipse, errors and NEES, the controller's target, the wheels and encoders."""
+    t = rows.times
+    if len(t) == 0:
+        return
     index = [rr.TimeColumn(TIMELINE, duration=t)]
     rec.send_columns("world/robot", indexes=index, columns=rr.Transform3D.columns(
-        translation=result.truth_3d[:, :3], quaternion=result.truth_3d[:, 3:]))
-    rec.log("world/truth/path", rr.LineStrips3D([_flat(result.truth, PATH_Z)],
-                                                colors=[palette.TRUTH], radii=0.004),
-            static=True)
-    goal = np.array([[*scenario.goal, FLOOR_Z]])
-    if result.cspace is not None:
-        rec.log("world/plan/footprint", rr.LineStrips3D(
-            [_flat(o, FLOOR_Z) for o in inflated_outlines(result.cspace)],
-            colors=[palette.FOOTPRINT_RGBA], radii=0.0015), static=True)
-    for record in result.plans:  # the first plan and each replan, at the time it was made
+        translation=rows.truth_3d[:, :3], quaternion=rows.truth_3d[:, 3:]))
+    rec.send_columns("world/controller/target", indexes=index, columns=rr.Points3D.columns(
+        positions=_flat(rows.targets, PATH_Z), colors=np.tile(palette.TARGET, (len(t), 1)),
+        radii=np.full(len(t), 0.008)))
+    for name, estimate in rows.estimates.items():
+        colour = colours[name]
+        rec.send_columns(f"world/{name}/pose", indexes=index, columns=rr.Points3D.columns(
+            positions=_flat(estimate, PATH_Z), colors=np.tile(colour, (len(t), 1)),
+            radii=np.full(len(t), 0.01)))
+        half_sizes, quaternions = covariance_ellipses(rows.covariances[name])
+        rec.send_columns(f"world/{name}/covariance", indexes=index,
+                         columns=rr.Ellipsoids3D.columns(
+                             centers=_flat(estimate, PATH_Z), half_sizes=half_sizes,
+                             quaternions=quaternions, colors=np.tile(colour, (len(t), 1)),
+                             line_radii=np.full(len(t), 0.001)))
+        errors = pose_errors(rows.truth, estimate)
+        _scalars(rec, f"errors/position/{name}", t, np.hypot(errors[:, 0], errors[:, 1]))
+        _scalars(rec, f"errors/heading/{name}", t, errors[:, 2])
+        _scalars(rec, f"nees/{name}", t, nees(rows.truth, estimate, rows.covariances[name], 2))
+    _scalars(rec, "encoders/ds_l", t, rows.encoders[:, 0])
+    _scalars(rec, "encoders/ds_r", t, rows.encoders[:, 1])
+    for i, side in enumerate(("left", "right")):
+        _scalars(rec, f"wheels/{side}/commanded", t, rows.commands[:, i])
+        _scalars(rec, f"wheels/{side}/measured", t, rows.speeds[:, i])
+
+
+def log_plans(rec: rr.RecordingStream, plans: Iterable[PlanRecord]) -> None:
+    """Plans at the times they were made: the planner's tree and the route."""
+    for record in plans:
         rec.set_time(TIMELINE, duration=record.t)
         rec.log("world/plan/tree", rr.LineStrips3D(
             [_flat(edge, FLOOR_Z) for edge in record.plan.tree], colors=[palette.TREE_RGBA],
             radii=0.0006))
         rec.log("world/route", rr.LineStrips3D([_flat(record.plan.path, FLOOR_Z)],
                                                colors=[palette.ROUTE], radii=0.003))
-    if not result.plans:
-        rec.log("world/route", rr.LineStrips3D(
-            [_flat(np.array([scenario.start[:2], *scenario.route]), FLOOR_Z)],
-            colors=[palette.ROUTE], radii=0.003), static=True)
-    rec.send_columns("world/controller/target", indexes=index, columns=rr.Points3D.columns(
-        positions=_flat(result.targets, PATH_Z), colors=np.tile(palette.TARGET, (len(t), 1)),
-        radii=np.full(len(t), 0.008)))
-    rec.log("world/goal", rr.Points3D(goal, radii=scenario.controller.goal_tolerance,
-                                      colors=[palette.ROUTE], labels=["goal"]), static=True)
-    for name, estimate in result.estimates.items():
-        colour = result.colours[name]
-        rec.log(f"world/{name}/path", rr.LineStrips3D([_flat(estimate, PATH_Z)], colors=[colour],
-                                                       radii=0.003), static=True)
-        rec.send_columns(f"world/{name}/pose", indexes=index, columns=rr.Points3D.columns(
-            positions=_flat(estimate, PATH_Z), colors=np.tile(colour, (len(t), 1)),
-            radii=np.full(len(t), 0.01)))
-        half_sizes, quaternions = covariance_ellipses(result.covariances[name])
-        rec.send_columns(f"world/{name}/covariance", indexes=index,
-                         columns=rr.Ellipsoids3D.columns(
-                             centers=_flat(estimate, PATH_Z), half_sizes=half_sizes,
-                             quaternions=quaternions, colors=np.tile(colour, (len(t), 1)),
-                             line_radii=np.full(len(t), 0.001)))
-        for series in ("errors/position", "errors/heading", "nees"):
-            rec.log(f"{series}/{name}", rr.SeriesLines(colors=[colour], names=[name]),
-                    static=True)
-        errors = pose_errors(result.truth, estimate)
-        _scalars(rec, f"errors/position/{name}", t, np.hypot(errors[:, 0], errors[:, 1]))
-        _scalars(rec, f"errors/heading/{name}", t, errors[:, 2])
-        _scalars(rec, f"nees/{name}", t, nees(result.truth, estimate, result.covariances[name], 2))
-    for name, reported in result.diagnostics.items():
-        for key, series in reported.items():
-            rec.log(f"diagnostics/{name}/{key}", rr.SeriesLines(colors=[result.colours[name]],
-                                                               names=[name]), static=True)
-            _scalars(rec, f"diagnostics/{name}/{key}", np.asarray(series.times), series.values)
-    _scalars(rec, "encoders/ds_l", t, result.encoders[:, 0])
-    _scalars(rec, "encoders/ds_r", t, result.encoders[:, 1])
-    for i, side in enumerate(("left", "right")):
-        _scalars(rec, f"wheels/{side}/commanded", t, result.wheel_commands[:, i])
-        _scalars(rec, f"wheels/{side}/measured", t, result.wheel_speeds[:, i])
-    for record in result.scans:
+
+
+def log_scans(rec: rr.RecordingStream, scans: Iterable[ScanRecord]) -> None:
+    """Scans at the times they began: the rays, and the observations in the robot's frame."""
+    for record in scans:
         rec.set_time(TIMELINE, duration=record.t)
         scan = record.scan
         ends = scan.endpoints()
@@ -182,8 +215,135 @@ def log_run(rec: rr.RecordingStream, result: RunResult) -> None:
         rec.log("world/robot/observations", rr.Points3D(
             local.reshape(-1, 3), radii=0.012, colors=[palette.OBSERVATION],
             labels=[f"L{i}" for i in obs.ids]))
+
+
+def log_diagnostics(rec: rr.RecordingStream,
+                    diagnostics: dict[str, dict[str, DiagnosticSeries]],
+                    colours: dict[str, palette.Colour], sent: dict[tuple[str, str], int]) -> None:
+    """Each estimator's diagnostics reported since ``sent`` (series -> values already sent;
+    updated): a new series gets its style first."""
+    for name, reported in diagnostics.items():
+        for key, series in reported.items():
+            path = f"diagnostics/{name}/{key}"
+            done = sent.get((name, key))
+            if done is None:
+                rec.log(path, rr.SeriesLines(colors=[colours[name]], names=[name]), static=True)
+                done = 0
+            if len(series.values) > done:
+                _scalars(rec, path, np.asarray(series.times[done:]), series.values[done:])
+                sent[(name, key)] = len(series.values)
+
+
+def log_end(rec: rr.RecordingStream, result: RunResult) -> None:
+    """What only the whole run gives: the paths as static lines, and the summary."""
+    rec.log("world/truth/path", rr.LineStrips3D([_flat(result.truth, PATH_Z)],
+                                                colors=[palette.TRUTH], radii=0.004),
+            static=True)
+    for name, estimate in result.estimates.items():
+        rec.log(f"world/{name}/path", rr.LineStrips3D([_flat(estimate, PATH_Z)],
+                                                       colors=[result.colours[name]],
+                                                       radii=0.003), static=True)
     rec.log("summary", rr.TextDocument(summary_markdown(result.summary),
                                        media_type=rr.MediaType.MARKDOWN), static=True)
+
+
+CHUNK_TICKS = 250  # ticks a streaming recording sends together (5 s of sim time at 50 Hz): each
+# chunk costs some 30 send_columns calls, whatever its length
+VIEWER_PORT = 9876  # where a spawned viewer listens
+FLUSH_TIMEOUT_S = 30.0  # [s] a viewer that went away does not hold the run's end for longer
+
+
+def spawn_viewer(port: int = VIEWER_PORT) -> str:
+    """Start a Rerun viewer (the ``rerun`` command of rerun-sdk, for a person at a desk: it
+    needs a display) and return the gRPC URL that streams to it."""
+    rr.spawn(port=port, connect=False)
+    return f"rerun+http://127.0.0.1:{port}/proxy"
+
+
+class RunRecorder:
+    """The recording of a run under way, streamed: every ``CHUNK_TICKS`` completed ticks are
+    sent as columns, and the scans, plans and diagnostics made meanwhile, to a file (written
+    beside ``target`` and renamed onto it when the recording stops) and to a viewer at
+    ``viewer`` (a gRPC URL), either or both. A run that stops on an error or an interrupt
+    leaves a valid recording of what happened up to then (:meth:`stop`)."""
+
+    def __init__(self, loop: ClosedLoop, target: Path | None = None,
+                 viewer: str | None = None) -> None:
+        self.loop = loop
+        scenario = loop.scenario
+        self.colours = estimator_colours(loop.estimation)
+        self.target = target
+        self.rec = rr.RecordingStream("testbed", recording_id=f"{scenario.name}-seed{loop.seed}")
+        self._tmp = temporary_beside(target) if target is not None else None
+        sinks: list[Any] = []
+        if self._tmp is not None:
+            sinks.append(rr.FileSink(self._tmp))
+        if viewer is not None:
+            sinks.append(rr.GrpcSink(viewer))
+        # the layout until the run has shown which diagnostics its estimators report
+        self.rec.set_sinks(*sinks, default_blueprint=blueprint(scenario.world, {}))
+        self._rows = self._plans = self._scans = 0  # sent so far
+        self._diagnostics: dict[tuple[str, str], int] = {}
+        log_start(self.rec, scenario, loop.navigation.cspace, self.colours)
+
+    def tick(self) -> None:
+        """A tick's row is complete: send a chunk once there are ``CHUNK_TICKS`` of them."""
+        if self.loop.trace.k - self._rows >= CHUNK_TICKS:
+            self._send()
+
+    def _send(self) -> None:
+        trace = self.loop.trace
+        a, b = self._rows, trace.k
+        encoders = trace.readings.get("encoders", [])[a:b]
+        self.rec.reset_time()
+        log_rows(self.rec, Rows(
+            trace.times[a:b], trace.truth[a:b], trace.truth_3d[a:b],
+            {n: rows[a:b] for n, rows in trace.estimates.items()},
+            {n: rows[a:b] for n, rows in trace.covariances.items()}, trace.targets[a:b],
+            trace.commands[a:b], trace.wheel_speeds[a:b],
+            np.array([r.odometry for r in encoders]).reshape(-1, 2)), self.colours)
+        self._rows = b
+        plans = self.loop.navigation.plans
+        log_plans(self.rec, plans[self._plans:])
+        self._plans = len(plans)
+        scans = trace.readings.get("lidar", [])
+        log_scans(self.rec, (reading.raw for reading in scans[self._scans:]))
+        self._scans = len(scans)
+        log_diagnostics(self.rec, self.loop.estimation.diagnostics, self.colours,
+                        self._diagnostics)
+
+    def finish(self, result: RunResult) -> None:
+        """The run is over: the last chunk, the paths, the summary, the full layout."""
+        try:
+            self._send()
+            log_end(self.rec, result)
+            self.rec.send_blueprint(blueprint(result.scenario.world, diagnostic_keys(result)))
+        finally:
+            self._close()
+
+    def stop(self, error: BaseException) -> None:
+        """The run stopped on ``error``: what was recorded up to now, and why it ended."""
+        try:
+            self._send()
+        finally:
+            self._note_stop(error)
+
+    def _note_stop(self, error: BaseException) -> None:
+        why = "interrupted" if isinstance(error, KeyboardInterrupt) else (
+            f"stopped by an error: {type(error).__name__}: {error}")
+        t = float(self.loop.trace.times[max(self.loop.trace.k - 1, 0)])
+        self.rec.log("summary", rr.TextDocument(
+            f"# {self.loop.scenario.name} (seed {self.loop.seed})\n\nThe run was {why}, "
+            f"at t = {t:.2f} s; the recording holds what happened until then.",
+            media_type=rr.MediaType.MARKDOWN), static=True)
+        self._close()
+
+    def _close(self) -> None:
+        self.rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+        self.rec.disconnect()
+        if self._tmp is not None and self.target is not None:
+            os.replace(self._tmp, self.target)
+            self._tmp = None
 
 
 def summary_markdown(summary: RunSummary) -> str:
@@ -253,13 +413,6 @@ def _write(target: Path, recording_id: str, layout: rrb.Blueprint, fill: Any) ->
         fill(rec)
         rec.flush()
         rec.disconnect()
-
-
-def write_run_recording(target: Path, result: RunResult) -> None:
-    """Write the recording of one run to ``target`` (an ``.rrd`` file)."""
-    _write(target, f"{result.scenario.name}-seed{result.seed}",
-           blueprint(result.scenario.world, diagnostic_keys(result)),
-           lambda rec: log_run(rec, result))
 
 
 def write_world_recording(target: Path, world: World) -> None:

@@ -67,8 +67,10 @@ class ClosedLoop:
             sim.close()
             raise
 
-    def run(self, progress: Progress | None = None) -> None:
-        """Every tick, until the robot is at rest at the goal or the time limit."""
+    def run(self, progress: Progress | None = None,
+            on_row: Callable[[], None] | None = None) -> None:
+        """Every tick, until the robot is at rest at the goal or the time limit; ``on_row`` is
+        called each time a tick's row of the trace is complete (a recording streams them)."""
         scenario, dt, ticks = self.scenario, self.dt, self.ticks
         sensing, estimation, navigation = self.sensing, self.estimation, self.navigation
         actuation, trace = self.actuation, self.trace
@@ -82,10 +84,14 @@ class ClosedLoop:
                 progress(t, scenario.duration_s)
             if navigation.finished(t) or k == ticks:
                 trace.command((0.0, 0.0), navigation.target)
+                if on_row is not None:
+                    on_row()
                 break
             wheels = navigation.step(t, truth.pose if self.steer_by_truth
                                      else estimation.in_loop.x)
             trace.command(actuation.drive(wheels), navigation.target)
+            if on_row is not None:
+                on_row()
             actuation.advance()
 
     def result(self) -> RunResult:

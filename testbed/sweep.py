@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import json
 import multiprocessing
-import socket
 import traceback
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -31,6 +30,7 @@ from scipy.stats import chi2, wilcoxon
 from testbed.errors import TestbedError
 from testbed.export import atomic_path, write_json, write_trajectories
 from testbed.metrics import nees
+from testbed.network import unreachable
 from testbed.run import run_scenario
 from testbed.scenario import load_scenario
 from testbed.summary import (
@@ -145,17 +145,13 @@ def _run_on_ray(tasks: list[Task], address: str | None,
             ray.shutdown()
 
 
-def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
+def _check_reachable(address: str) -> None:
     """A one-line error for a ``host:port`` (or ``ray://host:port``) nothing answers at, before
     Ray would keep retrying it for minutes; other forms (``auto``) are Ray's to resolve."""
-    host, _, port = address.removeprefix("ray://").rpartition(":")
-    if not host or not port.isdigit():
-        return
-    try:
-        socket.create_connection((host, int(port)), timeout=timeout_s).close()
-    except OSError as err:
-        raise TestbedError(f"--address: nothing answers at {address} ({err.strerror or err}); "
-                           "start the cluster with `ray start --head` there") from None
+    why = unreachable(address)
+    if why is not None:
+        raise TestbedError(f"--address: nothing answers at {address} ({why}); "
+                           "start the cluster with `ray start --head` there")
 
 
 EXECUTORS = ("local", "ray")

@@ -6,8 +6,11 @@ import json
 import math
 import re
 import shutil
+import signal
+import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -183,3 +186,63 @@ def test_list_names_the_shipped_files_and_every_component(capsys):
     assert lines[3:] == ["estimators: odometry, ekf, ukf, faukf, aukf",
                          "planners: rrtstar, informed_rrtstar, bitstar, prmstar",
                          "controllers: follower"]
+
+
+def test_an_interrupted_run_leaves_a_valid_recording_up_to_then(tmp_path):
+    from testbed.jobs import run_job
+
+    def interrupt_at_two_seconds(t: float, limit: float) -> None:
+        if t >= 2.0:
+            raise KeyboardInterrupt
+
+    rrd, json_path = tmp_path / "cut.rrd", tmp_path / "cut.json"
+    with pytest.raises(KeyboardInterrupt):
+        run_job(str(DATA / "short.toml"), record=rrd, json_path=json_path,
+                progress=interrupt_at_two_seconds)
+    subprocess.run([RERUN, "rrd", "verify", str(rrd)], check=True, capture_output=True,
+                   timeout=120)
+    rows = recording_entities(rrd)
+    # the ticks before t = 2 s were complete: the one at 2 s was interrupted half-way
+    assert rows.get("/world/robot") == rows.get("/nees/faukf") == 100
+    assert rows.get("/world/map/walls") == 1 and rows.get("/summary") == 1
+    listing = subprocess.run([RERUN, "rrd", "print", "-vvv", str(rrd)], capture_output=True,
+                             text=True, timeout=120, check=True).stdout
+    assert "The run was interrupted, at t = 1.98 s" in listing
+    assert not json_path.exists() and not list(tmp_path.glob(".*.tmp"))
+
+
+def test_a_run_streams_its_recording_to_a_viewer(tmp_path):
+    with socket.socket() as probe:  # a free port for a headless Rerun server
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    received = tmp_path / "received.rrd"
+    server = subprocess.Popen([RERUN, "--port", str(port), "--save", str(received)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 30
+        while True:
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=1).close()
+                break
+            except OSError:
+                assert time.monotonic() < deadline, "the Rerun server did not start"
+                time.sleep(0.2)
+        assert main(["run", str(DATA / "short.toml"), "--quiet", "--json",
+                     str(tmp_path / "r.json"), "--connect",
+                     f"rerun+http://127.0.0.1:{port}/proxy"]) == 0
+    finally:
+        server.send_signal(signal.SIGINT)
+        server.wait(timeout=30)
+    result = json.loads((tmp_path / "r.json").read_text())
+    rows = recording_entities(received)
+    assert rows.get("/world/robot") == round(result["sim_s"] * 50) + 1
+    assert rows.get("/summary") == 1
+
+
+def test_connecting_to_no_viewer_is_one_line_before_the_run(tmp_path, capsys):
+    assert main(["run", str(DATA / "short.toml"), "--quiet", "--json", str(tmp_path / "r.json"),
+                 "--connect", "rerun+http://127.0.0.1:9/proxy"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("testbed: error: --connect: no Rerun viewer answers at "
+                          "rerun+http://127.0.0.1:9/proxy")
+    assert len(err.splitlines()) == 1 and not (tmp_path / "r.json").exists()

@@ -108,7 +108,7 @@ class Trace:
 
     def result(self, estimation: Estimation, navigation: Navigation, actuation: Actuation,
                wall_s: float) -> RunResult:
-        colours = _colours(estimation)
+        colours = estimator_colours(estimation)
         n = self.k
         result = RunResult(
             scenario=self.scenario, seed=self.seed, times=self.times[:n].copy(),
@@ -122,7 +122,7 @@ class Trace:
         return result
 
 
-def _colours(estimation: Estimation) -> dict[str, palette.Colour]:
+def estimator_colours(estimation: Estimation) -> dict[str, palette.Colour]:
     """Each estimator's own colour, or the next spare one for those that bring none."""
     spare = iter(palette.MORE_ESTIMATORS * (1 + len(estimation.estimators)))
     return {name: getattr(e, "colour", None) or next(spare)
