@@ -118,8 +118,8 @@ def _scalars(rec: rr.RecordingStream, path: str, times: np.ndarray, values: np.n
 
 @dataclass(frozen=True)
 class Rows:
-    """Consecutive control ticks of a run, as the recording logs them: a finished run's
-    whole trace, or the ticks a run under way has completed since the last chunk."""
+    """Consecutive control ticks of a run, as the recording logs them: those a run under way
+    has completed since its recording's last chunk."""
 
     times: np.ndarray  # (k,) [s]
     truth: np.ndarray  # (k, 3)
