@@ -13,10 +13,10 @@ from pathlib import Path
 
 from testbed import __version__, resources
 from testbed.errors import TestbedError
+from testbed.network import rerun_viewer_url, unreachable
 from testbed.run import Progress
 
 EXIT_USAGE = 2
-DEFAULT_VIEWER_URL = "rerun+http://127.0.0.1:9876/proxy"  # a Rerun viewer's own default
 
 
 def _terminal_progress(label: str) -> Progress | None:
@@ -73,8 +73,6 @@ def _viewer(args: argparse.Namespace) -> str | None:
 
         return spawn_viewer()
     if args.connect is not None:
-        from testbed.network import unreachable
-
         why = unreachable(args.connect)
         if why is not None:
             raise TestbedError(f"--connect: no Rerun viewer answers at {args.connect} ({why}); "
@@ -193,9 +191,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--csv", type=Path, metavar="FILE",
                      help="write one row per control tick: truth, estimates, errors")
     viewer = run.add_mutually_exclusive_group()
-    viewer.add_argument("--connect", nargs="?", const=DEFAULT_VIEWER_URL, metavar="URL",
+    viewer.add_argument("--connect", nargs="?", const=rerun_viewer_url(), metavar="URL",
                         help="stream the recording to a running Rerun viewer (default: "
-                             f"{DEFAULT_VIEWER_URL})")
+                             f"{rerun_viewer_url()})")
     viewer.add_argument("--spawn", action="store_true",
                         help="start a Rerun viewer and stream the recording to it (at a desk)")
     run.add_argument("--quiet", action="store_true", help="no progress display")

@@ -18,11 +18,9 @@ def yaw_from_quaternion(quaternion: ArrayLike) -> Any:
     One quaternion (4,) gives a float, computed in plain Python (the truth pose and the lidar
     heading of every tick come through here); a stack (k, 4) gives an array (k,).
     """
-    if isinstance(quaternion, tuple):  # PyBullet's, every tick
-        x, y, z, w = quaternion
-        return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    q = np.asarray(quaternion, dtype=float)
-    if q.ndim == 1:
+    # PyBullet's tuples (every tick) skip the array conversion
+    q = quaternion if isinstance(quaternion, tuple) else np.asarray(quaternion, dtype=float)
+    if isinstance(q, tuple) or q.ndim == 1:
         x, y, z, w = (float(v) for v in q)
         return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]

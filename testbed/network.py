@@ -1,11 +1,18 @@
-"""Whether something answers at a network address, checked before a long run relies on it
-(a Ray cluster for a sweep, a Rerun viewer for a streamed recording): their clients would
-otherwise retry in silence for minutes."""
+"""Network addresses: whether something answers at one, checked before a long run relies on
+it (a Ray cluster for a sweep, a Rerun viewer for a streamed recording), since their clients
+would otherwise retry in silence for minutes; and where a Rerun viewer listens."""
 
 from __future__ import annotations
 
 import socket
 from urllib.parse import urlsplit
+
+RERUN_VIEWER_PORT = 9876  # a Rerun viewer's own default
+
+
+def rerun_viewer_url(port: int = RERUN_VIEWER_PORT) -> str:
+    """The gRPC URL a recording streams to for a Rerun viewer on this machine at ``port``."""
+    return f"rerun+http://127.0.0.1:{port}/proxy"
 
 
 def host_and_port(address: str) -> tuple[str, int] | None:

@@ -37,6 +37,7 @@ from testbed.loop.estimation import DiagnosticSeries
 from testbed.loop.navigation import PlanRecord
 from testbed.loop.trace import RunResult, estimator_colours
 from testbed.metrics import nees, pose_errors
+from testbed.network import RERUN_VIEWER_PORT, rerun_viewer_url
 from testbed.report import robot_line
 from testbed.run import ClosedLoop
 from testbed.sensors.lidar import ScanRecord
@@ -249,15 +250,14 @@ def log_end(rec: rr.RecordingStream, result: RunResult) -> None:
 
 CHUNK_TICKS = 250  # ticks a streaming recording sends together (5 s of sim time at 50 Hz): each
 # chunk costs some 30 send_columns calls, whatever its length
-VIEWER_PORT = 9876  # where a spawned viewer listens
 FLUSH_TIMEOUT_S = 30.0  # [s] a viewer that went away does not hold the run's end for longer
 
 
-def spawn_viewer(port: int = VIEWER_PORT) -> str:
+def spawn_viewer(port: int = RERUN_VIEWER_PORT) -> str:
     """Start a Rerun viewer (the ``rerun`` command of rerun-sdk, for a person at a desk: it
     needs a display) and return the gRPC URL that streams to it."""
     rr.spawn(port=port, connect=False)
-    return f"rerun+http://127.0.0.1:{port}/proxy"
+    return rerun_viewer_url(port)
 
 
 class RunRecorder:

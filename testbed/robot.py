@@ -51,6 +51,12 @@ class RobotGeometry:
     com_offset: tuple[float, float]  # [m] the chassis' centre of mass in the base frame, x, y
 
 
+def tilt_angle(up: float) -> float:
+    """Angle [rad] between a body's up axis and the world's, from the z component ``up`` of
+    the body's up axis (the cosine of that angle)."""
+    return math.acos(min(max(up, -1.0), 1.0))
+
+
 def planar_pose(position: np.ndarray, orientation: np.ndarray) -> np.ndarray:
     """``[x, y, theta]`` of a 3-D pose from :meth:`Robot.pose_3d`."""
     return np.array([position[0], position[1], yaw_from_quaternion(orientation)])
@@ -258,7 +264,7 @@ class Robot:
 
     def tilt(self) -> float:
         """Angle [rad] between the robot's up axis and the world's."""
-        return math.acos(min(max(self.base_state()[2], -1.0), 1.0))
+        return tilt_angle(self.base_state()[2])
 
     def touching(self, bodies: frozenset[int]) -> bool:
         """Whether any part of the robot touches any of ``bodies``."""

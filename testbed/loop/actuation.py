@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from testbed.geometry import yaw_from_quaternion
+from testbed.robot import tilt_angle
 from testbed.sim import Simulation
 
 Array = NDArray[np.float64]
@@ -45,7 +46,7 @@ class Actuation:
         touching = self.robot.touching(self.solid)
         self.collisions += int(touching and not self._touching)
         self._touching = touching
-        self.max_tilt = max(self.max_tilt, math.acos(min(max(up, -1.0), 1.0)))
+        self.max_tilt = max(self.max_tilt, tilt_angle(up))
         return sample
 
     def drive(self, wheels: tuple[float, float]) -> tuple[float, float]:

@@ -32,8 +32,8 @@ class WheelEncoders:
         self.robot = robot
         self.ticks_per_rev = ticks_per_rev
         nominal = robot.nominal.wheel_radius
-        self.radii = np.array(radii if radii is not None else (nominal, nominal))  # [m] l, r
-        self._radius_l, self._radius_r = self.radii.tolist()
+        left, right = radii if radii is not None else (nominal, nominal)
+        self.radii = (float(left), float(right))  # [m]
         self._last = self.angles()
 
     @property
@@ -52,9 +52,9 @@ class WheelEncoders:
     def distances(self) -> NDArray[np.float64]:
         """``[ds_l, ds_r]``: distance [m] rolled by each wheel since the last read."""
         angles = self.angles()
-        (left, right), (last_l, last_r) = angles, self._last
+        (left, right), (last_l, last_r), (radius_l, radius_r) = angles, self._last, self.radii
         self._last = angles
-        return np.array([(left - last_l) * self._radius_l, (right - last_r) * self._radius_r])
+        return np.array([(left - last_l) * radius_l, (right - last_r) * radius_r])
 
     def read(self, t: float) -> Reading:
         return Reading(self.name, t, odometry=self.distances())
