@@ -441,10 +441,12 @@ class PlanningConfig:
 class OmplParams:
     """Our OMPL planners' settings (the rest of ``[planner]``)."""
 
-    iterations: int = param(4000, minimum=1, doc="counting budget (reproducible)")
+    iterations: int = param(8000, minimum=1, doc="counting budget (reproducible)")
     time_s: float = param(0.0, minimum=0.0,
                           doc="> 0: a wall-clock budget instead (not reproducible)")
     simplify: bool = param(True, doc="OMPL's PathSimplifier.simplifyMax after planning")
+    taut: bool = param(True, doc="then pull the path taut in the configuration space "
+                                 "(testbed.planning.pull_taut)")
     range_m: float = param(1.0, minimum=0.0, doc="longest tree edge [m]; 0: OMPL's default")
     # OMPL's default, a fifth of the space's extent, is 1.9 m in the office, where edges that
     # long mostly hit something and RRT* then missed the doors in a few runs of 4000 iterations

@@ -46,6 +46,12 @@ class ConfigurationSpace:
         self.grid = np.minimum(edge, REACH)
         for shape in (*footprint.rectangles, *footprint.circles):
             self._carve(shape, xs, ys)
+        self.grid.flags.writeable = False
+        # the same values as plain floats, row after row, for the point queries below: a
+        # planner makes about a million of them a plan, and a list's items are read about ten
+        # times faster than an array's
+        self._values: list[float] = self.grid.ravel().tolist()
+        self._x0, self._y0 = float(x0), float(y0)
 
     def _carve(self, shape: object, xs: Array, ys: Array) -> None:
         """Lower the grid to the shape's signed distance within REACH of it."""
@@ -74,33 +80,56 @@ class ConfigurationSpace:
 
     def clearance_at(self, x: float, y: float) -> float:
         """:meth:`clearance` of one point, in plain Python (a planner calls it very often)."""
-        gx = (x - self.origin[0]) / self.resolution
-        gy = (y - self.origin[1]) / self.resolution
         nx, ny = self.grid.shape
+        gx = (x - self._x0) / self.resolution
+        gy = (y - self._y0) / self.resolution
         if not (0.0 <= gx <= nx - 1 and 0.0 <= gy <= ny - 1):
             return -1.0
         i, j = min(int(gx), nx - 2), min(int(gy), ny - 2)
         fx, fy = gx - i, gy - j
-        g = self.grid
-        return float((1 - fx) * ((1 - fy) * g[i, j] + fy * g[i, j + 1])
-                     + fx * ((1 - fy) * g[i + 1, j] + fy * g[i + 1, j + 1]))
+        v = self._values
+        k = i * ny + j
+        return ((1 - fx) * ((1 - fy) * v[k] + fy * v[k + 1])
+                + fx * ((1 - fy) * v[k + ny] + fy * v[k + ny + 1]))
 
     def is_free(self, x: float, y: float) -> bool:
         return self.clearance_at(x, y) > self.inflation + self.margin
 
-    def segment_free(self, a: tuple[float, float], b: tuple[float, float]) -> bool:
-        """Whether the whole segment from ``a`` to ``b`` is free."""
-        length = math.hypot(b[0] - a[0], b[1] - a[1])
-        need = self.inflation + self.margin
+    def segment_free(self, a: tuple[float, float], b: tuple[float, float],
+                     slack: float = 0.0) -> bool:
+        """Whether the whole segment from ``a`` to ``b`` is free, with ``slack`` [m] to spare
+        besides. (:meth:`clearance_at` written out in the loop: a planner checks about a
+        hundred thousand motions a plan.)"""
+        ax, ay = a
+        dx, dy = b[0] - ax, b[1] - ay
+        length = math.hypot(dx, dy)
+        need = self.inflation + self.margin + slack
+        nx, ny = self.grid.shape
+        x0, y0, h, v = self._x0, self._y0, self.resolution, self._values
+        last_i, last_j = nx - 2, ny - 2
         s = 0.0
-        while True:
-            t = min(s / length, 1.0) if length > 0 else 1.0
-            spare = self.clearance_at(a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])) - need
+        while True:  # min() and max() written as conditions: a third of the time otherwise
+            t = s / length if length > 0 else 1.0
+            if t > 1.0:
+                t = 1.0
+            gx = (ax + t * dx - x0) / h
+            gy = (ay + t * dy - y0) / h
+            if not (0.0 <= gx <= nx - 1 and 0.0 <= gy <= ny - 1):
+                return False  # outside the bounds: clearance -1
+            i, j = int(gx), int(gy)
+            if i > last_i:
+                i = last_i
+            if j > last_j:
+                j = last_j
+            fx, fy = gx - i, gy - j
+            k = i * ny + j
+            spare = ((1 - fx) * ((1 - fy) * v[k] + fy * v[k + 1])
+                     + fx * ((1 - fy) * v[k + ny] + fy * v[k + ny + 1])) - need
             if spare <= 0.0:
                 return False
             if t >= 1.0:
                 return True
-            s += max(spare, MIN_STEP)
+            s += spare if spare > MIN_STEP else MIN_STEP
 
     def free_mask(self) -> NDArray[np.bool_]:
         """Grid cells whose centre is free."""

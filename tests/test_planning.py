@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import json
+import math
 import subprocess
 import sys
 
@@ -14,12 +15,15 @@ import pytest
 
 from testbed import registry, resources
 from testbed.cli import main
-from testbed.footprint import world_footprint
+from testbed.cspace import ConfigurationSpace
+from testbed.footprint import Circle, Footprint, world_footprint
+from testbed.geometry import path_length
 from testbed.loop.navigation import configuration_space
-from testbed.planning import PlannerSetup, plan_seed
+from testbed.planning import TAUT_SLACK, PlannerSetup, plan_seed, pull_taut
 from testbed.registry import PLANNERS
 from testbed.run import run_scenario
 from testbed.scenario import find_scenario, load_scenario
+from testbed.visibility import shortest_path_length
 
 from .test_cli import recording_entities
 
@@ -79,6 +83,49 @@ def test_every_shipped_planner_finds_a_clear_path(name):
     assert world_footprint(scenario.world).distance(_sample(result.path)).min() > cspace.inflation
     straight = float(np.linalg.norm(np.subtract(scenario.goal, scenario.start[:2])))
     assert straight <= result.length < 2.0 * straight  # quality is benchmarks/planning.py's
+
+
+def test_rrtstar_comes_within_two_percent_of_the_shortest_path_on_the_hardest_route():
+    # paper_route4 threads between poles; with 4000 iterations and OMPL's simplification only
+    # (before the taut pass), RRT*'s paths at these seeds were 8.5% and 3.5% longer
+    scenario = load_scenario(find_scenario("paper_route4"))
+    cspace = configuration_space(scenario, ROBOT_RADIUS)
+    shortest = shortest_path_length(cspace, scenario.start[:2], scenario.goal)
+    for run in range(2):
+        result = plan(cspace, scenario.start[:2], scenario.goal, scenario.planner.spec,
+                      plan_seed(run, 0))
+        assert shortest <= result.length <= 1.02 * shortest
+
+
+POLE = Footprint((0.0, 0.0), (4.0, 2.0), rectangles=(), circles=(Circle((2.0, 1.0), 0.2),))
+
+
+def _around_pole(distance: float, radius: float) -> float:
+    """The shortest way past a disc of ``radius`` between two points ``distance`` from its
+    centre on opposite sides: a tangent, an arc, a tangent."""
+    return (2.0 * math.sqrt(distance**2 - radius**2)
+            + radius * (math.pi - 2.0 * math.acos(radius / distance)))
+
+
+def test_a_path_pulled_taut_wraps_a_pole_as_tightly_as_the_shortest_way_past_it():
+    cspace = ConfigurationSpace(POLE, 0.1)
+    detour = np.array([[0.5, 1.0], [1.2, 1.7], [2.0, 1.8], [2.9, 1.6], [3.5, 1.0]])
+    taut = pull_taut(detour, cspace)
+    np.testing.assert_array_equal(taut[[0, -1]], detour[[0, -1]])
+    need = 0.2 + cspace.inflation + cspace.margin
+    assert _around_pole(1.5, need) <= path_length(taut)
+    assert path_length(taut) <= 1.001 * _around_pole(1.5, need + TAUT_SLACK)
+    assert (taut[:, 1] >= 1.0).all()  # still over the pole, the side it was given
+    for a, b in itertools.pairwise(map(tuple, taut)):
+        assert cspace.segment_free(a, b) and cspace.segment_free(b, a)
+
+
+def test_pulling_taut_leaves_a_straight_path_and_the_ends_alone():
+    cspace = ConfigurationSpace(POLE, 0.1)
+    straight = np.array([[0.5, 0.3], [2.0, 0.3], [3.5, 0.3]])
+    np.testing.assert_allclose(pull_taut(straight, cspace), straight[[0, -1]])
+    pulled = pull_taut(np.array([[0.5, 0.3], [3.5, 0.3]]), cspace)
+    np.testing.assert_array_equal(pulled, [[0.5, 0.3], [3.5, 0.3]])
 
 
 DIVIDED = """
