@@ -13,7 +13,7 @@ from skfuzzy import control
 from testbed import models
 from testbed.config import FuzzyParams
 from testbed.estimators import fuzzy_system
-from testbed.estimators.fuzzy import Trapezoid
+from testbed.estimators.fuzzy import MamdaniFIS, Trapezoid
 from testbed.loop.estimation import build_estimators
 from testbed.scenario import find_scenario, load_scenario
 
@@ -49,6 +49,49 @@ def test_fuzzy_system_agrees_with_scikit_fuzzy_on_a_dense_grid():
         theirs.compute()
         worst = max(worst, abs(ours(float(value)) - theirs.output["alpha"]))
     assert worst < 1e-9
+
+
+def _centroid_over_every_sample(fis: MamdaniFIS, value: float) -> float:
+    """The centroid as the sampled definition states it, over the whole universe: every sample
+    and every point where a sampled set crosses its clip level, the largest clipped set at
+    each, joined by straight lines and integrated exactly."""
+    cuts = fis.memberships(value)
+    active = np.flatnonzero(cuts > 0.0)
+    if active.size == 0:
+        return 0.0
+    universe = fis.universe
+    samples = np.stack([s(universe) for s in fis.output_sets])[active]
+    level = cuts[active][:, None]
+    y0, y1 = samples[:, :-1], samples[:, 1:]
+    rows, cols = np.nonzero((y0 >= level) != (y1 >= level))
+    x0, x1 = universe[:-1][cols], universe[1:][cols]
+    a, b = y0[rows, cols], y1[rows, cols]
+    xs = np.sort(np.concatenate([universe, x0 + (level[rows, 0] - a) * (x1 - x0) / (b - a)]))
+    mf = np.max([np.minimum(cut, np.interp(xs, universe, row))
+                 for cut, row in zip(cuts[active], samples, strict=True)], axis=0)
+    dx, m0, m1 = np.diff(xs), mf[:-1], mf[1:]
+    total = float(dx @ (m0 + m1)) / 2.0
+    if total <= 0.0:
+        return 0.0
+    return float(dx @ (xs[:-1] * (2 * m0 + m1) + xs[1:] * (m0 + 2 * m1))) / 6.0 / total
+
+
+def test_the_centroid_is_the_integral_over_every_sample():
+    ours = fuzzy_system(FUZZY)
+    for value in np.concatenate([np.linspace(-0.5, 4.5, 1001), [0.3, 0.6, 1.0, 1.6, 2.5]]):
+        assert ours(float(value)) == pytest.approx(_centroid_over_every_sample(ours, value),
+                                                   abs=1e-12)
+    # random systems: corners between the samples, sets that overlap by three, coarse and fine
+    # universes, sets that reach beyond the universe
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        k = int(rng.integers(2, 6))
+        fis = MamdaniFIS([Trapezoid(*np.sort(rng.uniform(0, 4, 4))) for _ in range(k)],
+                         [Trapezoid(*np.sort(rng.uniform(-0.7, 0.7, 4))) for _ in range(k)],
+                         (0.0, 4.0), np.linspace(-0.6, 0.6, int(rng.integers(3, 400))))
+        for value in rng.uniform(-0.5, 4.5, 20):
+            assert fis(float(value)) == pytest.approx(_centroid_over_every_sample(fis, value),
+                                                      abs=1e-12)
 
 
 def test_fuzzy_system_shape():

@@ -6,13 +6,17 @@ the clipped output sets are combined by max, and the result is defuzzified by it
 The output sets are sampled on a universe of given resolution; before aggregating, the points
 where each sampled set crosses its clip level are added to the universe, and the centroid of
 the piecewise-linear result is integrated exactly. This is what scikit-fuzzy's control API does
-(``tests/test_fuzzy.py`` checks the agreement), in a few vectorised numpy calls instead of its
-general machinery: about 5 ms an evaluation there (``../shared/MEASURED.md``), tens of
-microseconds here.
+(``tests/test_fuzzy.py`` checks the agreement), at about 5 ms an evaluation there
+(``../shared/MEASURED.md``). Here each sampled set is kept as its few breakpoints, the result
+is evaluated only where it can bend (the sets' breakpoints, and the samples on either side of
+a point where one set overtakes another), and integrated in plain floats: about 15
+microseconds an evaluation, and the same centroid to rounding (``tests/test_fuzzy.py`` checks
+it against the integral over every sample, 1e-12 on random systems).
 """
 
 from __future__ import annotations
 
+from bisect import bisect_right
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -48,6 +52,46 @@ class Trapezoid:
         return np.where(inside, np.clip(np.minimum(rise, fall), 0.0, 1.0), 0.0)
 
 
+def _sampled_outline(samples: Array, universe: Array, corners: Sequence[float],
+                     ) -> tuple[list[float], list[float]]:
+    """The breakpoints (x, y) of a set's samples joined by straight lines: the ends of the
+    universe, and each of the set's corners that is a sample, or else the samples on either
+    side of it. Between two consecutive breakpoints the joined samples are one straight line,
+    since the set is straight between its corners."""
+    last = len(universe) - 1
+    keep = {0, last}
+    for corner in corners:
+        k = int(np.searchsorted(universe, corner))
+        on_sample = k <= last and universe[k] == corner
+        keep.update(i for i in ((k,) if on_sample else (k - 1, k)) if 0 <= i <= last)
+    index = sorted(keep)
+    return [float(universe[i]) for i in index], [float(samples[i]) for i in index]
+
+
+def _clipped(xs: list[float], ys: list[float], level: float) -> tuple[list[float], list[float]]:
+    """The outline ``xs, ys`` clipped at ``level``, with the points where it crosses it."""
+    out_x, out_y = [xs[0]], [min(ys[0], level)]
+    for x0, y0, x1, y1 in zip(xs, ys, xs[1:], ys[1:], strict=False):
+        if (y0 >= level) != (y1 >= level):
+            out_x.append(x0 + (level - y0) * (x1 - x0) / (y1 - y0))
+            out_y.append(level)
+        out_x.append(x1)
+        out_y.append(min(y1, level))
+    return out_x, out_y
+
+
+def _values(xs: list[float], ys: list[float], points: list[float]) -> list[float]:
+    """The outline's values at ``points`` (ascending, within its ends)."""
+    values = []
+    k, last = 1, len(xs) - 1
+    for x in points:
+        while k < last and xs[k] < x:
+            k += 1
+        x0, x1 = xs[k - 1], xs[k]
+        values.append(ys[k] if x1 == x0 else ys[k - 1] + (ys[k] - ys[k - 1]) * (x - x0) / (x1 - x0))
+    return values
+
+
 class MamdaniFIS:
     """``fis(value) -> output``: the rules ``input_sets[i] -> output_sets[i]``."""
 
@@ -67,12 +111,16 @@ class MamdaniFIS:
         self.input_range = input_range
         self.universe = np.asarray(output_universe, dtype=float)
         self._samples = np.stack([s(self.universe) for s in self.output_sets])  # (k, n)
-        self._x0, self._x1 = self.universe[:-1], self.universe[1:]
-        self._y0, self._y1 = self._samples[:, :-1], self._samples[:, 1:]
+        self._outlines = [_sampled_outline(samples, self.universe, (s.a, s.b, s.c, s.d))
+                          for s, samples in zip(self.output_sets, self._samples, strict=True)]
+        self._grid = self.universe.tolist()
         self._corners = [(s.a, s.b, s.c, s.d) for s in self.input_sets]
 
     def memberships(self, value: float) -> Array:
         """Membership of ``value`` (clamped to the input range) in each input set."""
+        return np.array(self._degrees(value))
+
+    def _degrees(self, value: float) -> list[float]:
         v = min(max(value, self.input_range[0]), self.input_range[1])
         degrees = []
         for a, b, c, d in self._corners:  # plain floats: a handful of sets, every update
@@ -82,30 +130,54 @@ class MamdaniFIS:
             up = 1.0 if v >= b else (v - a) / (b - a)
             down = 1.0 if v <= c else (d - v) / (d - c)
             degrees.append(min(max(min(up, down), 0.0), 1.0))
-        return np.array(degrees)
+        return degrees
 
     def __call__(self, value: float) -> float:
-        cuts = self.memberships(value)
-        active = np.flatnonzero(cuts > 0.0)  # a set clipped at zero adds nothing
-        if active.size == 0:
+        cuts = self._degrees(value)
+        active = [i for i, cut in enumerate(cuts) if cut > 0.0]  # clipped at 0, it adds nothing
+        if not active:
             return 0.0
         if self.defuzzify == "weighted_average":  # eq. 37: sum(alpha_j mu_j) / sum(mu_j)
-            return float(cuts[active] @ self._peaks[active] / cuts[active].sum())
-        level = cuts[active][:, None]
-        y0, y1 = self._y0[active], self._y1[active]
-        # where each active sampled output set crosses its clip level, between two samples
-        rows, cols = np.nonzero((y0 >= level) != (y1 >= level))
-        x0 = self._x0[cols]
-        a, b = y0[rows, cols], y1[rows, cols]
-        points = x0 + (level[rows, 0] - a) * (self._x1[cols] - x0) / (b - a)
-        xs = np.sort(np.concatenate([self.universe, points]))
-        clipped = [np.minimum(cut, np.interp(xs, self.universe, self._samples[i]))
-                   for i, cut in zip(active, cuts[active], strict=True)]
-        mf = clipped[0] if len(clipped) == 1 else np.max(clipped, axis=0)
-        dx = np.diff(xs)
-        m0, m1 = mf[:-1], mf[1:]
-        total = float(dx @ (m0 + m1)) / 2.0
+            return float(np.dot([cuts[i] for i in active], self._peaks[active])
+                         / sum(cuts[i] for i in active))
+        return self._centroid([_clipped(*self._outlines[i], cuts[i]) for i in active])
+
+    def _centroid(self, outlines: list[tuple[list[float], list[float]]]) -> float:
+        """The centroid of the largest of the clipped sets' outlines, joined between the
+        samples of the universe and the points where each crosses its clip level."""
+        # every breakpoint of every clipped set: between two neighbours, each set is straight
+        points = sorted({x for xs, _ in outlines for x in xs})
+        each = [_values(xs, ys, points) for xs, ys in outlines]
+        if len(outlines) > 1:
+            extra = self._around_switches(points, each)
+            if extra:
+                points = sorted(set(points).union(extra))
+                each = [_values(xs, ys, points) for xs, ys in outlines]
+        values = each[0] if len(each) == 1 else [max(v) for v in zip(*each, strict=True)]
+        total = moment = 0.0
+        for x0, m0, x1, m1 in zip(points, values, points[1:], values[1:], strict=False):
+            dx = x1 - x0
+            total += dx * (m0 + m1)
+            moment += dx * (x0 * (2 * m0 + m1) + x1 * (m0 + 2 * m1))
         if total <= 0.0:
             return 0.0
-        moment = float(dx @ (xs[:-1] * (2 * m0 + m1) + xs[1:] * (m0 + 2 * m1))) / 6.0
-        return moment / total
+        return (moment / 6.0) / (total / 2.0)
+
+    def _around_switches(self, points: list[float], each: list[list[float]]) -> list[float]:
+        """The samples on either side of every point where one clipped set overtakes another
+        (``each``: every set's values at ``points``): the sampled result is straight between
+        those two samples (the largest set at each sample, joined by a line), not bent where
+        the sets cross."""
+        grid = self._grid
+        extra = []
+        for i in range(len(each)):
+            for j in range(i + 1, len(each)):
+                vi, vj = each[i], each[j]
+                for k in range(len(points) - 1):
+                    d0, d1 = vi[k] - vj[k], vi[k + 1] - vj[k + 1]
+                    if d0 * d1 < 0.0:  # they cross strictly between two breakpoints
+                        x0, x1 = points[k], points[k + 1]
+                        switch = x0 + d0 / (d0 - d1) * (x1 - x0)
+                        g = min(max(bisect_right(grid, switch), 1), len(grid) - 1)
+                        extra.extend((max(grid[g - 1], x0), min(grid[g], x1)))
+        return extra
