@@ -15,10 +15,11 @@ from testbed.linalg import mahalanobis2
 def clamp_diagonal(R: Array, low: Array, high: Array) -> Array:
     """R with its diagonal held within ``low``..``high`` (d,), off-diagonals scaled so that
     the correlations stay as they were."""
+    if all(lo <= v <= hi for v, lo, hi in zip(R.diagonal().tolist(), low.tolist(),
+                                               high.tolist(), strict=True)):
+        return R.copy()  # the usual case, told apart in plain floats
     variances = np.diag(R)
     clamped_variances = np.minimum(np.maximum(variances, low), high)
-    if (clamped_variances == variances).all():
-        return R.copy()
     d = np.sqrt(variances)
     target = np.sqrt(clamped_variances)
     scale = np.where(d > 0, target / np.where(d > 0, d, 1.0), 1.0)
@@ -66,8 +67,9 @@ class FuzzyAdaptation:
         if len(self._items) < self.window:
             return R
         dim = len(squares[0])
-        error_sums = [sum(item[0][i] for item in self._items) for i in range(dim)]
-        variance_sums = [sum(item[1][i] for item in self._items) for i in range(dim)]
+        # per component, summed item by item in the window's order
+        error_sums = [sum(column) for column in zip(*[item[0] for item in self._items])]
+        variance_sums = [sum(column) for column in zip(*[item[1] for item in self._items])]
         if self.dom_kind == "per_axis":
             self.doms = np.array(error_sums) / np.array(variance_sums)
             self.alphas = np.array([self.fis(float(d)) for d in self.doms])
