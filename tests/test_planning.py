@@ -16,7 +16,7 @@ import pytest
 from testbed import registry, resources
 from testbed.cli import main
 from testbed.cspace import ConfigurationSpace
-from testbed.footprint import Circle, Footprint, world_footprint
+from testbed.footprint import Circle, Footprint, Rectangle, world_footprint
 from testbed.geometry import path_length
 from testbed.loop.navigation import configuration_space
 from testbed.planning import TAUT_SLACK, PlannerSetup, plan_seed, pull_taut
@@ -105,6 +105,18 @@ def _around_pole(distance: float, radius: float) -> float:
     centre on opposite sides: a tangent, an arc, a tangent."""
     return (2.0 * math.sqrt(distance**2 - radius**2)
             + radius * (math.pi - 2.0 * math.acos(radius / distance)))
+
+
+def test_the_visibility_graph_finds_the_shortest_way_past_a_pole_and_none_through_a_wall():
+    cspace = ConfigurationSpace(POLE, 0.1)
+    exact = _around_pole(1.5, 0.2 + cspace.inflation + cspace.margin)
+    # round an octagon inscribed in the grown pole: never longer, and hardly shorter
+    assert 0.995 * exact <= shortest_path_length(cspace, (0.5, 1.0), (3.5, 1.0)) <= exact
+    assert shortest_path_length(cspace, (0.5, 0.3), (3.5, 0.3)) == pytest.approx(3.0)
+    wall = Rectangle((2.0, 1.0), (0.05, 1.0), 0.0)  # from the bottom edge to the top
+    walled = Footprint((0.0, 0.0), (4.0, 2.0), rectangles=(wall,), circles=())
+    assert shortest_path_length(ConfigurationSpace(walled, 0.1), (0.5, 1.0),
+                                (3.5, 1.0)) == math.inf
 
 
 def test_a_path_pulled_taut_wraps_a_pole_as_tightly_as_the_shortest_way_past_it():

@@ -68,8 +68,9 @@ class FuzzyAdaptation:
             return R
         dim = len(squares[0])
         # per component, summed item by item in the window's order
-        error_sums = [sum(column) for column in zip(*[item[0] for item in self._items])]
-        variance_sums = [sum(column) for column in zip(*[item[1] for item in self._items])]
+        items = self._items
+        error_sums = [sum(col) for col in zip(*[item[0] for item in items], strict=True)]
+        variance_sums = [sum(col) for col in zip(*[item[1] for item in items], strict=True)]
         if self.dom_kind == "per_axis":
             self.doms = np.array(error_sums) / np.array(variance_sums)
             self.alphas = np.array([self.fis(float(d)) for d in self.doms])
