@@ -9,7 +9,9 @@ stepping physics, and give the same path for the same seed.
 
 Our OMPL planners (``rrtstar`` by default; ``informed_rrtstar``, ``bitstar``, ``prmstar``)
 check every motion against the precomputed
-:class:`~testbed.cspace.ConfigurationSpace`. Reproducibility: OMPL's random number generator
+:class:`~testbed.cspace.ConfigurationSpace`, simplify the path with OMPL's simplifier and
+then pull it taut in the same space (:func:`pull_taut`; ``taut = false`` leaves it as OMPL
+gives it). Reproducibility: OMPL's random number generator
 can be seeded only once per process, before any sampling. So every plan runs in a forked child
 process of its own, which seeds OMPL's RNG with the plan's seed, plans and sends the result
 back; the parent process never touches OMPL's RNG. The budget is a number of iterations (a
@@ -198,10 +200,9 @@ def pull_taut(path: Array, cspace: ConfigurationSpace) -> Array:
     (which never lengthens the path), as far as both its segments stay free with TAUT_SLACK
     to spare: the whole way if it can, else as far as TAUT_BISECTIONS halvings find, or
     along one of its segments if that shortens the path more. The segments beside a vertex
-    that an obstacle stopped are then split in two, down to
-    TAUT_MIN_SEGMENT, so that the path can bend around the obstacle. It stops when a round
-    gains less than TAUT_TOLERANCE. Vertices that a free segment can skip are dropped before
-    and after.
+    that an obstacle stopped are then split in two, down to TAUT_MIN_SEGMENT, so that the path
+    can bend around the obstacle. It stops when a round gains less than TAUT_TOLERANCE.
+    Vertices that a free segment can skip are dropped before and after.
 
     Every segment a move or a skip makes is free with the slack to spare, so that it stays
     free however it is split later; a segment is split only where both halves are free.

@@ -97,6 +97,18 @@ def test_rrtstar_comes_within_two_percent_of_the_shortest_path_on_the_hardest_ro
         assert shortest <= result.length <= 1.02 * shortest
 
 
+def test_taut_false_leaves_the_path_as_ompl_simplified_it():
+    scenario = load_scenario(find_scenario("paper_route2"))
+    cspace = configuration_space(scenario, ROBOT_RADIUS)
+    spec = scenario.planner.spec
+    loose = dataclasses.replace(spec, params=dataclasses.replace(spec.params, taut=False))
+    taut, simplified = (plan(cspace, scenario.start[:2], scenario.goal, s, plan_seed(0, 0))
+                        for s in (spec, loose))
+    np.testing.assert_array_equal(taut.raw, simplified.raw)  # the same tree and solution
+    np.testing.assert_allclose(pull_taut(simplified.path, cspace), taut.path)
+    assert taut.length < simplified.length - 0.02
+
+
 POLE = Footprint((0.0, 0.0), (4.0, 2.0), rectangles=(), circles=(Circle((2.0, 1.0), 0.2),))
 
 
