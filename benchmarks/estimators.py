@@ -2,16 +2,18 @@
 
 Run on demand: ``python benchmarks/estimators.py``. One run of the ``paper`` scenario records
 the stream (encoder increments every tick, landmark observations every scan); each estimator
-then replays it several times and the median is printed. Also: the FAUKF's cost against the
-UKF's (budget: at most 1.15 times), and our UKF's predict-update cycle against filterpy's
-``UnscentedKalmanFilter`` on the same stream with the same sigma points (goal: at least 5
-times cheaper). All figures come from this one run, side by side.
+then replays it REPEATS times, the estimators taking turns (so that the machine's speed,
+drifting during the run, weighs on all alike), and the median is printed. Also: the FAUKF's
+cost against the UKF's (budget: at most 1.15 times), and our UKF's predict-update cycle
+against filterpy's ``UnscentedKalmanFilter`` on the same stream with the same sigma points
+(goal: at least 5 times cheaper). All figures come from this one run, side by side.
 """
 
 from __future__ import annotations
 
 import statistics
 import time
+from collections.abc import Callable
 
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
@@ -24,7 +26,7 @@ from testbed.models import range_bearing_mean, range_bearing_residual
 from testbed.run import run_scenario
 from testbed.scenario import find_scenario, load_scenario
 
-REPEATS = 7
+REPEATS = 15
 
 
 def record_stream(scenario):
@@ -37,27 +39,35 @@ def record_stream(scenario):
     return stream
 
 
-def replay(make, stream) -> tuple[float, float, int, int]:
-    """Median seconds spent in predict and in update over the stream, and the call counts."""
-    predict_s, update_s = [], []
+def replay_once(estimator, stream) -> tuple[float, float, int, int]:
+    """Seconds spent in predict and in update over the stream, and the call counts."""
+    p_time = u_time = 0.0
+    predicts = updates = 0
+    for k, (u, measurement) in enumerate(stream):
+        if k > 0:
+            began = time.perf_counter()
+            estimator.predict(u)
+            p_time += time.perf_counter() - began
+            predicts += 1
+        if measurement is not None:
+            began = time.perf_counter()
+            estimator.update(measurement)
+            u_time += time.perf_counter() - began
+            updates += 1
+    return p_time, u_time, predicts, updates
+
+
+def replay(makers: dict[str, Callable[[], object]], stream,
+           ) -> dict[str, tuple[float, float, int, int]]:
+    """Median seconds in predict and in update for each estimator, and the call counts. The
+    estimators take turns, one replay each a round, so that the machine's speed drifting
+    during the run weighs on all of them alike and their ratios hold."""
+    times: dict[str, list[tuple[float, float, int, int]]] = {name: [] for name in makers}
     for _ in range(REPEATS):
-        estimator = make()
-        p_time = u_time = 0.0
-        predicts = updates = 0
-        for k, (u, measurement) in enumerate(stream):
-            if k > 0:
-                began = time.perf_counter()
-                estimator.predict(u)
-                p_time += time.perf_counter() - began
-                predicts += 1
-            if measurement is not None:
-                began = time.perf_counter()
-                estimator.update(measurement)
-                u_time += time.perf_counter() - began
-                updates += 1
-        predict_s.append(p_time)
-        update_s.append(u_time)
-    return statistics.median(predict_s), statistics.median(update_s), predicts, updates
+        for name, make in makers.items():
+            times[name].append(replay_once(make(), stream))
+    return {name: (statistics.median(t[0] for t in runs), statistics.median(t[1] for t in runs),
+                   runs[0][2], runs[0][3]) for name, runs in times.items()}
 
 
 class FilterpyUKF:
@@ -111,17 +121,16 @@ def main() -> None:
     print(f"stream: {len(stream)} ticks, {len(scans)} scans, "
           f"{sum(len(m) for m in scans)} landmark observations; median of {REPEATS} replays")
     print(f"{'estimator':<10} {'us/predict':>10} {'us/update':>10} {'total ms':>9}")
+    makers: dict[str, Callable[[], object]] = {name: make(name) for name in config.names}
+    makers["filterpy"] = lambda: FilterpyUKF(make("ukf")())
     totals = {}
-    for name in config.names:
-        p, u, n_p, n_u = replay(make(name), stream)
+    for name, (p, u, n_p, n_u) in replay(makers, stream).items():
         totals[name] = p + u
         print(f"{name:<10} {p / n_p * 1e6:>10.1f} {u / n_u * 1e6:>10.1f} {(p + u) * 1e3:>9.2f}")
-    p, u, n_p, n_u = replay(lambda: FilterpyUKF(make("ukf")()), stream)
-    print(f"{'filterpy':<10} {p / n_p * 1e6:>10.1f} {u / n_u * 1e6:>10.1f} {(p + u) * 1e3:>9.2f}")
     ratio = totals["faukf"] / totals["ukf"]
     print(f"\nFAUKF / UKF time: {ratio:.3f} (budget 1.15: {'ok' if ratio <= 1.15 else 'OVER'}; "
           f"the paper's was 4.4)")
-    speedup = (p + u) / totals["ukf"]
+    speedup = totals["filterpy"] / totals["ukf"]
     print(f"filterpy UKF / our UKF time: {speedup:.2f} (goal >= 5: "
           f"{'ok' if speedup >= 5 else 'SHORT'})")
 

@@ -59,8 +59,9 @@ class FuzzyAdaptation:
         self.alphas: Array = np.zeros(0)
 
     def adapt(self, R: Array, innovations: Array, S: Array, P_pred: Array) -> Array:
-        squares = (innovations * innovations).tolist()
-        variances = np.einsum("kii->ki", S).tolist()
+        # plain floats: a few numbers an update, and numpy's overhead would be most of it
+        squares = [[e * e for e in row] for row in innovations.tolist()]
+        variances = [[block[i][i] for i in range(len(block))] for block in S.tolist()]
         nis = (mahalanobis2(innovations, S).tolist() if self.dom_kind == "nis"
                else [0.0] * len(squares))
         self._items.extend(zip(squares, variances, nis, strict=True))
@@ -68,9 +69,9 @@ class FuzzyAdaptation:
             return R
         dim = len(squares[0])
         # per component, summed item by item in the window's order
-        items = self._items
-        error_sums = [sum(col) for col in zip(*[item[0] for item in items], strict=True)]
-        variance_sums = [sum(col) for col in zip(*[item[1] for item in items], strict=True)]
+        sums = [sum(col) for col in zip(*[item[0] + item[1] for item in self._items],
+                                        strict=True)]
+        error_sums, variance_sums = sums[:dim], sums[dim:]
         if self.dom_kind == "per_axis":
             self.doms = np.array(error_sums) / np.array(variance_sums)
             self.alphas = np.array([self.fis(float(d)) for d in self.doms])
