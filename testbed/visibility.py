@@ -1,12 +1,14 @@
-"""The shortest collision-free path in a configuration space, exactly, from a visibility
-graph: the yardstick the planners are measured against (``benchmarks/planning.py``).
+"""The shortest collision-free path in a configuration space, from a visibility graph rather
+than a planner: the yardstick the planners are measured against (``benchmarks/planning.py``).
 
-The inflated obstacles, as the planners see them (rectangles grown into
-rounded rectangles, circles into larger circles, by the inflation plus the configuration
-space's interpolation margin), are replaced by polygons inscribed in them, with their corners
-on the true boundary; the shortest path among those polygons (a visibility graph over their
+The inflated obstacles, as the planners see them (rectangles grown into rounded rectangles,
+circles into larger circles, by the inflation plus the configuration space's interpolation
+margin), are replaced by polygons inscribed in them, with their corners on the true boundary;
+the shortest path among those polygons (a visibility graph over their
 corners, with Dijkstra) is never longer than the shortest path among the true shapes, so a
-planned path's length over it is, if anything, pessimistic for the planner.
+planned path's length over it is, if anything, pessimistic for the planner. It falls short of
+the true shortest only along the arcs where a path wraps an obstacle (round a single pole, by
+less than 0.5%: ``tests/test_planning.py``).
 """
 
 from __future__ import annotations
