@@ -42,19 +42,30 @@ def path_length(points: ArrayLike) -> float:
     return float(np.sum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1)))
 
 
+POLYLINE_PLAIN_MAX = 20  # segments: up to about this many, plain floats beat numpy's calls
+
+
 def distance_to_polyline(point: ArrayLike, polyline: ArrayLike) -> float:
     """Distance [m] from ``point`` (2,) to the nearest point of a polyline (k >= 2, 2).
 
-    Plain floats, segment by segment: the replanning policy asks this every control tick of a
-    route of a few waypoints, where numpy's calls cost more than the arithmetic."""
+    The replanning policy asks this every control tick. A route of a few waypoints is measured
+    in plain floats, segment by segment, where numpy's calls would cost more than the
+    arithmetic; a longer one (a path pulled taut has dozens of vertices) in one numpy pass,
+    with the same arithmetic."""
     x, y = float(point[0]), float(point[1])  # type: ignore[index]
-    vertices = np.asarray(polyline, dtype=float).tolist()
+    vertices = np.asarray(polyline, dtype=float)
+    if len(vertices) - 1 > POLYLINE_PLAIN_MAX:
+        ax, ay = vertices[:-1, 0], vertices[:-1, 1]
+        along_x, along_y = vertices[1:, 0] - ax, vertices[1:, 1] - ay
+        length2 = np.maximum(along_x * along_x + along_y * along_y, 1e-12)
+        t = np.minimum(np.maximum(((x - ax) * along_x + (y - ay) * along_y) / length2, 0.0), 1.0)
+        return float(np.min(np.hypot(ax + t * along_x - x, ay + t * along_y - y)))
     nearest = math.inf
-    (ax, ay) = vertices[0]
-    for bx, by in vertices[1:]:
-        along_x, along_y = bx - ax, by - ay
+    (px, py), *rest = vertices.tolist()
+    for bx, by in rest:
+        along_x, along_y = bx - px, by - py
         length2 = max(along_x * along_x + along_y * along_y, 1e-12)
-        t = min(max(((x - ax) * along_x + (y - ay) * along_y) / length2, 0.0), 1.0)
-        nearest = min(nearest, math.hypot(ax + t * along_x - x, ay + t * along_y - y))
-        ax, ay = bx, by
+        t = min(max(((x - px) * along_x + (y - py) * along_y) / length2, 0.0), 1.0)
+        nearest = min(nearest, math.hypot(px + t * along_x - x, py + t * along_y - y))
+        px, py = bx, by
     return nearest

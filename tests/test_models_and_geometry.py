@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import subprocess
 import sys
@@ -12,6 +13,7 @@ import pytest
 
 from testbed import models
 from testbed.footprint import Circle, Footprint, Rectangle, world_footprint
+from testbed.geometry import distance_to_polyline
 from testbed.scenario import find_scenario, load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -71,3 +73,14 @@ def test_the_code_is_ruff_clean():
                            "docs", "benchmarks"], cwd=ROOT, capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 0, done.stdout + done.stderr
+
+
+@pytest.mark.parametrize("vertices", [3, 60])  # plain floats, and one numpy pass
+def test_distance_to_polyline_is_the_distance_to_its_nearest_point(vertices):
+    rng = np.random.default_rng(vertices)
+    polyline = np.cumsum(rng.normal(0.0, 0.2, (vertices, 2)), axis=0)
+    t = np.linspace(0.0, 1.0, 2001)[:, None]
+    dense = np.concatenate([a + t * (b - a) for a, b in itertools.pairwise(polyline)])
+    for point in rng.normal(0.0, 1.0, (50, 2)):
+        exact = float(np.min(np.linalg.norm(dense - point, axis=1)))
+        assert exact - 1e-3 <= distance_to_polyline(point, polyline) <= exact + 1e-12
