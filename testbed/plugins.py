@@ -5,6 +5,8 @@
   ``update(measurement)``, and optionally ``diagnostics()``, ``updates``, ``rejected`` and
   ``colour`` (:class:`Estimator` has them all);
 - a planner: ``(setup: PlannerSetup[, params])``, with ``plan(start, goal, seed) -> Plan``;
+  it may tidy its path with ours: :func:`shortcut` (drop what line of sight skips) and
+  :func:`pull_taut` (pull it taut in the configuration space);
 - a controller: ``(setup: ControllerSetup[, params])``, with ``follow(route, start)``,
   ``step(pose) -> (v_left, v_right)``, ``arrived``, ``stopped``, ``target`` and
   ``remaining()`` (:mod:`testbed.control`);
@@ -26,9 +28,10 @@ from testbed.control import ControllerSetup
 from testbed.cspace import ConfigurationSpace
 from testbed.estimators.base import Array, Estimator, EstimatorSetup
 from testbed.models import RANGE_BEARING, Measurement, MeasurementModel, wrap_angle
-from testbed.planning import Plan, PlannerSetup
+from testbed.planning import Plan, PlannerSetup, pull_taut, shortcut
 from testbed.registry import CONTROLLERS, ESTIMATORS, PLANNERS
 
 __all__ = ["CONTROLLERS", "ESTIMATORS", "PLANNERS", "RANGE_BEARING", "Array",
            "ConfigurationSpace", "ControllerSetup", "Estimator", "EstimatorSetup",
-           "Measurement", "MeasurementModel", "Plan", "PlannerSetup", "param", "wrap_angle"]
+           "Measurement", "MeasurementModel", "Plan", "PlannerSetup", "param", "pull_taut",
+           "shortcut", "wrap_angle"]

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from testbed.plugins import Plan, PlannerSetup, param
+from testbed.plugins import Plan, PlannerSetup, param, shortcut
 
 NEIGHBOURS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
 
@@ -92,17 +92,5 @@ class GridAStar:
         while (previous := came_from[nodes[-1]]) is not None:
             nodes.append(previous)
         raw = [start, *(self._point(n) for n in reversed(nodes)), goal]
-        path = self._taut(raw) if self.params.taut else raw
+        path = shortcut(raw, self.cspace.segment_free) if self.params.taut else raw
         return Plan(path=np.array(path), exact=True, raw=np.array(raw), iterations=expanded)
-
-    def _taut(self, points: list[tuple[float, float]]) -> list[tuple[float, float]]:
-        """From each waypoint, the farthest later one in free line of sight."""
-        taut = [points[0]]
-        i = 0
-        while i < len(points) - 1:
-            j = len(points) - 1
-            while j > i + 1 and not self.cspace.segment_free(points[i], points[j]):
-                j -= 1
-            taut.append(points[j])
-            i = j
-        return taut
