@@ -10,7 +10,11 @@ side by side in this one process (medians of ``REPEATS`` interleaved repeats):
 - **+ recording**: the loop with its Rerun recording streamed to a file as it runs.
 
 It prints both ratios to bare physics: the budget is 1.5 for the loop and 2.0 with the
-recording (issue 11, P2).
+recording (issue 11, P2). One more loop, with every PyBullet call timed, says where the loop's
+time goes: **stepping**, the **other PyBullet calls** the loop needs (the motors' torque-speed
+line each physics step, the encoders, the monitor's contact queries, the lidar's rays), and the
+**Python** around them. ``floor`` is stepping plus the other calls over bare: what the loop
+would cost if all of its Python took no time at all.
 """
 
 from __future__ import annotations
@@ -29,6 +33,45 @@ from testbed.scenario import find_scenario, load_scenario
 from testbed.sim import Simulation
 
 REPEATS = 5
+
+
+class TimedPyBullet:
+    """The pybullet module with every function call timed: seconds in ``stepSimulation`` and
+    in all the others. Constants pass through."""
+
+    def __init__(self, module) -> None:
+        self._module = module
+        self.stepping_s = self.calls_s = 0.0
+
+    def __getattr__(self, name: str):
+        value = getattr(self._module, name)
+        if not callable(value):
+            return value
+
+        def timed(*args, **kwargs):
+            began = time.perf_counter()
+            try:
+                return value(*args, **kwargs)
+            finally:
+                if name == "stepSimulation":
+                    self.stepping_s += time.perf_counter() - began
+                else:
+                    self.calls_s += time.perf_counter() - began
+        return timed
+
+
+def pybullet_share(scenario) -> tuple[float, float]:
+    """Seconds the loop spends stepping and in its other PyBullet calls (set-up and
+    planning excluded, as in :func:`loop_cost`)."""
+    module = sys.modules["pybullet"]
+    with ClosedLoop(scenario, seed=0) as loop:
+        timer = TimedPyBullet(module)
+        sys.modules["pybullet"] = timer  # testbed.physics.pybullet() hands out this module
+        try:
+            loop.run()
+        finally:
+            sys.modules["pybullet"] = module
+        return timer.stepping_s, timer.calls_s
 LOOP_BUDGET, RECORDING_BUDGET = 1.5, 2.0
 
 
@@ -63,28 +106,41 @@ def bare_cost(scenario, steps: int) -> float:
 
 def main(names: list[str]) -> int:
     print(f"{'scenario':<14} {'steps':>6} {'bare s':>7} {'loop s':>7} {'+rec s':>6} "
-          f"{'loop/bare':>9} {'+rec/bare':>9}")
-    worst_loop = worst_recorded = 0.0
+          f"{'loop/bare':>9} {'+rec/bare':>9} {'stepping':>8} {'calls':>6} {'Python':>6} "
+          f"{'floor':>5}")
+    worst_loop = worst_recorded = worst_floor = 0.0
     with tempfile.TemporaryDirectory() as folder:
         for name in names or resources.shipped_names("scenario"):
             scenario = load_scenario(find_scenario(name))
-            loops, recordings, bares = [], [], []
+            loops, recordings, bares, steppings, calls = [], [], [], [], []
             for _ in range(REPEATS):
                 loop_s, steps = loop_cost(scenario)
                 loops.append(loop_s)
                 recordings.append(loop_cost(scenario, Path(folder) / "run.rrd")[0])
                 bares.append(bare_cost(scenario, steps))
+                stepping_s, calls_s = pybullet_share(scenario)
+                steppings.append(stepping_s)
+                calls.append(calls_s)
             loop_s, recorded_s = statistics.median(loops), statistics.median(recordings)
             bare_s = statistics.median(bares)
+            stepping_s, calls_s = statistics.median(steppings), statistics.median(calls)
             ratio, recorded = loop_s / bare_s, recorded_s / bare_s
+            floor = (stepping_s + calls_s) / bare_s
             worst_loop, worst_recorded = max(worst_loop, ratio), max(worst_recorded, recorded)
+            worst_floor = max(worst_floor, floor)
+            shares = [share / loop_s for share in (stepping_s, calls_s,
+                                                   loop_s - stepping_s - calls_s)]
             print(f"{name:<14} {steps:>6} {bare_s:>7.3f} {loop_s:>7.3f} {recorded_s:>6.3f} "
-                  f"{ratio:>9.2f} {recorded:>9.2f}")
+                  f"{ratio:>9.2f} {recorded:>9.2f} "
+                  + " ".join(f"{share:>{w}.0%}" for share, w in zip(shares, (8, 6, 6), strict=True))
+                  + f" {floor:>5.2f}")
     verdict = "ok" if worst_loop <= LOOP_BUDGET else "OVER"
     print(f"\nworst loop / bare: {worst_loop:.2f} (budget {LOOP_BUDGET}: {verdict})")
     verdict = "ok" if worst_recorded <= RECORDING_BUDGET else "OVER"
     print(f"worst loop + recording / bare: {worst_recorded:.2f} (budget {RECORDING_BUDGET}: "
           f"{verdict})")
+    print(f"worst floor (stepping and the other PyBullet calls, no Python) / bare: "
+          f"{worst_floor:.2f}")
     return 0
 
 
