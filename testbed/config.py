@@ -332,6 +332,21 @@ class SigmaPointsConfig:
 
 
 @dataclass(frozen=True)
+class WatchdogConfig:
+    """``[estimators.watchdog]``: how each estimator's consistency is watched, and what the
+    in-loop one does when it is lost (:mod:`testbed.loop.watchdog`)."""
+
+    window_scans: int = 10  # the last this many scans that saw a landmark are judged together
+    probability: float = 0.9999  # the window's summed NIS beyond this chi-square quantile, or
+    gated_share: float = 0.5  # more than this share of its observations gated out: diverged
+    min_gated: int = 3  # (gated: at least this many)
+    lost_nis: float = 25.0  # the NIS beyond this per degree of freedom, or
+    lost_gated_share: float = 0.8  # more than this share gated out: lost
+    relocalise: bool = True  # the in-loop estimator, once lost, is set again from the landmarks
+    spin: float = math.radians(60.0)  # [rad/s] the robot turns on the spot to look for them
+
+
+@dataclass(frozen=True)
 class EstimatorsConfig:
     """What every estimator of a run shares, and which ones run."""
 
@@ -348,6 +363,7 @@ class EstimatorsConfig:
     range_bias: float = 0.0  # [m] the lidar's range bias, taken off each range before the filters
     bearing_bias: float = 0.0  # [rad] and its bearing bias
     calibration: Path | None = None  # the calibration file these came from, if any
+    watchdog: WatchdogConfig = WatchdogConfig()
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -506,6 +522,39 @@ class ControllerConfig:
     goal_tolerance: float = 0.05  # [m] the robot has arrived when its estimate is this close
 
 
+# -- faults -----------------------------------------------------------------------------------
+
+FAULT_KINDS = ("lidar_blackout", "spurious_landmarks", "lidar_bias", "encoder_freeze",
+               "wheel_stall", "kidnap")
+WHEELS = ("left", "right")
+
+
+@dataclass(frozen=True)
+class Fault:
+    """One of a scenario's ``[[faults]]``: what goes wrong from ``from_s`` until ``to_s``
+    (sim time [s]). A kidnap happens at one instant: ``from_s == to_s``, its ``at_s``."""
+
+    kind: str  # one of FAULT_KINDS
+    from_s: float
+    to_s: float
+    wheel: int = -1  # encoder_freeze, wheel_stall: 0 the left wheel, 1 the right
+    rate_hz: float = 0.0  # spurious_landmarks: false returns per second
+    range_bias: float = 0.0  # lidar_bias [m]
+    bearing_bias: float = 0.0  # lidar_bias [rad]
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)  # kidnap: dx, dy [m] in the world
+    # frame, dheading [rad]
+
+    def active(self, t: float) -> bool:
+        """Whether the fault is in force at sim time ``t`` [s] (a kidnap never is: it is an
+        event)."""
+        return self.from_s <= t < self.to_s
+
+    @property
+    def label(self) -> str:
+        """The kind, and the wheel for a wheel's fault: ``encoder_freeze (left)``."""
+        return f"{self.kind} ({WHEELS[self.wheel]})" if self.wheel >= 0 else self.kind
+
+
 # -- the scenario -----------------------------------------------------------------------------
 
 
@@ -530,6 +579,7 @@ class Scenario:
     replan: ReplanConfig
     reference: dict[str, dict[str, float]]  # published numbers to print beside ours
     reference_source: str
+    faults: tuple[Fault, ...] = ()  # in the file's order
 
     @property
     def route(self) -> tuple[tuple[float, float], ...]:

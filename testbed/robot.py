@@ -97,6 +97,7 @@ class Robot:
         self._wheel_list = list(self.wheels)
         self._target = [0.0, 0.0]  # [rad/s] commanded wheel speeds, motor gains applied
         self._set_speed = [0.0, 0.0]  # [rad/s] the lagged set speeds the motors track
+        self.stalled = (False, False)  # a motor that gives no torque (a wheel_stall fault)
         self.drive_motors()
 
     def _load(self, urdf: Path) -> dict[str, int]:
@@ -222,6 +223,9 @@ class Robot:
         left, right = p.getJointStates(self.body, self._wheel_list, physicsClientId=self.client)
         forces = [stall * min(max(1.0 - abs(left[1]) / no_load, 0.0), 1.0),
                   stall * min(max(1.0 - abs(right[1]) / no_load, 0.0), 1.0)]
+        if self.stalled[0] or self.stalled[1]:  # a stalled motor: its wheel rolls freely
+            forces = [0.0 if stalled else force
+                      for stalled, force in zip(self.stalled, forces, strict=True)]
         p.setJointMotorControlArray(self.body, self._wheel_list, p.VELOCITY_CONTROL,
                                     targetVelocities=self._set_speed, forces=forces,
                                     physicsClientId=self.client)
@@ -265,6 +269,20 @@ class Robot:
     def tilt(self) -> float:
         """Angle [rad] between the robot's up axis and the world's."""
         return tilt_angle(self.base_state()[2])
+
+    def set_down(self, x: float, y: float, heading: float) -> None:
+        """Lift the robot and set it down level with its base frame (the axle centre) at
+        ``x, y`` [m] facing ``heading`` [rad], at rest; the wheel joints keep their angles."""
+        p = pybullet()
+        position, _ = p.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
+        c, s = math.cos(heading), math.sin(heading)
+        ox, oy, _ = self._com_offset
+        centre = (x + c * ox - s * oy, y + s * ox + c * oy, position[2])
+        p.resetBasePositionAndOrientation(self.body, centre,
+                                          p.getQuaternionFromEuler([0.0, 0.0, heading]),
+                                          physicsClientId=self.client)
+        p.resetBaseVelocity(self.body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0],
+                            physicsClientId=self.client)
 
     def touching(self, bodies: frozenset[int]) -> bool:
         """Whether any part of the robot touches any of ``bodies``."""

@@ -25,8 +25,9 @@ from testbed.config import Scenario
 from testbed.loop.actuation import Actuation
 from testbed.loop.estimation import Estimation, build_estimators, initial_estimate
 from testbed.loop.navigation import Navigation
-from testbed.loop.sensing import Sensing, sensors_for
+from testbed.loop.sensing import Sensing, lidar_noise, sensors_for
 from testbed.loop.trace import RunResult, Trace
+from testbed.loop.watchdog import Relocaliser
 from testbed.sim import Simulation
 
 __all__ = ["ClosedLoop", "Progress", "RunResult", "run_scenario"]
@@ -56,10 +57,14 @@ class ClosedLoop:
             self.sensing = Sensing(sensors_for(scenario, sim, seed))
             x0 = initial_estimate(scenario.estimators, np.array(scenario.start), seed)
             wheel_base = scenario.estimators.kinematics.base(geometry.wheel_base)
+            watchdog = scenario.estimators.watchdog
+            relocaliser = (Relocaliser(wheel_base, lidar_noise(scenario),
+                                       scenario.estimators.gate_probability)
+                           if watchdog.relocalise and not steer_by_truth else None)
             self.estimation = Estimation(
                 build_estimators(scenario.estimators, x0, wheel_base, dt, self.sensing.noise,
                                  seed, scenario.path, scenario.friction_at),
-                scenario.estimators.in_loop)
+                scenario.estimators.in_loop, watchdog, relocaliser)
             self.navigation = Navigation(scenario, geometry.radius, geometry.wheel_base, dt, seed)
             self.actuation = Actuation(sim)
             self.trace = Trace(scenario, seed, self.ticks + 1, self.estimation.estimators)
@@ -87,12 +92,15 @@ class ClosedLoop:
                 if on_row is not None:
                     on_row()
                 break
-            wheels = navigation.step(t, truth.pose if self.steer_by_truth
-                                     else estimation.in_loop.x)
+            if estimation.holding:  # lost: turn on the spot, looking for landmarks
+                wheels = navigation.hold(t)
+            else:
+                wheels = navigation.step(t, truth.pose if self.steer_by_truth
+                                         else estimation.in_loop.x)
             trace.command(actuation.drive(wheels), navigation.target)
             if on_row is not None:
                 on_row()
-            actuation.advance()
+            actuation.advance(t)
 
     def result(self) -> RunResult:
         """The run's result and summary; the wall time counts from the start of the set-up."""

@@ -20,12 +20,15 @@ from testbed.config import (
     DEFAULT_PHYSICS_HZ,
     DEFAULT_PROCESS_NOISE,
     DEFAULT_SOLVER_ITERATIONS,
+    FAULT_KINDS,
     NO_VARIATION,
     NOMINAL_KINEMATICS,
+    WHEELS,
     Calibration,
     ComponentSpec,
     ControllerConfig,
     EstimatorsConfig,
+    Fault,
     Kinematics,
     LidarConfig,
     NoiseStep,
@@ -37,6 +40,7 @@ from testbed.config import (
     RobotVariation,
     Scenario,
     SigmaPointsConfig,
+    WatchdogConfig,
     World,
 )
 from testbed.errors import ConfigError
@@ -57,7 +61,7 @@ from testbed.world import load_world
 
 DEFAULT_SCENARIO = "paper"
 # the tables of settings every estimator shares, not estimators' own
-SHARED_ESTIMATOR_TABLES = ("process_noise", "sigma_points", "kinematics")
+SHARED_ESTIMATOR_TABLES = ("process_noise", "sigma_points", "kinematics", "watchdog")
 REFERENCE_METRICS = ("mae_x", "mae_y", "mae_theta", "rmse_pos", "cpu_s")
 MAX_GRID_CELLS = 20_000_000  # the configuration space's grid: 160 MB of clearances
 _NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,63}$")  # a component's name: in files and paths
@@ -239,6 +243,7 @@ def _read_estimators(f: Fields, lidar: LidarConfig, folder: Path,
     bearing_bias = math.radians(f.number("bearing_bias_deg", math.degrees(bias[1]),
                                          minimum=-180.0, maximum=180.0))
     kinematics = _read_kinematics(f.table("kinematics"), calibration)
+    watchdog = _read_watchdog(f.table("watchdog"))
     specs = tuple(_component(ESTIMATORS, f.table(name), name, folder, f.name(f"run[{i}]"))
                   for i, name in enumerate(names))
     for key, value in f.data.items():  # the table of an estimator that does not run this time
@@ -253,7 +258,60 @@ def _read_estimators(f: Fields, lidar: LidarConfig, folder: Path,
         gate_probability=None if gate >= 1.0 else gate, process_noise=process,
         sigma_points=sigma_points, initial=initial, kinematics=kinematics,
         range_bias=range_bias, bearing_bias=bearing_bias,
-        calibration=None if calibration is None else calibration.path)
+        calibration=None if calibration is None else calibration.path, watchdog=watchdog)
+
+
+def _read_watchdog(f: Fields) -> WatchdogConfig:
+    d = WatchdogConfig()
+    config = WatchdogConfig(
+        window_scans=f.integer("window_scans", d.window_scans, minimum=1, maximum=10_000),
+        probability=f.number("probability", d.probability, positive=True, maximum=1.0 - 1e-12),
+        gated_share=f.number("gated_share", d.gated_share, minimum=0.0, maximum=1.0),
+        min_gated=f.integer("min_gated", d.min_gated, minimum=1, maximum=1_000_000),
+        lost_nis=f.number("lost_nis", d.lost_nis, positive=True, maximum=1e12),
+        lost_gated_share=f.number("lost_gated_share", d.lost_gated_share, minimum=0.0,
+                                  maximum=1.0),
+        relocalise=f.boolean("relocalise", d.relocalise),
+        spin=math.radians(f.number("spin_deg_s", math.degrees(d.spin), positive=True,
+                                   maximum=3600.0)))
+    f.finish()
+    return config
+
+
+def _read_fault(f: Fields, duration_s: float) -> Fault:
+    kind = f.string("kind", choices=FAULT_KINDS)
+    if kind == "kidnap":
+        at_s = f.number("at_s", minimum=0.0, maximum=duration_s)
+        dx, dy, dheading = f.vector("offset", 3)
+        for i, (value, limit) in enumerate(((dx, 100.0), (dy, 100.0), (dheading, 360.0))):
+            if abs(value) > limit:
+                unit = "degrees" if i == 2 else "m"
+                raise f.error(f"offset[{i}]", f"must lie within +/-{limit:g} {unit}, "
+                              f"not {value:g}")
+        f.finish()
+        return Fault(kind, at_s, at_s, offset=(dx, dy, math.radians(dheading)))
+    from_s = f.number("from_s", minimum=0.0, maximum=duration_s)
+    to_s = f.number("to_s", maximum=1e9)
+    if to_s <= from_s:
+        raise f.error("to_s", f"must be later than from_s ({from_s:g} s), not {to_s:g}")
+    fault = Fault(kind, from_s, to_s)
+    if kind in ("encoder_freeze", "wheel_stall"):
+        fault = Fault(kind, from_s, to_s, wheel=WHEELS.index(f.string("wheel", choices=WHEELS)))
+    elif kind == "spurious_landmarks":
+        fault = Fault(kind, from_s, to_s, rate_hz=f.number("rate_hz", positive=True,
+                                                           maximum=1000.0))
+    elif kind == "lidar_bias":
+        fault = Fault(kind, from_s, to_s,
+                      range_bias=f.number("range_m", 0.0, minimum=-10.0, maximum=10.0),
+                      bearing_bias=math.radians(f.number("bearing_deg", 0.0, minimum=-180.0,
+                                                         maximum=180.0)))
+    f.finish()
+    return fault
+
+
+def _read_faults(f: Fields, duration_s: float) -> tuple[Fault, ...]:
+    """``[[faults]]``: each with its ``kind`` and that kind's keys (README, "Faults")."""
+    return tuple(_read_fault(table, duration_s) for table in f.tables("faults"))
 
 
 def _read_calibration_key(f: Fields, folder: Path) -> Calibration | None:
@@ -424,6 +482,7 @@ def load_scenario(path: Path, calibrated: bool = True) -> Scenario:
         estimators=_read_estimators(root.table("estimators"), lidar, here, calibrated),
         planner=planner, replan=replan,
         reference=reference, reference_source=reference_source,
+        faults=_read_faults(root, duration_s),
     )
     root.finish()
     return scenario

@@ -74,6 +74,14 @@ class Estimator:
         grows with the change from it."""
         self.u_previous = np.array(u, dtype=float)
 
+    def reset(self, x: Array, P: Array) -> None:
+        """Start again from the estimate ``x`` with covariance ``P`` (the run's watchdog sets
+        the in-loop estimator so once it has found the robot again)."""
+        self.x = np.array(x, dtype=float)
+        self.P = sound_covariance(np.array(P, dtype=float))
+        self.innovation = np.zeros(0)
+        self.innovation_cov = np.zeros((0, 0))
+
     def predict(self, u: Array) -> None:
         raise NotImplementedError
 

@@ -1,5 +1,6 @@
 """The actuation and monitoring stage: wheel commands, the physics steps between control
-ticks, and what only the simulator knows: the true pose, contacts and tilt."""
+ticks, the robot's faults (a stalled motor, a kidnap: :mod:`testbed.faults`), and what only
+the simulator knows: the true pose, contacts and tilt."""
 
 from __future__ import annotations
 
@@ -9,6 +10,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from testbed.errors import ConfigError
+from testbed.faults import kidnapped_pose, stalled_wheels
+from testbed.footprint import world_footprint
 from testbed.geometry import yaw_from_quaternion
 from testbed.robot import tilt_angle
 from testbed.sim import Simulation
@@ -25,6 +29,15 @@ class TruthSample:
     wheel_speeds: Array  # (2,) [m/s] measured rim speeds
 
 
+@dataclass(frozen=True)
+class Kidnap:
+    """A kidnap as it happened: when, and the true pose before and after [m, m, rad]."""
+
+    t: float  # [s]
+    before: tuple[float, float, float]
+    after: tuple[float, float, float]
+
+
 class Actuation:
     """Drives the robot's motors, steps the physics, and watches the truth."""
 
@@ -36,6 +49,10 @@ class Actuation:
         self.collisions = 0  # times the robot came into contact with something solid
         self.max_tilt = 0.0  # [rad]
         self._touching = False
+        faults = sim.scenario.faults
+        self._stalls = tuple(f for f in faults if f.kind == "wheel_stall")
+        self._kidnaps = [(i, f) for i, f in enumerate(faults) if f.kind == "kidnap"]
+        self.kidnaps: list[Kidnap] = []
 
     def monitor(self) -> TruthSample:
         """The truth now; counts a new contact with a wall, obstacle or pole as a collision."""
@@ -53,9 +70,29 @@ class Actuation:
         """Command the wheels' rim speeds [m/s]; returns them as commanded (clipped)."""
         return self.robot.command(*wheels)
 
-    def advance(self) -> None:
-        """Step the physics to the next control tick."""
+    def advance(self, t: float) -> None:
+        """Step the physics from the control tick at ``t`` [s] to the next, the robot's faults
+        in force: a stalled motor; a kidnap due by ``t``, done first."""
+        if self._stalls:
+            self.robot.stalled = stalled_wheels(self._stalls, t)
+        while self._kidnaps and self._kidnaps[0][1].from_s <= t + 1e-9:
+            index, fault = self._kidnaps.pop(0)
+            self._kidnap(index, fault.offset, t)
         self.sim.step(self.substeps)
+
+    def _kidnap(self, index: int, offset: tuple[float, float, float], t: float) -> None:
+        before = tuple(float(v) for v in self.robot.pose())
+        after = kidnapped_pose((before[0], before[1], before[2]), offset)
+        footprint = world_footprint(self.sim.scenario.world)
+        radius = self.robot.actual.radius
+        if float(footprint.clearance([after[:2]])[0]) < radius:
+            raise ConfigError(self.sim.scenario.path, f"faults[{index}].offset",
+                              f"the kidnap at {t:g} s would set the robot down at "
+                              f"({after[0]:.3f}, {after[1]:.3f}) m, where it does not fit "
+                              f"(an obstacle or the bounds are nearer than its radius, "
+                              f"{radius:.3f} m)")
+        self.robot.set_down(*after)
+        self.kidnaps.append(Kidnap(t, (before[0], before[1], before[2]), after))
 
     @property
     def max_tilt_deg(self) -> float:

@@ -1,5 +1,7 @@
 """The estimation stage: every estimator of the run on the identical readings, each one's CPU
-time measured around its own calls, and its diagnostics gathered after each update."""
+time measured around its own calls, its diagnostics gathered after each update, and its
+consistency watched (:mod:`testbed.loop.watchdog`): the in-loop one, once lost, is set again
+from the landmarks."""
 
 from __future__ import annotations
 
@@ -14,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from testbed import models, registry
-from testbed.config import ComponentSpec, EstimatorsConfig, ProcessNoiseConfig
+from testbed.config import ComponentSpec, EstimatorsConfig, ProcessNoiseConfig, WatchdogConfig
 from testbed.errors import ConfigError
 from testbed.estimators.base import EstimatorSetup
 from testbed.estimators.common import (
@@ -26,6 +28,7 @@ from testbed.estimators.common import (
     friction_unknown,
     process_covariance,
 )
+from testbed.loop.watchdog import Relocaliser, Watchdog
 from testbed.sensors import Reading
 from testbed.streams import stream
 
@@ -116,36 +119,98 @@ class DiagnosticSeries:
     values: list[float] = field(default_factory=list)
 
 
-class Estimation:
-    """The run's estimators, by name in run order; one of them is in the loop."""
+@dataclass(frozen=True)
+class Relocalisation:
+    """The in-loop estimator set again from the landmarks: when it was judged lost, when the
+    fix came, and the estimate before and after [m, m, rad]."""
 
-    def __init__(self, estimators: dict[str, Any], in_loop: str) -> None:
+    lost_at: float  # [s]
+    t: float  # [s]
+    before: tuple[float, float, float]
+    after: tuple[float, float, float]
+
+
+def reset_estimate(estimator: Any, x: Array, P: Array) -> None:
+    """Set an estimator's estimate and covariance: through its ``reset(x, P)`` if it has one
+    (ours do), else by assigning ``x`` and ``P``."""
+    reset = getattr(estimator, "reset", None)
+    if callable(reset):
+        reset(x, P)
+    else:
+        estimator.x, estimator.P = np.array(x, dtype=float), np.array(P, dtype=float)
+
+
+class Estimation:
+    """The run's estimators, by name in run order; one of them is in the loop. Each has a
+    :class:`~testbed.loop.watchdog.Watchdog`; with a ``relocaliser``, the in-loop one is set
+    again from the landmarks once lost, and :attr:`holding` is true until it has been."""
+
+    def __init__(self, estimators: dict[str, Any], in_loop: str,
+                 watchdog: WatchdogConfig | None = None,
+                 relocaliser: Relocaliser | None = None) -> None:
         self.estimators = estimators
         self.in_loop = estimators[in_loop]
         self.in_loop_name = in_loop
         self.cpu = {name: 0.0 for name in estimators}  # [s] process time in each
         self.diagnostics: dict[str, dict[str, DiagnosticSeries]] = {n: {} for n in estimators}
+        config = watchdog if watchdog is not None else WatchdogConfig()
+        self.watchdogs = {name: Watchdog(config) for name in estimators}
+        self.relocaliser = relocaliser
+        self.relocalisations: list[Relocalisation] = []
+
+    @property
+    def holding(self) -> bool:
+        """Whether the in-loop estimator is lost and not yet set again: the robot should not
+        drive on its estimate."""
+        return self.relocaliser is not None and self.relocaliser.active
 
     def process(self, k: int, readings: list[Reading]) -> None:
         """Predict every estimator with the tick's wheel distances (from the second tick on:
         the first reading is the rest before the clock started), then update every one with
-        each measurement, in the order the sensors were read."""
+        each measurement, in the order the sensors were read; watch each one's consistency,
+        and relocalise the in-loop one when it is lost."""
         for reading in readings:
             if reading.odometry is not None and k > 0:
                 for name, estimator in self.estimators.items():
                     began = time.process_time()
                     estimator.predict(reading.odometry)
                     self.cpu[name] += time.process_time() - began
+                if self.holding:
+                    assert self.relocaliser is not None
+                    self.relocaliser.move(reading.odometry)
         for reading in readings:
             measurement = reading.measurement
             if measurement is None:
                 continue
             for name, estimator in self.estimators.items():
+                rejected = int(getattr(estimator, "rejected", 0))
                 began = time.process_time()
                 estimator.update(measurement)
                 self.cpu[name] += time.process_time() - began
                 if len(measurement):
                     self._note_diagnostics(name, estimator, measurement.t)
+                    gated = int(getattr(estimator, "rejected", 0)) - rejected
+                    lost = self.watchdogs[name].observe(measurement.t, estimator,
+                                                        len(measurement), gated)
+                    if lost and name == self.in_loop_name and self.relocaliser is not None:
+                        self.relocaliser.begin(measurement.t)
+            if self.holding and len(measurement):
+                self._relocalise(measurement)
+
+    def _relocalise(self, measurement: Any) -> None:
+        assert self.relocaliser is not None
+        self.relocaliser.observe(measurement)
+        fix = self.relocaliser.fix(getattr(self.in_loop, "R", None))
+        if fix is None:
+            return
+        before = tuple(float(v) for v in self.in_loop.x)
+        reset_estimate(self.in_loop, *fix)
+        self.relocaliser.active = False
+        self.watchdogs[self.in_loop_name].reset()
+        after = tuple(float(v) for v in fix[0])
+        self.relocalisations.append(Relocalisation(self.relocaliser.began_at, measurement.t,
+                                                   (before[0], before[1], before[2]),
+                                                   (after[0], after[1], after[2])))
 
     def _note_diagnostics(self, name: str, estimator: Any, t: float) -> None:
         for key, value in diagnostics_of(estimator).items():

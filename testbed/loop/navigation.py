@@ -124,6 +124,7 @@ class Navigation:
             route = first.path[1:]
             self.route_length = first.length
         self.controller.follow(route, start)
+        self.wheel_base = wheel_base
         self.arrived_at: float | None = None  # [s]
         self._best_to_goal, self._best_at = np.inf, 0.0
 
@@ -155,6 +156,14 @@ class Navigation:
             self._maybe_replan(t, estimate)
         v_left, v_right = self.controller.step(estimate)
         return float(v_left), float(v_right)
+
+    def hold(self, t: float) -> tuple[float, float]:
+        """The wheel speeds [m/s] that turn the robot on the spot at the watchdog's
+        ``spin_deg_s``, anticlockwise, while its estimate is lost; the replanning's clock
+        of progress waits."""
+        self._best_at = t
+        rim = self.scenario.estimators.watchdog.spin * self.wheel_base / 2.0
+        return -rim, rim
 
     def _maybe_replan(self, t: float, estimate: Array) -> None:
         assert self.cspace is not None

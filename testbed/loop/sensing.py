@@ -23,14 +23,17 @@ def lidar_noise(scenario: Scenario) -> NDArray[np.float64]:
 def sensors_for(scenario: Scenario, sim: Simulation, seed: int) -> list[Sensor]:
     """The sensors of a run, in the order they are read each tick: the wheel encoders every
     tick, the lidar every ``ticks_per_scan`` ticks, its noise from the run's sensor stream. The
-    encoders' radii and the lidar's bias correction are the estimators' (a calibration's)."""
+    encoders' radii and the lidar's bias correction are the estimators' (a calibration's); the
+    scenario's faults act on both (:mod:`testbed.faults`)."""
     lidar = Lidar(sim.client, sim.robot, sim.scene, scenario.lidar)
     config = scenario.estimators
     radii = config.kinematics.radii(sim.robot.nominal.wheel_radius)
-    return [WheelEncoders(sim.robot, scenario.robot.encoder_ticks_per_rev, radii),
+    return [WheelEncoders(sim.robot, scenario.robot.encoder_ticks_per_rev, radii,
+                          scenario.faults),
             LidarSensor(lidar, scenario.rates.ticks_per_scan, scenario.world.landmarks,
                         lidar_noise(scenario), stream(seed, "sensors"),
-                        (config.range_bias, config.bearing_bias))]
+                        (config.range_bias, config.bearing_bias), scenario.faults,
+                        stream(seed, "faults"), 1.0 / scenario.rates.lidar_hz)]
 
 
 class Sensing:

@@ -7,7 +7,8 @@ With ``ticks_per_rev`` (by default 358.3: a magnetic encoder of 12 counts per mo
 revolution, both edges of both channels, on a 29.86:1 gearmotor) the angle is first quantised
 to whole encoder ticks, as a real incremental encoder counts them. No noise is added: their
 error against the true motion is the slip of the tyres, the wheels' true radii and the counts'
-quantisation.
+quantisation. An ``encoder_freeze`` fault (:mod:`testbed.faults`) stops a wheel's encoder
+counting: it reports no motion of that wheel while the fault lasts.
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from testbed.config import Fault
+from testbed.faults import frozen_wheels
 from testbed.robot import Robot
 from testbed.sensors import Reading
 
@@ -28,8 +31,10 @@ class WheelEncoders:
     period = 1
 
     def __init__(self, robot: Robot, ticks_per_rev: float = 0.0,
-                 radii: tuple[float, float] | None = None) -> None:
+                 radii: tuple[float, float] | None = None,
+                 faults: tuple[Fault, ...] = ()) -> None:
         self.robot = robot
+        self.faults = tuple(f for f in faults if f.kind == "encoder_freeze")
         self.ticks_per_rev = ticks_per_rev
         nominal = robot.nominal.wheel_radius
         left, right = radii if radii is not None else (nominal, nominal)
@@ -49,12 +54,15 @@ class WheelEncoders:
             return math.floor(left / step) * step, math.floor(right / step) * step
         return left, right
 
-    def distances(self) -> NDArray[np.float64]:
-        """``[ds_l, ds_r]``: distance [m] rolled by each wheel since the last read."""
+    def distances(self, frozen: tuple[bool, bool] = (False, False)) -> NDArray[np.float64]:
+        """``[ds_l, ds_r]``: distance [m] rolled by each wheel since the last read (none for
+        a ``frozen`` encoder)."""
         angles = self.angles()
         (left, right), (last_l, last_r), (radius_l, radius_r) = angles, self._last, self.radii
         self._last = angles
-        return np.array([(left - last_l) * radius_l, (right - last_r) * radius_r])
+        return np.array([0.0 if frozen[0] else (left - last_l) * radius_l,
+                         0.0 if frozen[1] else (right - last_r) * radius_r])
 
     def read(self, t: float) -> Reading:
-        return Reading(self.name, t, odometry=self.distances())
+        frozen = frozen_wheels(self.faults, t) if self.faults else (False, False)
+        return Reading(self.name, t, odometry=self.distances(frozen))

@@ -35,7 +35,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from testbed.config import Landmark, LidarConfig
+from testbed import faults as fault_effects
+from testbed.config import Fault, Landmark, LidarConfig
 from testbed.geometry import yaw_from_quaternion
 from testbed.models import RANGE_BEARING, Measurement, range_bearing_residual, wrap_angle
 from testbed.physics import pybullet
@@ -206,6 +207,9 @@ class ScanRecord:
     t: float  # [s] when the scan began (the time its observations are stamped with)
     scan: Scan
     observations: Observations
+    spurious: NDArray[np.bool_] | None = None  # (m,) which observations are a fault's false
+    # returns; None: none are
+    faults: tuple[str, ...] = ()  # the lidar faults in force for this scan
 
 
 class LidarSensor:
@@ -216,14 +220,22 @@ class LidarSensor:
     (``lidar.landmark_noise``) from ``rng`` too, and reach the estimators ``lidar.latency_s``
     later, stamped with the time the scan began, as a range-bearing measurement of the
     landmarks they name with the filters' ``R``, less the ``bias`` (range [m], bearing [rad]) a
-    calibration measured."""
+    calibration measured. The scenario's lidar ``faults`` apply to the scans begun while they
+    are in force (:mod:`testbed.faults`), their false returns drawn from ``fault_rng``."""
 
     name = "lidar"
 
     def __init__(self, lidar: Lidar, period: int, landmarks: tuple[Landmark, ...],
                  R: NDArray[np.float64], rng: np.random.Generator,
-                 bias: tuple[float, float] = (0.0, 0.0)) -> None:
+                 bias: tuple[float, float] = (0.0, 0.0), faults: tuple[Fault, ...] = (),
+                 fault_rng: np.random.Generator | None = None,
+                 scan_interval_s: float = 0.2) -> None:
         self.lidar = lidar
+        self.scan_interval_s = scan_interval_s  # [s] from one scan's start to the next's
+        self.faults = tuple(f for f in faults
+                            if f.kind in ("lidar_blackout", "spurious_landmarks", "lidar_bias"))
+        self.fault_rng = fault_rng if fault_rng is not None else np.random.default_rng(0)
+        self._ids = np.array(sorted(m.id for m in landmarks), dtype=np.int64)
         self.bias = np.array(bias, dtype=float)
         self.scan_period = period
         config = lidar.config
@@ -278,10 +290,41 @@ class LidarSensor:
         seen = self.lidar.observe(scan)
         noise = config.landmark_noise_at(began)
         observed = seen.with_noise(noise.range_sigma, noise.bearing_sigma, self.rng)
+        spurious, kinds = None, ()
+        if self.faults:
+            scan, observed, spurious, kinds = self._with_faults(began, scan, observed)
         z = range_bearing_residual(np.column_stack([observed.ranges, observed.bearings]),
                                    self.bias)
         at = np.array([self._positions[int(i)] for i in observed.ids]).reshape(-1, 2)
         measurement = Measurement(RANGE_BEARING, z, at, self.R, observed.ids, began)
         reading = Reading(self.name, began, measurement=measurement,
-                          raw=ScanRecord(began, scan, observed))
+                          raw=ScanRecord(began, scan, observed, spurious, kinds))
         self._waiting.append((began + config.latency, reading))
+
+    def _with_faults(self, t: float, scan: Scan, observed: Observations,
+                     ) -> tuple[Scan, Observations, NDArray[np.bool_] | None, tuple[str, ...]]:
+        """The scan begun at ``t`` and its observations as the lidar's faults in force leave
+        them, which observations are false returns, and the faults' kinds."""
+        config = self.lidar.config
+        kinds = tuple(sorted({f.kind for f in self.faults if f.active(t)}))
+        if "lidar_blackout" in kinds:
+            n = len(scan.angles)
+            blank = Scan(scan.origins, scan.headings, scan.angles, np.full(n, config.max_range),
+                         np.zeros(n, dtype=bool), np.full(n, -1, dtype=np.int64))
+            nothing = Observations(np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0))
+            return blank, nothing, None, kinds
+        ids, ranges, bearings = observed.ids, observed.ranges, observed.bearings
+        range_bias, bearing_bias = fault_effects.lidar_bias(self.faults, t)
+        if "lidar_bias" in kinds:
+            ranges, bearings = ranges + range_bias, wrap_angle(bearings + bearing_bias)
+        spurious = None
+        for fault in fault_effects.in_force(self.faults, "spurious_landmarks", t):
+            false_ids, false_ranges, false_bearings = fault_effects.spurious_returns(
+                self.fault_rng, fault.rate_hz, self.scan_interval_s,
+                config.fov, config.max_range, self._ids, ids)
+            real = np.zeros(len(ids), dtype=bool) if spurious is None else spurious
+            spurious = np.concatenate([real, np.ones(len(false_ids), dtype=bool)])
+            ids = np.concatenate([ids, false_ids])
+            ranges = np.concatenate([ranges, false_ranges])
+            bearings = np.concatenate([bearings, false_bearings])
+        return scan, Observations(ids, ranges, bearings), spurious, kinds
