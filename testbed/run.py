@@ -59,7 +59,8 @@ class ClosedLoop:
             wheel_base = scenario.estimators.kinematics.base(geometry.wheel_base)
             watchdog = scenario.estimators.watchdog
             relocaliser = (Relocaliser(wheel_base, lidar_noise(scenario),
-                                       scenario.estimators.gate_probability)
+                                       scenario.estimators.gate_probability,
+                                       watchdog.fix_observations)
                            if watchdog.relocalise and not steer_by_truth else None)
             self.estimation = Estimation(
                 build_estimators(scenario.estimators, x0, wheel_base, dt, self.sensing.noise,

@@ -268,10 +268,13 @@ def _read_watchdog(f: Fields) -> WatchdogConfig:
         probability=f.number("probability", d.probability, positive=True, maximum=1.0 - 1e-12),
         gated_share=f.number("gated_share", d.gated_share, minimum=0.0, maximum=1.0),
         min_gated=f.integer("min_gated", d.min_gated, minimum=1, maximum=1_000_000),
+        lost_scans=f.integer("lost_scans", d.lost_scans, minimum=1, maximum=10_000),
         lost_nis=f.number("lost_nis", d.lost_nis, positive=True, maximum=1e12),
         lost_gated_share=f.number("lost_gated_share", d.lost_gated_share, minimum=0.0,
                                   maximum=1.0),
         relocalise=f.boolean("relocalise", d.relocalise),
+        fix_observations=f.integer("fix_observations", d.fix_observations, minimum=2,
+                                   maximum=10_000),
         spin=math.radians(f.number("spin_deg_s", math.degrees(d.spin), positive=True,
                                    maximum=3600.0)))
     f.finish()

@@ -29,7 +29,8 @@ def _plain(value: Any) -> Any:
 
 def _read(kind: type, data: Any, where: str) -> Any:
     """A dataclass ``kind`` from its JSON form. ``kind.nested`` names the fields that hold
-    another such dataclass (False) or a table of them by name (True)."""
+    another such dataclass (False), a table of them by name (True) or a list of them
+    (``"list"``)."""
     if not isinstance(data, dict):
         raise ResultsFormatError(f"{where}: must be a table, not {type(data).__name__}")
     nested: dict[str, Any] = getattr(kind, "nested", {})
@@ -43,8 +44,18 @@ def _read(kind: type, data: Any, where: str) -> Any:
         inner = nested.get(f.name)
         if inner is not None:
             reader, table = inner
-            value = ({k: _read(reader, v, f"{where}.{f.name}.{k}") for k, v in value.items()}
-                     if table else _read(reader, value, f"{where}.{f.name}"))
+            if table == "list":
+                if not isinstance(value, list):
+                    raise ResultsFormatError(f"{where}.{f.name}: must be a list, not "
+                                             f"{type(value).__name__}")
+                value = [_read(reader, v, f"{where}.{f.name}[{i}]") for i, v in enumerate(value)]
+            elif table:
+                if not isinstance(value, dict):
+                    raise ResultsFormatError(f"{where}.{f.name}: must be a table, not "
+                                             f"{type(value).__name__}")
+                value = {k: _read(reader, v, f"{where}.{f.name}.{k}") for k, v in value.items()}
+            else:
+                value = _read(reader, value, f"{where}.{f.name}")
         values[f.name] = value
     return kind(**values)
 
@@ -74,6 +85,8 @@ class EstimatorSummary:
     updates: int  # measurement items used
     rejected: int  # and turned away by the gate
     diagnostics: dict[str, DiagnosticSummary] = field(default_factory=dict)
+    diverged: bool = False  # its watchdog judged it inconsistent (testbed.loop.watchdog)
+    diverged_at_s: float | None = None  # [s] the first time
 
     nested: ClassVar[dict[str, tuple[type, bool]]] = {"diagnostics": (DiagnosticSummary, True)}
 
@@ -116,6 +129,29 @@ class RobotSummary:
 
 
 @dataclass(frozen=True)
+class FaultSummary:
+    """One of the scenario's faults as the run met it, and how long each estimator took to
+    recover from it (:func:`testbed.metrics.recovery_time`: seconds from its end until the
+    position error is back within twice its RMSE over the 3 s before, or 2 cm, for 1 s;
+    None: never)."""
+
+    kind: str
+    wheel: str | None  # encoder_freeze, wheel_stall: "left" or "right"
+    from_s: float  # [s]
+    to_s: float  # [s] (a kidnap's equals from_s)
+    recovery_s: dict[str, float | None]
+
+
+@dataclass(frozen=True)
+class RelocalisationSummary:
+    """The in-loop estimator judged lost, and set again from the landmarks."""
+
+    lost_at_s: float
+    fixed_at_s: float
+    jump_m: float  # [m] how far the fix moved the estimate
+
+
+@dataclass(frozen=True)
 class RunSummary:
     """The headline numbers of one run; ``to_json()`` is the results JSON."""
 
@@ -142,10 +178,13 @@ class RunSummary:
     min_clearance_m: float  # [m] smallest distance from the true pose to an obstacle
     robot: RobotSummary
     calibration: str = "none"  # the calibration file the estimators were told by (its name)
+    faults: list[FaultSummary] = field(default_factory=list)
+    relocalisations: list[RelocalisationSummary] = field(default_factory=list)
 
-    nested: ClassVar[dict[str, tuple[type, bool]]] = {"lidar": (LidarSummary, False),
-                                                      "estimators": (EstimatorSummary, True),
-                                                      "robot": (RobotSummary, False)}
+    nested: ClassVar[dict[str, tuple[type, bool | str]]] = {
+        "lidar": (LidarSummary, False), "estimators": (EstimatorSummary, True),
+        "robot": (RobotSummary, False), "faults": (FaultSummary, "list"),
+        "relocalisations": (RelocalisationSummary, "list")}
 
     def to_json(self) -> dict[str, Any]:
         """The results document: plain dicts, lists, numbers and strings, in field order."""

@@ -11,21 +11,23 @@ import numpy as np
 from numpy.typing import NDArray
 
 from testbed import palette
-from testbed.config import Scenario
+from testbed.config import WHEELS, Scenario
 from testbed.cspace import ConfigurationSpace
 from testbed.footprint import world_footprint
 from testbed.geometry import path_length
-from testbed.loop.actuation import Actuation, TruthSample
-from testbed.loop.estimation import DiagnosticSeries, Estimation, diagnostics_of
+from testbed.loop.actuation import Actuation, Kidnap, TruthSample
+from testbed.loop.estimation import DiagnosticSeries, Estimation, Relocalisation, diagnostics_of
 from testbed.loop.navigation import Navigation, PlanRecord
-from testbed.metrics import error_summary, nees
+from testbed.metrics import error_summary, nees, recovery_time
 from testbed.robot import Robot, RobotGeometry
 from testbed.sensors import Reading
 from testbed.sensors.lidar import ScanRecord
 from testbed.summary import (
     DiagnosticSummary,
     EstimatorSummary,
+    FaultSummary,
     LidarSummary,
+    RelocalisationSummary,
     RobotProperties,
     RobotSummary,
     RunSummary,
@@ -53,6 +55,8 @@ class RunResult:
     targets: Array  # (k, 2) [m] the point the controller steered for at each tick
     plans: list[PlanRecord]  # the first plan and every replan; empty for a fixed route
     cspace: ConfigurationSpace | None  # what the plans were made in
+    kidnaps: list[Kidnap] = field(default_factory=list)  # the kidnap faults, as they happened
+    relocalisations: list[Relocalisation] = field(default_factory=list)  # of the in-loop one
     summary: RunSummary = field(init=False)  # set once the result is whole
 
     @property
@@ -117,7 +121,8 @@ class Trace:
             covariances={name: rows[:n].copy() for name, rows in self.covariances.items()},
             diagnostics=estimation.diagnostics, colours=colours, readings=self.readings,
             wheel_commands=self.commands[:n].copy(), wheel_speeds=self.wheel_speeds[:n].copy(),
-            targets=self.targets[:n].copy(), plans=navigation.plans, cspace=navigation.cspace)
+            targets=self.targets[:n].copy(), plans=navigation.plans, cspace=navigation.cspace,
+            kidnaps=list(actuation.kidnaps), relocalisations=list(estimation.relocalisations))
         result.summary = summarize(result, estimation, navigation, actuation, wall_s)
         return result
 
@@ -158,7 +163,9 @@ def summarize(result: RunResult, estimation: Estimation, navigation: Navigation,
             nees3_mean=float(np.mean(nees(truth, estimate, P, 3))),
             updates=int(getattr(estimator, "updates", 0)),
             rejected=int(getattr(estimator, "rejected", 0)),
-            diagnostics=_diagnostic_summaries(result.diagnostics[name], estimator))
+            diagnostics=_diagnostic_summaries(result.diagnostics[name], estimator),
+            diverged=estimation.watchdogs[name].diverged_at is not None,
+            diverged_at_s=estimation.watchdogs[name].diverged_at)
     first = result.plans[0] if result.plans else None
     arrived = bool(navigation.controller.arrived)
     told = scenario.estimators.calibration
@@ -180,7 +187,22 @@ def summarize(result: RunResult, estimation: Estimation, navigation: Navigation,
         planning_s=float(sum(r.planning_s for r in result.plans)),
         replans=max(len(result.plans) - 1, 0),
         min_clearance_m=float(np.min(world_footprint(scenario.world).distance(truth[:, :2]))),
-        robot=robot_summary(actuation.robot), calibration=calibration)
+        robot=robot_summary(actuation.robot), calibration=calibration,
+        faults=fault_summaries(result),
+        relocalisations=[RelocalisationSummary(r.lost_at, r.t, float(np.hypot(
+            r.after[0] - r.before[0], r.after[1] - r.before[1]))) for r in result.relocalisations])
+
+
+def fault_summaries(result: RunResult) -> list[FaultSummary]:
+    """Each of the scenario's faults, with each estimator's recovery time from it."""
+    errors = {name: np.hypot(*(estimate[:, :2] - result.truth[:, :2]).T)
+              for name, estimate in result.estimates.items()}
+    return [FaultSummary(kind=fault.kind, wheel=WHEELS[fault.wheel] if fault.wheel >= 0 else None,
+                         from_s=fault.from_s, to_s=fault.to_s,
+                         recovery_s={name: recovery_time(result.times, error, fault.from_s,
+                                                         fault.to_s)
+                                     for name, error in errors.items()})
+            for fault in result.scenario.faults]
 
 
 def robot_summary(robot: Robot) -> RobotSummary:

@@ -10,9 +10,10 @@ estimator over the last ``window_scans`` scans that brought it a landmark
   with probability ``1 - probability`` per window. The results report ``diverged`` and the
   first time, ``diverged_at_s``, per estimator. A filter told too small an R during a burst
   of sensor noise is judged diverged although its estimate may stay good.
-- **lost**: the NIS averages more than ``lost_nis`` per degree of freedom (errors of five
-  standard deviations, by default), or more than ``lost_gated_share`` of the observations
-  were gated out: the estimate is wrong, not merely overconfident. A five-fold burst of
+- **lost**: over the last ``lost_scans`` of those scans, the NIS averages more than
+  ``lost_nis`` per degree of freedom (errors of five standard deviations, by default), or
+  more than ``lost_gated_share`` of the observations were gated out: the estimate is wrong,
+  not merely overconfident. A five-fold burst of
   range noise stays below this; a kidnap or a frozen encoder does not.
 
 The in-loop estimator, once lost, is set again from the landmarks (:class:`Relocaliser`,
@@ -20,8 +21,8 @@ with ``relocalise``): meanwhile the robot turns on the spot at ``spin_deg_s`` in
 driving on a pose it no longer knows, the wheel encoders carry the turn from one scan to the
 next, and as soon as the observations since it stopped name two different landmarks whose
 fix agrees with all of them (within the gate, with the R the estimator now believes: an
-adaptive filter's own), the estimate and its covariance are reset to the fix and the robot
-drives on.
+adaptive filter's own), and there are ``min_observations`` of them, the estimate and its
+covariance are reset to the fix and the robot drives on.
 """
 
 from __future__ import annotations
@@ -76,21 +77,31 @@ class Watchdog:
             if not math.isfinite(nis):
                 nis = math.inf
         self._window.append((nis, len(y), gated, items))
-        total = sum(entry[0] for entry in self._window)
-        dof = sum(entry[1] for entry in self._window)
-        gated_total = sum(entry[2] for entry in self._window)
-        items_total = sum(entry[3] for entry in self._window)
         config = self.config
-        piled_up = gated_total >= config.min_gated
-        if self.diverged_at is None and (
-                (dof > 0 and total > chi2_quantile(config.probability, dof))
-                or (piled_up and gated_total > config.gated_share * items_total)):
+        if self.diverged_at is None and self._beyond(list(self._window), config.probability,
+                                                     None, config.gated_share):
             self.diverged_at = t
         if self.lost:
             return False
-        self.lost = ((dof > 0 and total > config.lost_nis * dof)
-                     or (piled_up and gated_total > config.lost_gated_share * items_total))
+        recent = list(self._window)[-config.lost_scans:]
+        self.lost = self._beyond(recent, None, config.lost_nis, config.lost_gated_share)
         return self.lost
+
+    def _beyond(self, entries: list[tuple[float, int, int, int]], probability: float | None,
+                nis_per_dof: float | None, gated_share: float) -> bool:
+        """Whether these scans' summed NIS lies beyond the chi-square ``probability``
+        quantile (or ``nis_per_dof`` times its degrees of freedom), or more than
+        ``gated_share`` of their observations, and at least ``min_gated``, were gated out."""
+        total = sum(entry[0] for entry in entries)
+        dof = sum(entry[1] for entry in entries)
+        gated = sum(entry[2] for entry in entries)
+        items = sum(entry[3] for entry in entries)
+        if dof > 0:
+            bound = (chi2_quantile(probability, dof) if probability is not None
+                     else (nis_per_dof or 0.0) * dof)
+            if total > bound:
+                return True
+        return gated >= self.config.min_gated and gated > gated_share * items
 
     def reset(self) -> None:
         """Start watching afresh (after the estimator was set again)."""
@@ -125,8 +136,10 @@ class Relocaliser:
     since it began (module docstring). Poses are kept relative to where it began, carried
     from tick to tick by the wheel distances through the midpoint model."""
 
-    def __init__(self, wheel_base: float, R: Array, gate_probability: float | None) -> None:
+    def __init__(self, wheel_base: float, R: Array, gate_probability: float | None,
+                 min_observations: int = 6) -> None:
         self.wheel_base = wheel_base
+        self.min_observations = min_observations
         self.R = np.asarray(R, dtype=float)
         self.gate = chi2_quantile(0.999 if gate_probability is None else gate_probability, 2)
         self.active = False
@@ -153,43 +166,81 @@ class Relocaliser:
                                 np.asarray(z, dtype=float)))
 
     def fix(self, R: Array | None = None) -> tuple[Array, Array] | None:
-        """The pose now and its covariance, if the observations so far fix it: two different
-        landmarks at least, and every observation used within the gate of the fix (the
-        worst left out, one at a time, while that leaves two landmarks); None otherwise.
-        ``R`` (2, 2) is the noise of one observation as the estimator now believes it (an
-        adaptive filter's own); by default the sensor's stated one."""
+        """The pose now and its covariance, if the observations so far fix it: at least
+        ``min_observations`` of two different landmarks or more, every one used within the
+        gate of the fix (the worst left out, one at a time, while enough remain); None
+        otherwise. ``R`` (2, 2) is the noise of one observation as the estimator now believes
+        it (an adaptive filter's own); by default the sensor's stated one.
+
+        The fix: the rigid motion that best maps the observed points onto the landmarks
+        (:func:`landmark_fix`), refined by Gauss-Newton on the range-bearing residuals
+        weighted by R^-1; its covariance is the inverse of their information, carried to the
+        pose now through the motion since, and doubled (the encoders' error over the turn is
+        not in it)."""
         noise = self.R if R is None or np.shape(R) != (2, 2) else np.asarray(R, dtype=float)
+        weight = np.linalg.inv(noise)
         items = list(self._items)
-        while len({tuple(item[1]) for item in items}) >= 2:
-            points = np.array([compose(pose, np.array([z[0] * math.cos(z[1]),
-                                                       z[0] * math.sin(z[1]), 0.0]))[:2]
-                               for pose, _, z in items])
-            landmarks = np.array([item[1] for item in items])
-            began = np.array(landmark_fix(points, landmarks))
-            worst, worst_nis = 0, -1.0
-            R_inv = np.linalg.inv(noise)
-            for i, (pose, landmark, z) in enumerate(items):
-                seen_from = compose(began, pose)
-                e = models.range_bearing_residual(z, models.measure(seen_from,
-                                                                    landmark[None])[0])
-                nis = float(e @ R_inv @ e)
-                if nis > worst_nis:
-                    worst, worst_nis = i, nis
-            if worst_nis <= self.gate:
-                ranges = np.array([item[2][0] for item in items])
-                return compose(began, self._moved), self._covariance(landmarks, ranges, noise)
+        while (len(items) >= self.min_observations
+               and len({tuple(item[1]) for item in items}) >= 2):
+            began, information, residuals = self._solve(items, weight)
+            nis = [float(e @ weight @ e) for e in residuals]
+            worst = int(np.argmax(nis))
+            if nis[worst] <= self.gate:
+                try:
+                    began_cov = np.linalg.inv(information)
+                except np.linalg.LinAlgError:
+                    return None
+                now = compose(began, self._moved)
+                carry = _numeric_jacobian(lambda pose: compose(pose, self._moved), began,
+                                          angles=(2,))
+                return now, 2.0 * (carry @ began_cov @ carry.T)
             del items[worst]
         return None
 
-    def _covariance(self, landmarks: Array, ranges: Array, R: Array) -> Array:
-        """A cautious covariance of a fix from these landmarks, seen at these ranges [m]: each
-        coordinate as uncertain as one observation's position (its range noise, and its
-        bearing noise at the longest range), the heading as that over the landmarks' spread,
-        all standard deviations doubled."""
-        distinct = np.unique(landmarks, axis=0)
-        spread = max(float(np.max(np.linalg.norm(distinct - distinct.mean(axis=0), axis=1))),
-                     1e-3)
-        sigma_position = math.sqrt(float(R[0, 0]) + float(np.max(ranges))**2 * float(R[1, 1]))
-        sigma_heading = math.sqrt(float(R[1, 1])) + sigma_position / spread
-        return np.diag([4.0 * sigma_position**2, 4.0 * sigma_position**2,
-                        4.0 * sigma_heading**2])
+    @staticmethod
+    def _solve(items: list[tuple[Array, Array, Array]], weight: Array,
+               iterations: int = 5) -> tuple[Array, Array, list[Array]]:
+        """The pose where the robot began, its information matrix, and each item's residual."""
+        points = np.array([compose(pose, np.array([z[0] * math.cos(z[1]),
+                                                   z[0] * math.sin(z[1]), 0.0]))[:2]
+                           for pose, _, z in items])
+        landmarks = np.array([item[1] for item in items])
+        began = np.array(landmark_fix(points, landmarks))
+
+        def residuals(pose: Array) -> list[Array]:
+            return [models.range_bearing_residual(
+                z, models.measure(compose(pose, relative), landmark[None])[0])
+                for relative, landmark, z in items]
+
+        information = np.eye(3)
+        for _ in range(iterations):
+            r = residuals(began)
+            J = [-_numeric_jacobian(lambda pose, relative=relative, landmark=landmark:
+                                    models.measure(compose(pose, relative), landmark[None])[0],
+                                    began, angles=(1,))
+                 for relative, landmark, _ in items]
+            information = sum(j.T @ weight @ j for j in J)
+            gradient = sum(j.T @ weight @ e for j, e in zip(J, r, strict=True))
+            try:
+                step = np.linalg.solve(information, gradient)
+            except np.linalg.LinAlgError:
+                break
+            began = began - step
+            began[2] = models.wrap_angle(began[2])
+            if float(np.max(np.abs(step))) < 1e-10:
+                break
+        return began, information, residuals(began)
+
+
+def _numeric_jacobian(f: Any, x: Array, angles: tuple[int, ...], step: float = 1e-6) -> Array:
+    """d f / d x (len f(x), len x) by central differences, the differences of the outputs
+    at ``angles`` wrapped."""
+    columns = []
+    for i in range(len(x)):
+        dx = np.zeros(len(x))
+        dx[i] = step
+        difference = np.asarray(f(x + dx), dtype=float) - np.asarray(f(x - dx), dtype=float)
+        for k in angles:
+            difference[k] = models.wrap_angle(difference[k])
+        columns.append(difference / (2 * step))
+    return np.column_stack(columns)
