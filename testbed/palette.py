@@ -19,6 +19,9 @@ FOOTPRINT_RGBA = (255, 120, 60, 160)
 TREE_RGBA = (120, 120, 160, 90)
 RAY_HIT_RGBA = (255, 60, 60, 110)
 RAY_MISS_RGBA = (255, 140, 140, 40)
+FAULT: Colour = (255, 120, 0)  # a fault: where it struck, the robot's path while it lasted
+FALSE_RETURN: Colour = (255, 255, 255)  # a spurious_landmarks fault's false returns
+RELOCALISED: Colour = (255, 230, 0)  # the in-loop estimate moved by a relocalisation
 
 # the shipped estimators' own colours, and those handed in turn to estimators without one
 ODOMETRY: Colour = (235, 235, 235)

@@ -4,7 +4,11 @@ Entity paths follow the frame tree: ``world/map/...`` holds the static geometry,
 ``world/robot`` carries the true pose over the ``sim_time`` timeline (the robot's model and
 its landmark observations are its children), ``world/<estimator>/...`` each estimate, and
 ``world/lidar/rays`` each scan; ``diagnostics/<estimator>/<key>`` holds whatever each
-estimator reports of itself. Whole paths are logged as static lines as well, so a
+estimator reports of itself. A scenario's faults are on the timeline (``faults/log``: a line
+where each begins and ends, and ``faults/active/<fault>``: 1 while it lasts) and in the world
+(``world/faults/<fault>``: where it struck and the true path while it lasted; a kidnap's
+jump; a false return of the lidar in white), with each relocalisation of the in-loop
+estimator (``world/relocalised``). Whole paths are logged as static lines as well, so a
 recording reads well at a glance once the run is over.
 
 A run's recording streams while the run runs (:class:`RunRecorder`): every ``CHUNK_TICKS``
@@ -17,6 +21,7 @@ leaves the recording of what happened until then.
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -28,7 +33,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from testbed import palette
-from testbed.config import Scenario, World
+from testbed.config import WHEELS, Fault, Scenario, World
 from testbed.cspace import ConfigurationSpace, inflated_outlines
 from testbed.export import atomic_path, temporary_beside
 from testbed.footprint import rectangle_of
@@ -38,7 +43,7 @@ from testbed.loop.navigation import PlanRecord
 from testbed.loop.trace import RunResult, estimator_colours
 from testbed.metrics import nees, pose_errors
 from testbed.network import RERUN_VIEWER_PORT, rerun_viewer_url
-from testbed.report import robot_line
+from testbed.report import robot_line, watchdog_lines
 from testbed.run import ClosedLoop
 from testbed.sensors.lidar import ScanRecord
 from testbed.summary import RunSummary
@@ -150,10 +155,85 @@ def log_start(rec: rr.RecordingStream, scenario: Scenario, cspace: Configuration
         rec.log("world/route", rr.LineStrips3D(
             [_flat(np.array([scenario.start[:2], *scenario.route]), FLOOR_Z)],
             colors=[palette.ROUTE], radii=0.003), static=True)
+    log_fault_schedule(rec, scenario)
     for name, colour in colours.items():
         for series in ("errors/position", "errors/heading", "nees"):
             rec.log(f"{series}/{name}", rr.SeriesLines(colors=[colour], names=[name]),
                     static=True)
+
+
+def fault_entity(index: int, fault: Fault) -> str:
+    """The entity name of the scenario's fault ``index``: ``3_encoder_freeze_left``."""
+    return f"{index}_{fault.kind}" + (f"_{WHEELS[fault.wheel]}" if fault.wheel >= 0 else "")
+
+
+def log_fault_schedule(rec: rr.RecordingStream, scenario: Scenario) -> None:
+    """The scenario's faults on the timeline: a log line where each begins and ends, and a
+    step series that is 1 while it lasts."""
+    for index, fault in enumerate(scenario.faults):
+        name = fault_entity(index, fault)
+        path = f"faults/active/{name}"
+        rec.log(path, rr.SeriesLines(colors=[palette.FAULT], names=[fault.label]), static=True)
+        if fault.kind == "kidnap":
+            events = [(fault.from_s, f"{fault.label}: the robot is lifted and set down "
+                       f"{math.hypot(fault.offset[0], fault.offset[1]):.3f} m and "
+                       f"{math.degrees(fault.offset[2]):.0f} deg away")]
+            steps = ([max(fault.from_s - 1e-3, 0.0), fault.from_s, fault.from_s + 0.1],
+                     [0.0, 1.0, 0.0])
+        else:
+            events = [(fault.from_s, f"{fault.label} begins"), (fault.to_s, f"{fault.label} ends")]
+            steps = ([max(fault.from_s - 1e-3, 0.0), fault.from_s, fault.to_s,
+                      fault.to_s + 1e-3], [0.0, 1.0, 1.0, 0.0])
+        for t, text in events:
+            rec.set_time(TIMELINE, duration=t)
+            rec.log("faults/log", rr.TextLog(text, level=rr.TextLogLevel.WARN))
+        _scalars(rec, path, np.array(steps[0]), np.array(steps[1]))
+    rec.reset_time()
+
+
+def log_faults(rec: rr.RecordingStream, result: RunResult) -> None:
+    """The faults in the world, once the run is whole (static, like the paths): where each
+    struck (a labelled point at the true pose) and the true path while it lasted; each
+    kidnap's jump; each relocalisation of the in-loop estimate, with a log line on the
+    timeline when it was judged lost and when it was set again."""
+    times, truth = result.times, result.truth
+    for index, fault in enumerate(result.scenario.faults):
+        if fault.from_s > times[-1]:
+            continue
+        name = fault_entity(index, fault)
+        at = int(np.searchsorted(times, fault.from_s))
+        during = truth[(times >= fault.from_s) & (times <= fault.to_s)]
+        rec.log(f"world/faults/{name}/where", rr.Points3D(
+            _flat(truth[min(at, len(truth) - 1)][None, :2], PATH_Z), radii=0.015,
+            colors=[palette.FAULT], labels=[fault.label]), static=True)
+        if len(during) > 1:
+            rec.log(f"world/faults/{name}/path", rr.LineStrips3D(
+                [_flat(during, PATH_Z)], colors=[palette.FAULT], radii=0.007), static=True)
+    for kidnap in result.kidnaps:
+        start = np.array([kidnap.before[0], kidnap.before[1], PATH_Z])
+        rec.log("world/faults/kidnap_jump", rr.Arrows3D(
+            origins=[start], vectors=[[kidnap.after[0] - kidnap.before[0],
+                                       kidnap.after[1] - kidnap.before[1], 0.0]],
+            colors=[palette.FAULT], radii=0.004, labels=["kidnapped"]), static=True)
+    in_loop = result.summary.estimator_in_loop
+    arrows = []
+    for relocalisation in result.relocalisations:
+        rec.set_time(TIMELINE, duration=relocalisation.lost_at)
+        rec.log("faults/log", rr.TextLog(f"{in_loop} judged lost: the robot turns on the spot",
+                                         level=rr.TextLogLevel.ERROR))
+        rec.set_time(TIMELINE, duration=relocalisation.t)
+        rec.log("faults/log", rr.TextLog(f"{in_loop} set again from the landmarks",
+                                         level=rr.TextLogLevel.INFO))
+        before, after = relocalisation.before, relocalisation.after
+        arrows.append(([before[0], before[1], PATH_Z],
+                       [after[0] - before[0], after[1] - before[1], 0.0]))
+    rec.reset_time()
+    if arrows:
+        rec.log("world/relocalised", rr.Arrows3D(
+            origins=[a[0] for a in arrows], vectors=[a[1] for a in arrows],
+            colors=[palette.RELOCALISED], radii=0.003,
+            labels=[f"relocalised at {r.t:.1f} s" for r in result.relocalisations]),
+            static=True)
 
 
 def log_rows(rec: rr.RecordingStream, rows: Rows, colours: dict[str, palette.Colour]) -> None:
@@ -213,9 +293,13 @@ def log_scans(rec: rr.RecordingStream, scans: Iterable[ScanRecord]) -> None:
         obs = record.observations
         local = np.column_stack([obs.ranges * np.cos(obs.bearings),
                                  obs.ranges * np.sin(obs.bearings), np.full(len(obs), 0.03)])
+        false = (record.spurious if record.spurious is not None
+                 else np.zeros(len(obs), dtype=bool))
         rec.log("world/robot/observations", rr.Points3D(
-            local.reshape(-1, 3), radii=0.012, colors=[palette.OBSERVATION],
-            labels=[f"L{i}" for i in obs.ids]))
+            local.reshape(-1, 3), radii=0.012,
+            colors=[palette.FALSE_RETURN if f else palette.OBSERVATION for f in false],
+            labels=[f"L{i} (false)" if f else f"L{i}" for i, f in zip(obs.ids, false,
+                                                                       strict=True)]))
 
 
 def log_diagnostics(rec: rr.RecordingStream,
@@ -244,6 +328,7 @@ def log_end(rec: rr.RecordingStream, result: RunResult) -> None:
         rec.log(f"world/{name}/path", rr.LineStrips3D([_flat(estimate, PATH_Z)],
                                                        colors=[result.colours[name]],
                                                        radii=0.003), static=True)
+    log_faults(rec, result)
     rec.log("summary", rr.TextDocument(summary_markdown(result.summary),
                                        media_type=rr.MediaType.MARKDOWN), static=True)
 
@@ -281,7 +366,8 @@ class RunRecorder:
         if viewer is not None:
             sinks.append(rr.GrpcSink(viewer))
         # the layout until the run has shown which diagnostics its estimators report
-        self.rec.set_sinks(*sinks, default_blueprint=blueprint(scenario.world, {}))
+        self.rec.set_sinks(*sinks, default_blueprint=blueprint(scenario.world, {},
+                                                                   bool(scenario.faults)))
         self._rows = self._plans = self._scans = 0  # sent so far
         self._diagnostics: dict[tuple[str, str], int] = {}
         log_start(self.rec, scenario, loop.navigation.cspace, self.colours)
@@ -317,7 +403,8 @@ class RunRecorder:
         try:
             self._send()
             log_end(self.rec, result)
-            self.rec.send_blueprint(blueprint(result.scenario.world, diagnostic_keys(result)))
+            self.rec.send_blueprint(blueprint(result.scenario.world, diagnostic_keys(result),
+                                              bool(result.scenario.faults)))
         finally:
             self._close()
 
@@ -362,6 +449,7 @@ def summary_markdown(summary: RunSummary) -> str:
         lines.append(f"| {name} | {e.rmse_x:.4f} | {e.rmse_y:.4f} | {e.rmse_theta:.4f} | "
                      f"{e.rmse_pos:.4f} | {e.final_error_m:.4f} | {e.nees_mean:.2f} | "
                      f"{reported or '-'} |")
+    lines += ["", *(f"- {line}" for line in watchdog_lines(summary))]
     return "\n".join(lines)
 
 
@@ -374,11 +462,13 @@ def diagnostic_keys(result: RunResult) -> dict[str, list[str]]:
     return keys
 
 
-def blueprint(world: World, diagnostics: dict[str, list[str]] | None = None) -> rrb.Blueprint:
+def blueprint(world: World, diagnostics: dict[str, list[str]] | None = None,
+              faults: bool = False) -> rrb.Blueprint:
     """The layout a recording opens with: the summary and the time series on the left (a tab
-    for each diagnostic the estimators report); on the right the world, looked at from behind
-    its lower edge, with a second tab looking straight down on it like a map. Without
-    ``diagnostics`` (None), the world alone."""
+    for each diagnostic the estimators report, and with ``faults`` the faults' log and their
+    times); on the right the world, looked at from behind its lower edge, with a second tab
+    looking straight down on it like a map. Without ``diagnostics`` (None), the world
+    alone."""
     (x0, y0), (x1, y1) = world.bounds_min, world.bounds_max
     centre = ((x0 + x1) / 2, (y0 + y1) / 2, 0.0)
     span = max(x1 - x0, y1 - y0)
@@ -399,6 +489,10 @@ def blueprint(world: World, diagnostics: dict[str, list[str]] | None = None) -> 
                        rrb.TimeSeriesView(origin="errors/position", name="position error [m]")]
     if panels:
         rows.append(rrb.Tabs(*panels))  # one tab per diagnostic, in one row
+    if faults:
+        rows.append(rrb.Tabs(rrb.TextLogView(origin="faults/log", name="faults"),
+                             rrb.TimeSeriesView(origin="faults/active",
+                                                name="faults in force")))
     rows += [rrb.TimeSeriesView(origin="wheels", name="wheel rim speeds [m/s]"),
              rrb.TimeSeriesView(origin="encoders", name="encoder increments [m]")]
     side = rrb.Vertical(*rows, row_shares=[1.6, *([1] * (len(rows) - 1))])

@@ -40,6 +40,25 @@ def robot_line(summary: RunSummary) -> str:
             f"{pct(a.motor_gain_r, n.motor_gain_r)}")
 
 
+def watchdog_lines(summary: RunSummary) -> list[str]:
+    """Which estimators the watchdog judged diverged (and when), each relocalisation of the
+    in-loop one, and each fault with every estimator's recovery time; one line each."""
+    diverged = [f"{name} at {e.diverged_at_s:.1f} s" for name, e in summary.estimators.items()
+                if e.diverged and e.diverged_at_s is not None]
+    lines = [f"diverged (watchdog): {', '.join(diverged) if diverged else 'none'}"]
+    for r in summary.relocalisations:
+        lines.append(f"{summary.estimator_in_loop} lost at {r.lost_at_s:.1f} s, set again "
+                     f"from the landmarks at {r.fixed_at_s:.1f} s (moved {r.jump_m:.3f} m)")
+    for fault in summary.faults:
+        label = fault.kind + (f" ({fault.wheel})" if fault.wheel else "")
+        when = (f"at {fault.from_s:g} s" if fault.to_s == fault.from_s
+                else f"{fault.from_s:g}-{fault.to_s:g} s")
+        recovered = ", ".join(f"{name} {'never' if value is None else f'{value:.1f}'}"
+                              for name, value in fault.recovery_s.items())
+        lines.append(f"fault {label} {when}: recovered [s] {recovered}")
+    return lines
+
+
 def summary_table(summary: RunSummary, reference: dict[str, dict[str, float]] | None = None,
                   reference_source: str = "") -> str:
     """The run's headline numbers, then one row per estimator in the layout of the paper's
@@ -81,6 +100,7 @@ def summary_table(summary: RunSummary, reference: dict[str, dict[str, float]] | 
              "used/gated: landmark observations used and rejected by the gate"]
     if reference:
         notes.append(f"paper: {reference_source}" if reference_source else "paper: published")
+    notes += ["", *watchdog_lines(summary)]
     diagnostics = _diagnostic_lines({
         name: {key: f"{d.mean:.4g} (last {d.final:.4g})" for key, d in e.diagnostics.items()}
         for name, e in summary.estimators.items()})

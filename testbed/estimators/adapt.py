@@ -84,6 +84,13 @@ class FuzzyAdaptation:
         self.alpha = self.fis(self.dom)
         return clamp_diagonal(R * (1.0 + self.alpha**3), self.r_min, self.r_max)
 
+    def restart(self) -> None:
+        """Forget the window: R is left alone until it has filled again."""
+        self._items.clear()
+        self.dom = float("nan")
+        self.alpha = 0.0
+        self.doms, self.alphas = np.zeros(0), np.zeros(0)
+
     def diagnostics(self) -> dict[str, float]:
         """The last degree of match and tuning factor (per component with ``per_axis``:
         ``dom_0``, ``alpha_0``, ...), once the window has filled."""
@@ -135,6 +142,11 @@ class SageHusaAdaptation:
         if self.k < self.burn_in:
             return R
         return np.diag(estimate)
+
+    def restart(self) -> None:
+        """Start again from the R the filter next passes in, burn-in included."""
+        self._estimate = None
+        self.k = 0
 
     def diagnostics(self) -> dict[str, float]:
         return {}

@@ -134,6 +134,7 @@ class UKF(Estimator):
         self.adaptation = adaptation
         self.adapts = adapts
         self.R = None if R0 is None else np.array(R0, dtype=float)  # the adapted R
+        self.R0 = None if R0 is None else np.array(R0, dtype=float)
         self.x_mean, self.x_residual = x_mean, x_residual
         # the plain-float kernel for the shipped models; False: the generic numpy code
         self.fused = (kernels.fused(motion, process_cov) and x_mean is state_mean
@@ -146,6 +147,17 @@ class UKF(Estimator):
         except np.linalg.LinAlgError:
             self.P = sound_covariance(self.P)
             return self.sigma.points(self.x, self.P)
+
+    def reset(self, x: Array, P: Array) -> None:
+        """Start again from ``x`` and ``P``; an adaptive filter's R starts again from R0 and
+        its adaptation forgets the innovations it has seen (those of the estimate that was
+        lost say nothing about the sensor)."""
+        super().reset(x, P)
+        if self.R0 is not None:
+            self.R = self.R0.copy()
+        restart = getattr(self.adaptation, "restart", None)
+        if callable(restart):
+            restart()
 
     def predict(self, u: Array) -> None:
         if self.fused:
