@@ -126,6 +126,32 @@ SCENARIO_CASES = {
                             "estimators.kinematics.wheel_base_m", "must be positive"),
     "unknown process noise model": (lambda s: s + '[estimators.process_noise]\nmodel = "slip"\n',
                                     "estimators.process_noise.model", "must be one of"),
+    "unknown fault": (lambda s: s + '[[faults]]\nkind = "gremlins"\nfrom_s = 1\nto_s = 2\n',
+                      "faults[0].kind", "must be one of lidar_blackout"),
+    "fault that ends before it begins": (
+        lambda s: s + '[[faults]]\nkind = "lidar_blackout"\nfrom_s = 2\nto_s = 1\n',
+        "faults[0].to_s", "must be later than from_s"),
+    "fault after the run": (
+        lambda s: s + '[[faults]]\nkind = "lidar_blackout"\nfrom_s = 9\nto_s = 10\n',
+        "faults[0].from_s", "at most 5"),
+    "fault with another kind's key": (
+        lambda s: s + '[[faults]]\nkind = "lidar_blackout"\nfrom_s = 1\nto_s = 2\nrate_hz = 3\n',
+        "faults[0].rate_hz", "unknown key"),
+    "fault on a third wheel": (
+        lambda s: s + '[[faults]]\nkind = "wheel_stall"\nwheel = "middle"\nfrom_s = 1\n'
+        'to_s = 2\n', "faults[0].wheel", "must be one of left"),
+    "kidnap turned beyond a turn": (
+        lambda s: s + '[[faults]]\nkind = "kidnap"\nat_s = 1\noffset = [0, 0, 400]\n',
+        "faults[0].offset[2]", "within +/-360 degrees"),
+    "kidnap without its offset": (lambda s: s + '[[faults]]\nkind = "kidnap"\nat_s = 1\n',
+                                  "faults[0].offset", "is required"),
+    "faults not an array of tables": (lambda s: _replace(s, "duration_s = 5.0",
+                                                         "duration_s = 5.0\nfaults = 3"),
+                                      "faults", "must be an array of tables"),
+    "watchdog share above one": (lambda s: s + "[estimators.watchdog]\ngated_share = 2\n",
+                                 "estimators.watchdog.gated_share", "at most 1"),
+    "watchdog unknown key": (lambda s: s + "[estimators.watchdog]\nwindow = 3\n",
+                             "estimators.watchdog.window", "did you mean 'window_scans'?"),
 }
 
 
