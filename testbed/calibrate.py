@@ -164,8 +164,8 @@ def calibration_routes(scenario: Scenario, waypoints: Waypoints) -> dict[str, Sc
     reckoning alone running: the nominal robot's encoders, the lidar without a noise schedule.
     ``waypoints``: the :func:`lab_route` through the scenario's world."""
     first = scenario.lidar.landmark_noise[0]
-    base = odometry_in_loop(dataclasses.replace(
-        scenario, lidar=dataclasses.replace(scenario.lidar, landmark_noise=(first,))))
+    base = odometry_in_loop(dataclasses.replace(  # the sensors as they usually are: no faults
+        scenario, lidar=dataclasses.replace(scenario.lidar, landmark_noise=(first,)), faults=()))
     routes = {"route": dataclasses.replace(base, waypoints=waypoints)}
     c, lo, hi = FLOOR_SIZE / 2, (FLOOR_SIZE - SQUARE_SIDE) / 2, (FLOOR_SIZE + SQUARE_SIDE) / 2
     for mu in floor_frictions(scenario.world):

@@ -345,7 +345,9 @@ class WatchdogConfig:
     lost_gated_share: float = 0.8  # more than this share gated out: lost
     relocalise: bool = True  # the in-loop estimator, once lost, is set again from the landmarks
     fix_observations: int = 6  # from at least this many observations (of two landmarks or more)
-    spin: float = math.radians(60.0)  # [rad/s] the robot turns on the spot to look for them
+    spin: float = math.radians(60.0)  # [rad/s] the robot turns on the spot to look for them,
+    resume_sigma_m: float = 0.01  # and drives on once the estimate's position and heading
+    resume_sigma: float = math.radians(2.0)  # standard deviations are within these [m, rad]
 
 
 @dataclass(frozen=True)

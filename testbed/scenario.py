@@ -276,7 +276,11 @@ def _read_watchdog(f: Fields) -> WatchdogConfig:
         fix_observations=f.integer("fix_observations", d.fix_observations, minimum=2,
                                    maximum=10_000),
         spin=math.radians(f.number("spin_deg_s", math.degrees(d.spin), positive=True,
-                                   maximum=3600.0)))
+                                   maximum=3600.0)),
+        resume_sigma_m=f.number("resume_sigma_m", d.resume_sigma_m, positive=True,
+                                maximum=1e3),
+        resume_sigma=math.radians(f.number("resume_sigma_deg", math.degrees(d.resume_sigma),
+                                           positive=True, maximum=360.0)))
     f.finish()
     return config
 

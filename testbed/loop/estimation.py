@@ -157,12 +157,15 @@ class Estimation:
         self.watchdogs = {name: Watchdog(config) for name in estimators}
         self.relocaliser = relocaliser
         self.relocalisations: list[Relocalisation] = []
+        self._resume = (config.resume_sigma_m**2, config.resume_sigma**2)
+        self._settling = False  # set again, and not yet sure enough of itself to drive on
 
     @property
     def holding(self) -> bool:
-        """Whether the in-loop estimator is lost and not yet set again: the robot should not
-        drive on its estimate."""
-        return self.relocaliser is not None and self.relocaliser.active
+        """Whether the in-loop estimator is lost, or set again but not yet sure enough of
+        itself (its position's and heading's standard deviations above ``resume_sigma_m``
+        and ``resume_sigma_deg``): the robot should not drive on its estimate."""
+        return self.relocaliser is not None and (self.relocaliser.active or self._settling)
 
     def process(self, k: int, readings: list[Reading]) -> None:
         """Predict every estimator with the tick's wheel distances (from the second tick on:
@@ -175,8 +178,7 @@ class Estimation:
                     began = time.process_time()
                     estimator.predict(reading.odometry)
                     self.cpu[name] += time.process_time() - began
-                if self.holding:
-                    assert self.relocaliser is not None
+                if self.relocaliser is not None and self.relocaliser.active:
                     self.relocaliser.move(reading.odometry)
         for reading in readings:
             measurement = reading.measurement
@@ -194,8 +196,12 @@ class Estimation:
                                                         len(measurement), gated)
                     if lost and name == self.in_loop_name and self.relocaliser is not None:
                         self.relocaliser.begin(measurement.t)
-            if self.holding and len(measurement):
+            if self.relocaliser is not None and self.relocaliser.active and len(measurement):
                 self._relocalise(measurement)
+            elif self._settling:
+                P = np.asarray(self.in_loop.P)
+                self._settling = not (max(P[0, 0], P[1, 1]) <= self._resume[0]
+                                      and P[2, 2] <= self._resume[1])
 
     def _relocalise(self, measurement: Any) -> None:
         assert self.relocaliser is not None
@@ -206,6 +212,7 @@ class Estimation:
         before = tuple(float(v) for v in self.in_loop.x)
         reset_estimate(self.in_loop, *fix)
         self.relocaliser.active = False
+        self._settling = True
         self.watchdogs[self.in_loop_name].reset()
         after = tuple(float(v) for v in fix[0])
         self.relocalisations.append(Relocalisation(self.relocaliser.began_at, measurement.t,
