@@ -346,6 +346,8 @@ class WatchdogConfig:
     relocalise: bool = True  # the in-loop estimator, once lost, is set again from the landmarks
     fix_observations: int = 6  # from at least this many observations (of two landmarks or more)
     spin: float = math.radians(60.0)  # [rad/s] the robot turns on the spot to look for them,
+    look_every: float = math.radians(45.0)  # [rad] by this much at a time,
+    look_s: float = 0.6  # [s] standing still this long after each turn to look,
     resume_sigma_m: float = 0.01  # and drives on once the estimate's position and heading
     resume_sigma: float = math.radians(2.0)  # standard deviations are within these [m, rad]
 

@@ -94,7 +94,7 @@ class ClosedLoop:
                     on_row()
                 break
             if estimation.holding:  # lost: turn on the spot, looking for landmarks
-                wheels = navigation.hold(t)
+                wheels = navigation.hold(t, estimation.holding_since)
             else:
                 wheels = navigation.step(t, truth.pose if self.steer_by_truth
                                          else estimation.in_loop.x)

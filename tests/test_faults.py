@@ -4,6 +4,7 @@ filter at seeds 0-4."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -18,6 +19,8 @@ from testbed.models import RANGE_BEARING, Measurement
 from testbed.run import run_scenario
 from testbed.scenario import find_scenario, load_scenario
 from testbed.summary import RunSummary
+
+from .conftest import DATA
 
 SEEDS = (0, 1, 2, 3, 4)
 
@@ -79,20 +82,26 @@ def test_each_fault_acts_on_the_run(faults_runs):
     window = (result.times >= freeze.from_s + 0.02) & (result.times < freeze.to_s)
     assert np.all(result.encoders[window, freeze.wheel] == 0.0)
     assert np.all(np.abs(result.wheel_speeds[window, freeze.wheel]) > 0.01)  # still turning
-    stall = faults["wheel_stall"]  # the stalled wheel no longer follows its command
-
-    def tracking_error(began: float, ended: float) -> float:
-        rows = (result.times >= began) & (result.times < ended)
-        return float(np.max(np.abs(result.wheel_commands[rows, stall.wheel]
-                                   - result.wheel_speeds[rows, stall.wheel])))
-
-    assert tracking_error(stall.from_s - 0.5, stall.from_s) < 0.02
-    assert tracking_error(stall.from_s, stall.to_s) > 0.1
     kidnap = faults["kidnap"]
     assert len(result.kidnaps) == 1
     k = int(np.searchsorted(result.times, kidnap.from_s))
     jump = result.truth[k + 1, :2] - result.truth[k, :2]
     assert jump == pytest.approx(np.array(kidnap.offset[:2]), abs=0.01)
+
+
+def test_a_stalled_motor_lets_its_wheel_fall_behind_its_command_in_a_turn():
+    """On a straight at steady speed a free wheel rolls along (nothing resists it); round the
+    corner of the short route the stalled wheel no longer follows what it is told."""
+    scenario = load_scenario(DATA / "short.toml")
+    stalled = dataclasses.replace(scenario, faults=(Fault("wheel_stall", 0.5, 3.0, wheel=1),))
+
+    def tracking_error(result) -> float:
+        rows = (result.times >= 0.5) & (result.times < 3.0)
+        return float(np.max(np.abs(result.wheel_commands[rows, 1]
+                                   - result.wheel_speeds[rows, 1])))
+
+    plain, faulty = tracking_error(run_scenario(scenario)), tracking_error(run_scenario(stalled))
+    assert faulty > 0.1 and faulty > 3 * plain
 
 
 def test_a_run_without_faults_is_the_run_it_always_was(faults_runs):
@@ -107,7 +116,7 @@ def test_the_results_json_reads_back_with_its_faults(faults_runs):
     summary = runs[0].summary
     again = RunSummary.from_json(summary.to_json())
     assert again == summary
-    assert again.faults[3].wheel == WHEELS[0]
+    assert {f.wheel for f in again.faults} == {None, *WHEELS}
 
 
 # -- the pieces ---------------------------------------------------------------------------
@@ -209,7 +218,7 @@ def test_the_relocaliser_finds_the_pose_from_a_turn_on_the_spot():
             if fix is not None:
                 break
         u = np.array([-0.005, 0.005])  # turning on the spot, anticlockwise
-        relocaliser.move(u)
+        relocaliser.move(u, step * 0.2 + 0.1)
         pose = models.motion(pose, u, 0.05)
     assert fix is not None
     x, P = fix

@@ -110,6 +110,11 @@ def test_lidar_rays_carry_range_noise_and_dropouts(make_scenario):
 
 def test_a_scan_taken_over_time_spreads_its_rays_along_the_motion():
     scenario = load_scenario(DATA / "short.toml")
+    # the filters do not model a scan taken over time: at 1 m/s most of its observations are
+    # gated out and the watchdog would stop the robot to relocalise; here only the rays count
+    scenario = dataclasses.replace(scenario, estimators=dataclasses.replace(
+        scenario.estimators, watchdog=dataclasses.replace(scenario.estimators.watchdog,
+                                                          relocalise=False)))
     spread = dataclasses.replace(scenario, lidar=dataclasses.replace(scenario.lidar,
                                                                      scan_time=0.1))
     still = run_scenario(scenario).scans

@@ -161,6 +161,11 @@ class Estimation:
         self._settling = False  # set again, and not yet sure enough of itself to drive on
 
     @property
+    def holding_since(self) -> float:
+        """When the in-loop estimator was last judged lost [s] (0 if never)."""
+        return self.relocaliser.began_at if self.relocaliser is not None else 0.0
+
+    @property
     def holding(self) -> bool:
         """Whether the in-loop estimator is lost, or set again but not yet sure enough of
         itself (its position's and heading's standard deviations above ``resume_sigma_m``
@@ -179,7 +184,7 @@ class Estimation:
                     estimator.predict(reading.odometry)
                     self.cpu[name] += time.process_time() - began
                 if self.relocaliser is not None and self.relocaliser.active:
-                    self.relocaliser.move(reading.odometry)
+                    self.relocaliser.move(reading.odometry, reading.t)
         for reading in readings:
             measurement = reading.measurement
             if measurement is None:

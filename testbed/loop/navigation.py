@@ -157,12 +157,17 @@ class Navigation:
         v_left, v_right = self.controller.step(estimate)
         return float(v_left), float(v_right)
 
-    def hold(self, t: float) -> tuple[float, float]:
-        """The wheel speeds [m/s] that turn the robot on the spot at the watchdog's
-        ``spin_deg_s``, anticlockwise, while its estimate is lost; the replanning's clock
+    def hold(self, t: float, since: float) -> tuple[float, float]:
+        """The wheel speeds [m/s] of a robot whose estimate was lost at ``since`` [s]: it
+        turns on the spot, anticlockwise, by the watchdog's ``look_every_deg`` at
+        ``spin_deg_s``, then stands still for ``look_s``, and again; the replanning's clock
         of progress waits."""
         self._best_at = t
-        rim = self.scenario.estimators.watchdog.spin * self.wheel_base / 2.0
+        watchdog = self.scenario.estimators.watchdog
+        turning = watchdog.look_every / watchdog.spin
+        if (t - since) % (turning + watchdog.look_s) >= turning:
+            return 0.0, 0.0
+        rim = watchdog.spin * self.wheel_base / 2.0
         return -rim, rim
 
     def _maybe_replan(self, t: float, estimate: Array) -> None:

@@ -17,9 +17,11 @@ estimator over the last ``window_scans`` scans that brought it a landmark
   range noise stays below this; a kidnap or a frozen encoder does not.
 
 The in-loop estimator, once lost, is set again from the landmarks (:class:`Relocaliser`,
-with ``relocalise``): meanwhile the robot turns on the spot at ``spin_deg_s`` instead of
-driving on a pose it no longer knows, the wheel encoders carry the turn from one scan to the
-next, and as soon as the observations since it stopped name two different landmarks whose
+with ``relocalise``): meanwhile the robot turns on the spot instead of driving on a pose it
+no longer knows, by ``look_every_deg`` at ``spin_deg_s`` and then standing still for
+``look_s`` to look (only the scans taken at rest are used), the wheel encoders carry the
+turn from one look to the next, and as soon as the observations since it stopped name two
+different landmarks whose
 fix agrees with all of them (within the gate, with the R the estimator now believes: an
 adaptive filter's own), and there are ``min_observations`` of them, the estimate and its
 covariance are reset to the fix and the robot drives on.
@@ -146,20 +148,28 @@ class Relocaliser:
         self.began_at = 0.0  # [s]
         self._moved = np.zeros(3)  # where the robot is now, in the frame it began in
         self._items: list[tuple[Array, Array, Array]] = []  # (pose then, landmark, z)
+        self._still_since = 0.0  # [s] the robot has not moved since
 
     def begin(self, t: float) -> None:
         self.active = True
         self.began_at = t
         self._moved = np.zeros(3)
         self._items = []
+        self._still_since = t
 
-    def move(self, u: Array) -> None:
-        """The robot rolled the wheel distances ``u`` (2,) [m]."""
-        self._moved = models.motion(self._moved, np.asarray(u, dtype=float), self.wheel_base)
+    def move(self, u: Array, t: float) -> None:
+        """The robot rolled the wheel distances ``u`` (2,) [m] up to sim time ``t`` [s]."""
+        u = np.asarray(u, dtype=float)
+        if np.any(u != 0.0):
+            self._still_since = t
+        self._moved = models.motion(self._moved, u, self.wheel_base)
 
     def observe(self, measurement: Measurement) -> None:
-        """Keep a scan's range-bearing observations, from where the robot is now."""
-        if measurement.model.name != models.RANGE_BEARING.name:
+        """Keep a scan's range-bearing observations, from where the robot is now, if it has
+        not moved since the scan began (a scan taken over time while turning would put each
+        landmark where the turn had carried the lidar)."""
+        if (measurement.model.name != models.RANGE_BEARING.name
+                or measurement.t < self._still_since - 1e-9):
             return
         for at, z in zip(measurement.args, measurement.z, strict=True):
             self._items.append((self._moved.copy(), np.asarray(at, dtype=float)[:2],
