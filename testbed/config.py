@@ -340,9 +340,8 @@ class WatchdogConfig:
     probability: float = 0.9999  # the window's summed NIS beyond this chi-square quantile, or
     gated_share: float = 0.6  # more than this share of its observations gated out: diverged
     min_gated: int = 3  # (gated: at least this many)
-    lost_scans: int = 4  # over the last this many of them,
-    lost_nis: float = 25.0  # the NIS beyond this per degree of freedom, or
-    lost_gated_share: float = 0.8  # more than this share gated out: lost
+    lost_scans: int = 4  # over the last this many of them, the NIS of every observation
+    lost_nis: float = 100.0  # against the estimate beyond this per degree of freedom: lost
     relocalise: bool = True  # the in-loop estimator, once lost, is set again from the landmarks
     fix_observations: int = 6  # from at least this many observations (of two landmarks or more)
     spin: float = math.radians(60.0)  # [rad/s] the robot turns on the spot to look for them,

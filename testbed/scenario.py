@@ -270,8 +270,7 @@ def _read_watchdog(f: Fields) -> WatchdogConfig:
         min_gated=f.integer("min_gated", d.min_gated, minimum=1, maximum=1_000_000),
         lost_scans=f.integer("lost_scans", d.lost_scans, minimum=1, maximum=10_000),
         lost_nis=f.number("lost_nis", d.lost_nis, positive=True, maximum=1e12),
-        lost_gated_share=f.number("lost_gated_share", d.lost_gated_share, minimum=0.0,
-                                  maximum=1.0),
+
         relocalise=f.boolean("relocalise", d.relocalise),
         fix_observations=f.integer("fix_observations", d.fix_observations, minimum=2,
                                    maximum=10_000),

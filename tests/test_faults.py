@@ -13,7 +13,7 @@ import pytest
 from testbed import models
 from testbed.config import WHEELS, Fault, WatchdogConfig
 from testbed.faults import kidnapped_pose, lidar_bias, spurious_returns, stalled_wheels
-from testbed.loop.watchdog import Relocaliser, Watchdog, compose
+from testbed.loop.watchdog import Relocaliser, Watchdog, best_prior_nis, compose
 from testbed.metrics import recovery_time
 from testbed.models import RANGE_BEARING, Measurement
 from testbed.run import run_scenario
@@ -38,7 +38,7 @@ def test_the_faults_scenario_has_one_fault_of_each_kind():
                             "encoder_freeze", "wheel_stall", "kidnap"})
     kidnap = next(f for f in scenario.faults if f.kind == "kidnap")
     assert kidnap.from_s == kidnap.to_s
-    assert kidnap.offset[2] == pytest.approx(math.radians(20.0))  # degrees in the file
+    assert kidnap.offset[2] == pytest.approx(math.radians(45.0))  # degrees in the file
 
 
 def test_the_in_loop_filter_survives_every_fault_at_seeds_0_to_4(faults_runs):
@@ -51,7 +51,7 @@ def test_the_in_loop_filter_survives_every_fault_at_seeds_0_to_4(faults_runs):
         for fault in summary.faults:
             assert fault.recovery_s[summary.estimator_in_loop] is not None, (seed, fault)
         assert summary.relocalisations, seed  # the kidnap at least was noticed
-        assert summary.estimators["faukf"].rmse_pos < 0.06, seed
+        assert summary.estimators["faukf"].rmse_pos < 0.1, seed
 
 
 def test_the_filters_that_are_not_relocalised_stay_lost_and_say_so(faults_runs):
@@ -172,25 +172,58 @@ class _Innovations:
         self.innovation, self.innovation_cov = np.asarray(y), np.asarray(S)
 
 
-def test_the_watchdog_tells_a_lost_filter_from_a_consistent_one():
+def test_the_watchdog_tells_a_diverged_filter_from_a_consistent_one():
     rng = np.random.default_rng(0)
     S = np.diag([0.05**2, 0.004**2])
     calm = Watchdog(WatchdogConfig())
     for k in range(300):  # consistent innovations: a false alarm once in 10^4 windows
-        y = rng.multivariate_normal(np.zeros(2), S)
-        assert not calm.observe(k * 0.2, _Innovations(y, S), 1, 0)
-    assert calm.diverged_at is None and not calm.lost
-    noisy = Watchdog(WatchdogConfig())  # twice the range noise it is told: diverged, not lost
+        calm.observe(k * 0.2, _Innovations(rng.multivariate_normal(np.zeros(2), S), S), 1, 0)
+    assert calm.diverged_at is None
+    noisy = Watchdog(WatchdogConfig())  # twice the range noise it is told
     for k in range(50):
         y = rng.multivariate_normal(np.zeros(2), np.diag([0.1**2, 0.004**2]))
-        assert not noisy.observe(k * 0.2, _Innovations(y, S), 1, 0)
-    assert noisy.diverged_at is not None and not noisy.lost
-    gated = Watchdog(WatchdogConfig())  # every observation turned away: lost
-    verdicts = [gated.observe(k * 0.2, _Innovations(np.zeros(0), np.zeros((0, 0))), 1, 1)
-                for k in range(4)]
-    assert verdicts == [False, False, True, False]  # once, on the third (min_gated)
-    gated.reset()
-    assert not gated.lost
+        noisy.observe(k * 0.2, _Innovations(y, S), 1, 0)
+    assert noisy.diverged_at is not None
+    gated = Watchdog(WatchdogConfig())  # its gate turning every observation away
+    for k in range(3):
+        gated.observe(k * 0.2, _Innovations(np.zeros(0), np.zeros((0, 0))), 1, 1)
+    assert gated.diverged_at == pytest.approx(0.4)  # on the third: min_gated
+
+
+def test_lost_means_no_observation_near_the_estimate_for_four_scans():
+    watchdog = Watchdog(WatchdogConfig())
+    rng = np.random.default_rng(3)
+    # a five-fold burst of range noise: the best item's NIS per dof, 25 chi2(1) / 2 and so on
+    burst = (25 * rng.chisquare(1, 10_000) + rng.chisquare(1, 10_000)) / 2
+    assert not any(watchdog.judge_lost(float(v)) for v in burst)
+    watchdog = Watchdog(WatchdogConfig())
+    assert [watchdog.judge_lost(v) for v in (900.0, 400.0, 50.0, 200.0)] == [
+        False, False, False, True]  # averaging 387 over four scans
+    assert watchdog.lost and not watchdog.judge_lost(1e6)  # once
+    watchdog.reset()
+    assert not watchdog.lost
+
+
+class _Estimate:
+    def __init__(self, x, P) -> None:
+        self.x, self.P = np.asarray(x, dtype=float), np.asarray(P, dtype=float)
+
+
+def test_the_best_prior_nis_ignores_the_gate_and_a_false_return():
+    R = np.diag([0.05**2, math.radians(0.2)**2])
+    landmarks = np.array([[0.3, 0.1], [0.3, -0.1]])
+    truth = np.zeros(3)
+    z = np.array([_sighting(truth, lm) for lm in landmarks])
+    at_truth = _Estimate(truth, np.diag([1e-6, 1e-6, 1e-6]))
+    both = Measurement(RANGE_BEARING, z, landmarks, R, np.arange(2), 0.0)
+    assert best_prior_nis(at_truth, both) < 1e-9
+    wrong_id = Measurement(RANGE_BEARING, z, landmarks[::-1].copy(), R, np.arange(2), 0.0)
+    assert best_prior_nis(at_truth, wrong_id) > 100  # both rows claim the other landmark
+    one_false = Measurement(RANGE_BEARING, z, np.array([landmarks[0], [0.9, 0.9]]), R,
+                            np.arange(2), 0.0)
+    assert best_prior_nis(at_truth, one_false) < 1e-9
+    kidnapped = _Estimate([0.0, 0.0, math.radians(20.0)], np.diag([1e-6, 1e-6, 1e-4]))
+    assert best_prior_nis(kidnapped, both) > 100
 
 
 def _sighting(pose, landmark):

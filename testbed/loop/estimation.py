@@ -28,7 +28,7 @@ from testbed.estimators.common import (
     friction_unknown,
     process_covariance,
 )
-from testbed.loop.watchdog import Relocaliser, Watchdog
+from testbed.loop.watchdog import Relocaliser, Watchdog, best_prior_nis
 from testbed.sensors import Reading
 from testbed.streams import stream
 
@@ -191,16 +191,20 @@ class Estimation:
                 continue
             for name, estimator in self.estimators.items():
                 rejected = int(getattr(estimator, "rejected", 0))
+                watched = (len(measurement) > 0 and name == self.in_loop_name
+                           and self.relocaliser is not None and not self.relocaliser.active)
+                prior = best_prior_nis(estimator, measurement) if watched else None
                 began = time.process_time()
                 estimator.update(measurement)
                 self.cpu[name] += time.process_time() - began
                 if len(measurement):
                     self._note_diagnostics(name, estimator, measurement.t)
                     gated = int(getattr(estimator, "rejected", 0)) - rejected
-                    lost = self.watchdogs[name].observe(measurement.t, estimator,
-                                                        len(measurement), gated)
-                    if lost and name == self.in_loop_name and self.relocaliser is not None:
-                        self.relocaliser.begin(measurement.t)
+                    self.watchdogs[name].observe(measurement.t, estimator, len(measurement),
+                                                 gated)
+                if prior is not None and self.watchdogs[name].judge_lost(prior):
+                    assert self.relocaliser is not None
+                    self.relocaliser.begin(measurement.t)
             if self.relocaliser is not None and self.relocaliser.active and len(measurement):
                 self._relocalise(measurement)
             elif self._settling:

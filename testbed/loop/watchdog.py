@@ -10,11 +10,15 @@ estimator over the last ``window_scans`` scans that brought it a landmark
   with probability ``1 - probability`` per window. The results report ``diverged`` and the
   first time, ``diverged_at_s``, per estimator. A filter told too small an R during a burst
   of sensor noise is judged diverged although its estimate may stay good.
-- **lost**: over the last ``lost_scans`` of those scans, the NIS averages more than
-  ``lost_nis`` per degree of freedom (errors of five standard deviations, by default), or
-  more than ``lost_gated_share`` of the observations were gated out: the estimate is wrong,
-  not merely overconfident. A five-fold burst of
-  range noise stays below this; a kidnap or a frozen encoder does not.
+- **lost** (watched for the in-loop estimator): over the last ``lost_scans`` of those scans,
+  the NIS per degree of freedom of each scan's best observation against the estimate before
+  its update (:func:`best_prior_nis`: from ``x``, ``P``, the model and the sensor's stated R
+  alone, the gate playing no part) averages more than ``lost_nis``: errors of ten standard
+  deviations, by default. The estimate is then wrong, not merely overconfident: after a
+  kidnap or a frozen encoder the landmarks are hundreds or thousands beyond; in a five-fold
+  burst of range noise (``noise_burst``) the best observation averages about 14, and 100
+  over four scans has a chance of a few in a million; a false return among true ones
+  changes nothing, and scans that saw nothing but false returns are rare.
 
 The in-loop estimator, once lost, is set again from the landmarks (:class:`Relocaliser`,
 with ``relocalise``): meanwhile the robot turns on the spot instead of driving on a pose it
@@ -54,20 +58,47 @@ def chi2_quantile(probability: float, dof: int) -> float:
     return _QUANTILES[key]
 
 
+def best_prior_nis(estimator: Any, measurement: Measurement) -> float:
+    """How well the best of a measurement's items agrees with an estimate before it is
+    updated with them: the smallest, over the items, of the NIS per degree of freedom of
+    ``e = z - h(x)`` with covariance ``H P H^T + R`` (``H`` the model's Jacobian at ``x``,
+    ``R`` the sensor's stated one: an adaptive filter that has raised its own R to swallow
+    the innovations of a lost estimate must not hide it). It needs nothing of the estimator
+    but ``x`` and ``P``, so it judges a plug-in as it judges ours, and its gate plays no
+    part; a false return among true ones does not raise it."""
+    model, dim = measurement.model, measurement.model.dim
+    x = np.asarray(estimator.x, dtype=float)
+    P = np.asarray(estimator.P, dtype=float)
+    R = measurement.R
+    e = model.residual(measurement.z, model.h(x, measurement.args)).reshape(-1, dim)
+    H = model.jacobian(x, measurement.args).reshape(-1, dim, 3)
+    best = math.inf
+    for e_i, H_i in zip(e, H, strict=True):
+        try:
+            nis = float(e_i @ np.linalg.solve(H_i @ P @ H_i.T + R, e_i)) / dim
+        except np.linalg.LinAlgError:
+            continue
+        if math.isfinite(nis):
+            best = min(best, nis)
+    return best
+
+
 class Watchdog:
-    """The consistency watch on one estimator's innovations (module docstring)."""
+    """The consistency watch on one estimator (module docstring)."""
 
     def __init__(self, config: WatchdogConfig) -> None:
         self.config = config
-        # per scan that brought landmarks: (summed NIS, its dof, items gated, items)
+        # per scan that brought landmarks: (summed NIS of the items used, its dof, items gated,
+        # items), and the best item's NIS per dof against the estimate before the update
         self._window: deque[tuple[float, int, int, int]] = deque(maxlen=config.window_scans)
+        self._priors: deque[float] = deque(maxlen=config.lost_scans)
         self.lost = False
         self.diverged_at: float | None = None  # [s] the first time it was inconsistent
 
-    def observe(self, t: float, estimator: Any, items: int, gated: int) -> bool:
+    def observe(self, t: float, estimator: Any, items: int, gated: int) -> None:
         """Judge the estimator after an update at ``t`` [s] with ``items`` observations, of
         which its gate turned ``gated`` away (its ``innovation`` and ``innovation_cov``: the
-        ones it used). True when it is now lost and was not before."""
+        ones it used): diverged or not."""
         y = np.asarray(getattr(estimator, "innovation", np.zeros(0)), dtype=float).ravel()
         nis = 0.0
         if len(y):
@@ -79,35 +110,32 @@ class Watchdog:
             if not math.isfinite(nis):
                 nis = math.inf
         self._window.append((nis, len(y), gated, items))
+        if self.diverged_at is not None:
+            return
+        total = sum(entry[0] for entry in self._window)
+        dof = sum(entry[1] for entry in self._window)
+        gated_total = sum(entry[2] for entry in self._window)
+        items_total = sum(entry[3] for entry in self._window)
         config = self.config
-        if self.diverged_at is None and self._beyond(list(self._window), config.probability,
-                                                     None, config.gated_share):
+        if ((dof > 0 and total > chi2_quantile(config.probability, dof))
+                or (gated_total >= config.min_gated
+                    and gated_total > config.gated_share * items_total)):
             self.diverged_at = t
-        if self.lost:
-            return False
-        recent = list(self._window)[-config.lost_scans:]
-        self.lost = self._beyond(recent, None, config.lost_nis, config.lost_gated_share)
-        return self.lost
 
-    def _beyond(self, entries: list[tuple[float, int, int, int]], probability: float | None,
-                nis_per_dof: float | None, gated_share: float) -> bool:
-        """Whether these scans' summed NIS lies beyond the chi-square ``probability``
-        quantile (or ``nis_per_dof`` times its degrees of freedom), or more than
-        ``gated_share`` of their observations, and at least ``min_gated``, were gated out."""
-        total = sum(entry[0] for entry in entries)
-        dof = sum(entry[1] for entry in entries)
-        gated = sum(entry[2] for entry in entries)
-        items = sum(entry[3] for entry in entries)
-        if dof > 0:
-            bound = (chi2_quantile(probability, dof) if probability is not None
-                     else (nis_per_dof or 0.0) * dof)
-            if total > bound:
-                return True
-        return gated >= self.config.min_gated and gated > gated_share * items
+    def judge_lost(self, best_nis: float) -> bool:
+        """Judge the estimate lost or not from a scan's :func:`best_prior_nis`: lost when over
+        the last ``lost_scans`` scans the best observation's NIS per degree of freedom
+        averages more than ``lost_nis``. True when it is now lost and was not before."""
+        self._priors.append(best_nis)
+        if self.lost or len(self._priors) < self.config.lost_scans:
+            return False
+        self.lost = sum(self._priors) > self.config.lost_nis * len(self._priors)
+        return self.lost
 
     def reset(self) -> None:
         """Start watching afresh (after the estimator was set again)."""
         self._window.clear()
+        self._priors.clear()
         self.lost = False
 
 
