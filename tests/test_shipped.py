@@ -32,6 +32,8 @@ def test_shipped_scenario_runs_without_collisions(shipped_run):
 
 
 def test_landmarks_are_seen_about_once_a_second(shipped_run):
+    if shipped_run.scenario.faults:
+        pytest.skip("its faults blind the lidar and stop the robot on purpose")
     seen = np.array([record.t for record in shipped_run.scans if len(record.observations)])
     end = shipped_run.times[-1]
     gaps = np.diff(np.concatenate([[0.0], seen, [end]]))
