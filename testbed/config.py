@@ -389,7 +389,7 @@ class FuzzyParams:
     0.78..1.22. Each set is given by its corners a, b, c, d (a triangle repeats its peak).
     """
 
-    window: int = param(20, minimum=1, doc="landmark innovations in the window")
+    window: int = param(20, minimum=1, maximum=100_000, doc="landmark innovations in the window")
     dom: str = param("trace", choices=("trace", "nis", "per_axis"),
                      doc="degree of match: the paper's tr(C_A)/tr(C_T), the mean NIS / 2, or "
                          "one per measurement component, each scaling its own variance")
@@ -403,17 +403,22 @@ class FuzzyParams:
     MB: Corners = param((1.0, 1.6, 1.6, 2.5))
     B: Corners = param((1.6, 2.5, 4.0, 4.0))
     output_range: tuple[float, float] = param((-0.6, 0.6), doc="alpha universe")
-    output_points: int = param(241, minimum=3, doc="samples of the alpha universe")
+    output_points: int = param(241, minimum=3, maximum=100_001,
+                               doc="samples of the alpha universe")
     RL: Corners = param((-0.6, -0.6, -0.6, -0.3))
     R: Corners = param((-0.6, -0.3, -0.3, 0.0))
     M: Corners = param((-0.3, 0.0, 0.0, 0.3))
     I: Corners = param((0.0, 0.3, 0.3, 0.6))  # noqa: E741 (the paper's name for the set)
     IL: Corners = param((0.3, 0.6, 0.6, 0.6))
-    r_min_factor: float = param(0.01, positive=True,
+    r_min_factor: float = param(0.01, positive=True, maximum=1e6,
                                 doc="R's diagonal stays at least this multiple of the initial R")
-    r_max_factor: float = param(100.0, positive=True, doc="and at most this multiple")
+    r_max_factor: float = param(100.0, positive=True, maximum=1e6,
+                                doc="and at most this multiple")
 
     def __post_init__(self) -> None:
+        if self.r_min_factor > self.r_max_factor:
+            raise ValueError(f"r_min_factor: must not exceed r_max_factor "
+                             f"({self.r_max_factor:g}), not {self.r_min_factor:g}")
         for key in ("input_range", "output_range"):
             lo, hi = getattr(self, key)
             if not hi > lo:
@@ -441,9 +446,15 @@ class SageHusaParams:
     fading: float = param(0.97, positive=True, maximum=0.9999, doc="b, the fading factor")
     burn_in: int = param(20, minimum=0, maximum=1_000_000,
                          doc="landmark innovations before R first changes")
-    r_min_factor: float = param(0.25, positive=True,
+    r_min_factor: float = param(0.25, positive=True, maximum=1e6,
                                 doc="R's diagonal stays at least this multiple of the initial R")
-    r_max_factor: float = param(100.0, positive=True, doc="and at most this multiple")
+    r_max_factor: float = param(100.0, positive=True, maximum=1e6,
+                                doc="and at most this multiple")
+
+    def __post_init__(self) -> None:
+        if self.r_min_factor > self.r_max_factor:
+            raise ValueError(f"r_min_factor: must not exceed r_max_factor "
+                             f"({self.r_max_factor:g}), not {self.r_min_factor:g}")
 
 
 # -- planning, replanning and control ---------------------------------------------------------

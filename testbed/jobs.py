@@ -3,6 +3,7 @@ validate worlds, record a world. Each command-line verb calls one function here.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import TypeVar
@@ -30,6 +31,23 @@ def _writing(path: Path | None, write: Callable[[], T]) -> T:
                            f"{err.strerror or err}") from None
 
 
+def check_writable(path: Path, folder: bool = False) -> None:
+    """Before anything runs: that ``path`` (a file, or with ``folder`` a directory) could be
+    written, so that a run is not lost at its end. A one-line TestbedError if not."""
+    path = Path(path)
+    if not folder and path.is_dir():
+        raise TestbedError(f"{path}: cannot write: it is a directory")
+    if folder and path.exists() and not path.is_dir():
+        raise TestbedError(f"{path}: cannot write: it is a file, not a directory")
+    ancestor = path if folder and path.is_dir() else path.parent
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise TestbedError(f"{path}: cannot write: {ancestor} is not a directory")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise TestbedError(f"{path}: cannot write: {ancestor} is not writable")
+
+
 def default_json_path(scenario_name: str, seed: int) -> Path:
     return Path("results") / f"{scenario_name}-seed{seed}.json"
 
@@ -46,8 +64,13 @@ def run_job(scenario: str | None, seed: int | None = None, record: Path | None =
     if seed is not None and seed < 0:
         raise TestbedError(f"--seed: must be a non-negative integer, not {seed}")
     loaded = load_scenario(find_scenario(scenario))
+    json_path = json_path or default_json_path(loaded.name,
+                                               loaded.seed if seed is None else seed)
+    for path, folder in ((json_path, False), (record, False), (csv_path, False),
+                         (tum_dir, True)):
+        if path is not None:
+            check_writable(path, folder)
     with ClosedLoop(loaded, seed) as loop:
-        json_path = json_path or default_json_path(loaded.name, loop.seed)
         recorder = None
         if record is not None or viewer is not None:
             from testbed.recording import RunRecorder  # rerun is only loaded when asked
@@ -68,6 +91,9 @@ def run_job(scenario: str | None, seed: int | None = None, record: Path | None =
     return result, json_path
 
 
+MAX_SWEEP_RUNS = 1_000_000
+
+
 def sweep_job(scenario: str | None, runs: int, out: Path, jobs: int | None = None,
               seed0: int = 0, resume: bool = False,
               progress: Callable[[int, int], None] | None = None,
@@ -75,8 +101,8 @@ def sweep_job(scenario: str | None, runs: int, out: Path, jobs: int | None = Non
               address: str | None = None) -> SweepSummary:
     """Run a Monte Carlo sweep of a scenario (shipped name or path) into ``out``, in local
     worker processes or as Ray tasks (``executor = "ray"``, on the cluster at ``address``)."""
-    if runs < 1:
-        raise TestbedError(f"--runs: must be at least 1, not {runs}")
+    if not 1 <= runs <= MAX_SWEEP_RUNS:
+        raise TestbedError(f"--runs: must be from 1 to {MAX_SWEEP_RUNS}, not {runs}")
     if jobs is not None and jobs < 1:
         raise TestbedError(f"--jobs: must be at least 1, not {jobs}")
     if seed0 < 0:

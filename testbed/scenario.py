@@ -74,6 +74,21 @@ def _check_name(f: Fields, key: str, name: str) -> str:
     return name
 
 
+_RUN_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]{0,127}$")  # a scenario's: in file names
+
+
+def _run_name(f: Fields, name: str) -> str:
+    """A scenario's name, which names its results files (``results/NAME-seedN.json``):
+    letters, digits, ``_ . + -``, starting with a letter or digit, at most 128 characters, so
+    that it can never leave the output folder."""
+    if not _RUN_NAME.match(name):
+        shown = repr(name[:40]) + ("..." if len(name) > 40 else "")
+        raise f.error("name", f"{shown} is not a usable name: letters, digits and _ . + -, "
+                      f"starting with a letter or digit, at most 128 characters (it names "
+                      f"the results files)")
+    return name
+
+
 def _component(registry: Registry, f: Fields, name: str, folder: Path, name_field: str,
                shared: tuple[str, ...] = ()) -> ComponentSpec:
     """A component named ``name`` (or given by the table's ``class``), its parameters read
@@ -91,9 +106,9 @@ def _component(registry: Registry, f: Fields, name: str, folder: Path, name_fiel
 
 
 def _read_rates(f: Fields) -> Rates:
-    physics_hz = f.integer("physics_hz", DEFAULT_PHYSICS_HZ, minimum=240, maximum=100_000)
-    control_hz = f.integer("control_hz", 50, minimum=1)
-    lidar_hz = f.integer("lidar_hz", 5, minimum=1)
+    physics_hz = f.integer("physics_hz", DEFAULT_PHYSICS_HZ, minimum=240, maximum=20_000)
+    control_hz = f.integer("control_hz", 50, minimum=1, maximum=physics_hz)
+    lidar_hz = f.integer("lidar_hz", 5, minimum=1, maximum=control_hz)
     iterations = f.integer("solver_iterations", DEFAULT_SOLVER_ITERATIONS, minimum=1,
                            maximum=10_000)
     cone = f.boolean("cone_friction", False)
@@ -213,17 +228,20 @@ def _read_estimators(f: Fields, lidar: LidarConfig, folder: Path,
         raise f.error("in_loop", f"{in_loop!r} must be one of the estimators that run "
                       f"({', '.join(names)})")
     sx, sy, sth = f.vector("initial_sigma", 3, [0.01, 0.01, 1.0])
-    for i, v in enumerate((sx, sy, sth)):
-        if v <= 0:
-            raise f.error(f"initial_sigma[{i}]", f"must be positive, not {v:g}")
+    for i, (v, largest) in enumerate(((sx, 1e3), (sy, 1e3), (sth, 360.0))):
+        if not 0 < v <= largest:
+            raise f.error(f"initial_sigma[{i}]", f"must be positive and at most {largest:g} "
+                          f"({'degrees' if i == 2 else 'm'}), not {v:g}")
     calibration = _read_calibration_key(f, folder) if calibrated else None
     if not calibrated:
         f.string("calibration", "")
     process = _read_process_noise(f.table("process_noise"), calibration)
     sigma = f.table("sigma_points")
-    sigma_points = SigmaPointsConfig(alpha=sigma.number("alpha", 1.0, positive=True),
-                                     beta=sigma.number("beta", 2.0),
-                                     kappa=sigma.number("kappa", 0.0))
+    sigma_points = SigmaPointsConfig(alpha=sigma.number("alpha", 1.0, positive=True,
+                                                        maximum=10.0),
+                                     beta=sigma.number("beta", 2.0, minimum=-1e3, maximum=1e3),
+                                     kappa=sigma.number("kappa", 0.0, minimum=-3.0,
+                                                        maximum=1e3))
     sigma.finish()
     if sigma_points.alpha**2 * (3 + sigma_points.kappa) <= 0:
         raise sigma.error("kappa", "alpha^2 (3 + kappa) must be positive")
@@ -462,12 +480,12 @@ def load_scenario(path: Path, calibrated: bool = True) -> Scenario:
     read (``testbed calibrate`` makes it)."""
     root = Fields(_scenario_data(path), path)
     here = path.parent
-    name = root.string("name", path.stem)
+    name = _run_name(root, root.string("name", path.stem))
     description = root.string("description", "")
     world_path = resources.resolve("world", root.string("world"), here, (path, "world"))
     world = load_world(world_path)
     seed = root.integer("seed", 0, minimum=0)
-    duration_s = root.number("duration_s", positive=True)
+    duration_s = root.number("duration_s", positive=True, maximum=MAX_DURATION_S)
     start = root.vector("start", 3)
     goal = root.vector("goal", 2)
     waypoints = root.points("waypoints", [])
@@ -480,6 +498,7 @@ def load_scenario(path: Path, calibrated: bool = True) -> Scenario:
     lidar = _read_lidar(root.table("lidar"), rates)
     reference, reference_source = _read_reference(root.table("reference"))
     planner, replan = _read_planner(root.table("planner"), world, here)
+    _check_run_size(root, duration_s, rates.control_hz, len(_peek_estimators(root)))
     scenario = Scenario(
         name=name, description=description, path=path, world=world, seed=seed,
         duration_s=duration_s, start=(start[0], start[1], start[2]), goal=(goal[0], goal[1]),
@@ -495,6 +514,26 @@ def load_scenario(path: Path, calibrated: bool = True) -> Scenario:
     )
     root.finish()
     return scenario
+
+
+MAX_DURATION_S = 86_400.0  # [s] a day of simulated time
+MAX_RUN_ROWS = 10_000_000  # control ticks times estimators: about 1 GB of trace
+
+
+def _peek_estimators(root: Fields) -> list[Any]:
+    """The estimators a scenario runs, as its file lists them (checked later)."""
+    table = root.data.get("estimators", {})
+    run = table.get("run") if isinstance(table, dict) else None
+    return run if isinstance(run, list) else list(DEFAULT_ESTIMATORS)
+
+
+def _check_run_size(root: Fields, duration_s: float, control_hz: int, estimators: int) -> None:
+    """A run's trace is allocated for its whole time limit: keep it within MAX_RUN_ROWS."""
+    ticks = duration_s * control_hz
+    if ticks * max(estimators, 1) > MAX_RUN_ROWS:
+        raise root.error("duration_s", f"{duration_s:g} s at {control_hz} Hz with "
+                         f"{estimators} estimators is {ticks * max(estimators, 1):.3g} rows of "
+                         f"trace, beyond the {MAX_RUN_ROWS:,} a run may hold: shorten it")
 
 
 def calibration_named(path: Path) -> str | None:

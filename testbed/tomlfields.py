@@ -19,6 +19,7 @@ from typing import Any
 from testbed.errors import ConfigError
 
 _REQUIRED: Any = object()
+INTEGER_LIMIT = 2**63  # every integer of a file lies within +/- this
 
 
 def load_toml(path: Path) -> dict[str, Any]:
@@ -33,6 +34,11 @@ def load_toml(path: Path) -> dict[str, Any]:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(path, "", f"not valid TOML: {err}") from None
+    except ValueError:  # an integer literal of more digits than Python converts
+        raise ConfigError(path, "", "not usable TOML: an integer of more than 4300 digits") \
+            from None
+    except RecursionError:
+        raise ConfigError(path, "", "not usable TOML: arrays or tables nested too deeply") from None
 
 
 def _type_name(value: object) -> str:
@@ -93,9 +99,14 @@ class Fields:
 
     def integer(self, key: str, default: Any = _REQUIRED, *, minimum: int | None = None,
                 maximum: int | None = None) -> int:
+        """An integer, optionally range-checked; always within +/-2^63 (what numpy, PyBullet
+        and the results files hold)."""
         value = self._raw(key, default)
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.error(key, f"must be an integer, not {_type_name(value)}")
+        if not -INTEGER_LIMIT <= value < INTEGER_LIMIT:
+            raise self.error(key, f"must lie within +/-2^63, not an integer of "
+                             f"{len(str(abs(value)))} digits")
         if minimum is not None and value < minimum:
             raise self.error(key, f"must be at least {minimum}, not {value}")
         if maximum is not None and value > maximum:

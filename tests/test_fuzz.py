@@ -1,0 +1,184 @@
+"""Property-based fuzzing of the loaders: scenarios and worlds, valid and hostile, written as
+TOML files; whatever they hold, loading either succeeds or raises the project's own error
+(one line on the command line, exit 2), never anything else. The examples are drawn from a
+fixed seed (``derandomize``) and few enough for CI."""
+
+from __future__ import annotations
+
+import math
+import string
+from pathlib import Path
+from typing import Any
+
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from testbed.errors import TestbedError
+from testbed.scenario import load_scenario
+from testbed.world import load_world
+
+from .conftest import DATA
+
+SETTINGS = settings(max_examples=120, derandomize=True, deadline=None,
+                    suppress_health_check=[HealthCheck.too_slow])
+
+
+def _toml_key(key: str) -> str:
+    return key if key and all(c.isalnum() or c in "_-" for c in key) else _toml_string(key)
+
+
+def _toml_string(text: str) -> str:
+    escaped = "".join(c if c.isprintable() and c not in '"\\' else f"\\u{ord(c):04x}"
+                      for c in text)
+    return f'"{escaped}"'
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "nan"
+        if math.isinf(value):
+            return "inf" if value > 0 else "-inf"
+        return repr(value)
+    if isinstance(value, str):
+        return _toml_string(value)
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in value.items()) + "}"
+    raise TypeError(type(value))
+
+
+def to_toml(document: dict[str, Any]) -> str:
+    """A document as TOML, every table inline (enough for a fuzzer)."""
+    return "\n".join(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in document.items()) + "\n"
+
+
+HOSTILE_NUMBERS = st.one_of(
+    st.integers(min_value=-(2**70), max_value=2**70),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([0, -1, 1e200, -1e200, 1e-320, 2**63, 2**64, 16384, 10**12, 360.0, 1e9]))
+HOSTILE_STRINGS = st.one_of(
+    st.text(max_size=40), st.sampled_from(["", "../../x/pwned", "/etc/passwd", "a\x00b",
+                                           "a" * 300, "paper", "none", "module:Class"]),
+    st.text(alphabet=string.printable, max_size=300))
+SCALARS = st.one_of(HOSTILE_NUMBERS, HOSTILE_STRINGS, st.booleans())
+VALUES = st.recursive(SCALARS, lambda inner: st.one_of(
+    st.lists(inner, max_size=4), st.dictionaries(st.text(max_size=12), inner, max_size=4)),
+    max_leaves=12)
+
+SCENARIO_KEYS = {
+    "": ["name", "seed", "duration_s", "start", "goal", "waypoints", "world", "extends",
+         "description"],
+    "rates": ["physics_hz", "control_hz", "lidar_hz", "solver_iterations", "cone_friction"],
+    "robot": ["wheel_friction", "max_wheel_speed_m_s", "stall_torque_nm", "no_load_speed_rpm",
+              "encoder_ticks_per_rev", "settle_s", "motor_time_constant_s"],
+    "lidar": ["fov_deg", "range_m", "rays", "min_hits", "ray_range_sigma_m", "ray_dropout",
+              "scan_time_s", "latency_s"],
+    "estimators": ["run", "in_loop", "initial_sigma", "gate_probability", "range_sigma_m",
+                   "bearing_sigma_deg", "calibration", "initial"],
+    "estimators.faukf": ["window", "output_points", "r_min_factor", "r_max_factor", "dom",
+                         "input_range", "S"],
+    "estimators.sigma_points": ["alpha", "beta", "kappa"],
+    "estimators.watchdog": ["window_scans", "probability", "lost_nis", "spin_deg_s"],
+    "planner": ["name", "margin_m", "resolution_m", "iterations", "time_s", "range_m"],
+    "controller": ["speed_m_s", "goal_tolerance_m", "max_turn_rate_deg_s"],
+}
+FAULT_KEYS = ["kind", "from_s", "to_s", "at_s", "wheel", "rate_hz", "range_m", "bearing_deg",
+              "offset"]
+FAULT_KINDS = st.sampled_from(["lidar_blackout", "spurious_landmarks", "lidar_bias",
+                               "encoder_freeze", "wheel_stall", "kidnap", "gremlins"])
+
+
+@st.composite
+def scenarios(draw) -> dict[str, Any]:
+    """A scenario that starts from the valid short one and then has a few keys set to
+    anything, a few keys made up, and perhaps some faults."""
+    document: dict[str, Any] = {"extends": str(DATA / "short.toml"), "name": "fuzzed"}
+    for _ in range(draw(st.integers(0, 4))):
+        table = draw(st.sampled_from(sorted(SCENARIO_KEYS)))
+        key = draw(st.one_of(st.sampled_from(SCENARIO_KEYS[table]), st.text(max_size=8)))
+        value = draw(VALUES)
+        if table:
+            target = document
+            for part in table.split("."):
+                inner = target.get(part)
+                if not isinstance(inner, dict):
+                    inner = target[part] = {}
+                target = inner
+            target[key] = value
+        else:
+            document[key] = value
+    if draw(st.booleans()):
+        faults = []
+        for _ in range(draw(st.integers(1, 3))):
+            fault = {"kind": draw(FAULT_KINDS), "from_s": draw(HOSTILE_NUMBERS),
+                     "to_s": draw(HOSTILE_NUMBERS)}
+            for key in draw(st.lists(st.sampled_from(FAULT_KEYS), max_size=3)):
+                fault[key] = draw(VALUES)
+            faults.append(fault)
+        document["faults"] = faults
+    return document
+
+
+WORLD_BASE = {"name": "w", "bounds": {"min": [0.0, 0.0], "max": [2.0, 2.0]},
+              "landmarks": [{"id": 1, "position": [1.0, 1.0]}]}
+WORLD_KEYS = {"": ["name", "description"], "bounds": ["min", "max"], "floor": ["friction"]}
+
+
+@st.composite
+def worlds(draw) -> dict[str, Any]:
+    document: dict[str, Any] = {k: (dict(v) if isinstance(v, dict) else v)
+                                for k, v in WORLD_BASE.items()}
+    for _ in range(draw(st.integers(0, 4))):
+        table = draw(st.sampled_from(sorted(WORLD_KEYS)))
+        key = draw(st.one_of(st.sampled_from(WORLD_KEYS[table]), st.text(max_size=8)))
+        target = document.setdefault(table, {}) if table else document
+        if isinstance(target, dict):
+            target[key] = draw(VALUES)
+    for kind in draw(st.lists(st.sampled_from(["walls", "boxes", "cylinders", "landmarks",
+                                               "zones"]), max_size=3)):
+        keys = {"walls": ["from", "to", "thickness"], "boxes": ["center", "size"],
+                "cylinders": ["center", "radius"], "landmarks": ["id", "position", "radius"],
+                "zones": ["min", "max", "friction"]}[kind]
+        document.setdefault(kind, [])
+        if isinstance(document[kind], list):
+            document[kind].append({key: draw(VALUES) for key in keys})
+    return document
+
+
+def _loads_or_says_why(load: Any, path: Path) -> None:
+    try:
+        load(path)
+    except TestbedError as err:
+        message = str(err)
+        assert message and "\n" not in message, message  # one line
+        assert "Traceback" not in message
+
+
+@SETTINGS
+@given(document=scenarios())
+def test_any_scenario_loads_or_fails_with_one_line(tmp_path_factory, document):
+    path = tmp_path_factory.mktemp("fuzz") / "scenario.toml"
+    path.write_text(to_toml(document), encoding="utf-8")
+    _loads_or_says_why(load_scenario, path)
+
+
+@SETTINGS
+@given(document=worlds())
+def test_any_world_loads_or_fails_with_one_line(tmp_path_factory, document):
+    path = tmp_path_factory.mktemp("fuzz") / "world.toml"
+    path.write_text(to_toml(document), encoding="utf-8")
+    _loads_or_says_why(load_world, path)
+
+
+def test_the_fuzzer_writes_toml_the_loader_reads_back(tmp_path):
+    """The serializer is the fuzzer's own: what it writes must parse to what it was given."""
+    import tomllib
+
+    document = {"a": 1, "b": [1.5, "x\\"], "c": {"d": True, "e b": float("inf")}}
+    assert tomllib.loads(to_toml(document)) == document
