@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import textwrap
+
 from testbed.summary import RunSummary, SweepSummary
 
 TABLE_COLUMNS = (("mae_x", "mae x"), ("mae_y", "mae y"), ("mae_theta", "mae th"),
@@ -16,6 +18,18 @@ def _table(rows: list[tuple[str, ...]]) -> list[str]:
              for row in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
     return lines
+
+
+TERMINAL_WIDTH = 100
+
+
+def _wrapped(lines: list[str]) -> list[str]:
+    """Lines longer than TERMINAL_WIDTH folded, their continuations indented."""
+    folded: list[str] = []
+    for line in lines:
+        folded += (textwrap.wrap(line, TERMINAL_WIDTH, subsequent_indent="  ",
+                                 break_on_hyphens=False) or [""])
+    return folded
 
 
 def _diagnostic_lines(diagnostics: dict[str, dict[str, str]]) -> list[str]:
@@ -82,31 +96,29 @@ def summary_table(summary: RunSummary, reference: dict[str, dict[str, float]] | 
                  if name in summary.estimators}
     titles = ["estimator", *(t for _, t in TABLE_COLUMNS), *(t for _, t in EXTRA_COLUMNS),
               "used", "gated"]
-    if reference:
-        titles += ["|", *(f"paper {t}" for _, t in TABLE_COLUMNS)]
     rows: list[tuple[str, ...]] = [tuple(titles)]
     for name, e in summary.estimators.items():
-        row = [name, *(f"{getattr(e, k):.4f}" for k, _ in TABLE_COLUMNS),
-               *(f"{getattr(e, k):.4f}" if k == "final_error_m" else f"{getattr(e, k):.2f}"
-                 for k, _ in EXTRA_COLUMNS), str(e.updates), str(e.rejected)]
-        if reference:
-            published = reference.get(name, {})
-            row += ["|", *(f"{published[k]:g}" if k in published else "-"
-                           for k, _ in TABLE_COLUMNS)]
-        rows.append(tuple(row))
+        rows.append((name, *(f"{getattr(e, k):.4f}" for k, _ in TABLE_COLUMNS),
+                     *(f"{getattr(e, k):.4f}" if k == "final_error_m" else f"{getattr(e, k):.2f}"
+                       for k, _ in EXTRA_COLUMNS), str(e.updates), str(e.rejected)))
+    published: list[str] = []
+    if reference:  # the paper's numbers in a table of their own, beside ours in layout
+        source = reference_source or "published"
+        table: list[tuple[str, ...]] = [(source, *(t for _, t in TABLE_COLUMNS))]
+        for name, row in reference.items():
+            table.append((name, *(f"{row[k]:g}" if k in row else "-" for k, _ in TABLE_COLUMNS)))
+        published = ["", *_table(table)]
     notes = ["", "errors in m and rad; cpu s: process time in the estimator; final: position "
              "error at the end [m];",
              "nees/nees3: mean NEES of the position (expected 2) and the pose (expected 3); "
              "used/gated: landmark observations used and rejected by the gate"]
-    if reference:
-        notes.append(f"paper: {reference_source}" if reference_source else "paper: published")
     notes += ["", *watchdog_lines(summary)]
     diagnostics = _diagnostic_lines({
         name: {key: f"{d.mean:.4g} (last {d.final:.4g})" for key, d in e.diagnostics.items()}
         for name, e in summary.estimators.items()})
     if diagnostics:
         notes += ["", "diagnostics, mean over the updates (last value):", *diagnostics]
-    return "\n".join(head + _table(rows) + notes)
+    return "\n".join(_wrapped(head) + _table(rows) + published + _wrapped(notes))
 
 
 def sweep_table(summary: SweepSummary) -> str:

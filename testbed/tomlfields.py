@@ -30,10 +30,14 @@ def load_toml(path: Path) -> dict[str, Any]:
         raise ConfigError(path, "", "no such file") from None
     except (OSError, UnicodeDecodeError) as err:
         raise ConfigError(path, "", f"cannot read: {err}") from None
+    if not text.strip():
+        raise ConfigError(path, "", "the file is empty")
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
-        raise ConfigError(path, "", f"not valid TOML: {err}") from None
+        message = str(err).replace("(at end of document)",
+                                   f"(at the end of the document, line {len(text.splitlines())})")
+        raise ConfigError(path, "", f"not valid TOML: {message}") from None
     except ValueError:  # an integer literal of more digits than Python converts
         raise ConfigError(path, "", "not usable TOML: an integer of more than 4300 digits") \
             from None

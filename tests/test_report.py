@@ -58,26 +58,29 @@ def test_the_run_table_prints_each_estimator_in_the_paper_s_layout():
                         "mine (calibration: none)")
     assert lines[2] == ("lidar: 65 scans, 64 landmark observations, longest stretch without one "
                         "1.2 s")
-    assert lines[3] == ("robot (against nominal): wheel radii +0.20% / -0.10%, wheel base +1.00%, "
-                        "tyre friction -5.00% / +2.00%, mass +5.00%, motor gains +1.00% / -1.00%")
-    header = lines[5].split()
-    assert header[:16] == ["estimator", "mae", "x", "mae", "y", "mae", "th", "rmse", "pos",
-                           "cpu", "s", "final", "nees", "nees3", "used", "gated"]
-    assert header[16:] == ["|", "paper", "mae", "x", "paper", "mae", "y", "paper", "mae", "th",
-                           "paper", "rmse", "pos", "paper", "cpu", "s"]
+    assert " ".join(lines[3:5]).replace("   ", " ") == (
+        "robot (against nominal): wheel radii +0.20% / -0.10%, wheel base +1.00%, "
+        "tyre friction -5.00% / +2.00%, mass +5.00%, motor gains +1.00% / -1.00%")
+    assert all(len(line) <= 100 for line in lines), max(lines, key=len)
+    header = lines[6].split()
+    assert header == ["estimator", "mae", "x", "mae", "y", "mae", "th", "rmse", "pos",
+                      "cpu", "s", "final", "nees", "nees3", "used", "gated"]
     mine = next(line for line in lines if line.startswith("mine "))
     assert mine.split() == ["mine", "0.0015", "0.0010", "0.0050", "0.0042", "0.0312", "0.0060",
-                            "2.04", "3.10", "60", "4", "|", "-", "-", "-", "0.046", "6.5"]
-    odometry = next(line for line in lines if line.startswith("odometry "))
-    assert odometry.split()[-6:] == ["|", "-", "-", "-", "-", "-"]
-    assert "paper: paper, Table 1" in lines
+                            "2.04", "3.10", "60", "4"]
+    # the paper's numbers in a second table, for the estimators that ran
+    paper = lines.index(next(line for line in lines if line.startswith("paper, Table 1")))
+    assert lines[paper].split() == ["paper,", "Table", "1", "mae", "x", "mae", "y", "mae", "th",
+                                    "rmse", "pos", "cpu", "s"]
+    assert lines[paper + 2].split() == ["mine", "-", "-", "-", "0.046", "6.5"]
+    assert not any(line.startswith("odometry") for line in lines[paper:])
     assert lines[-1] == "mine: gain 0.125 (last 0.25)"
     assert "absent" not in text  # a reference for an estimator that did not run
 
 
 def test_without_a_reference_there_are_no_paper_columns():
     text = summary_table(RUN)
-    assert "paper" not in text.splitlines()[5] and "|" not in text
+    assert sum(line.startswith("---") for line in text.splitlines()) == 1  # ours alone
 
 
 def test_a_run_summary_reads_back_what_it_wrote():
