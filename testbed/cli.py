@@ -1,6 +1,7 @@
 """The ``testbed`` command: a thin layer over :mod:`testbed.jobs`.
 
-Errors the user can fix are printed as one line, ``testbed: error: ...``, with exit code 2.
+Errors the user can fix are printed as one line, ``testbed: error: ...``, with exit code 2;
+an interrupt (Ctrl-C) at any moment is one line, ``testbed: interrupted``, and exit code 130.
 """
 
 from __future__ import annotations
@@ -10,11 +11,14 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from testbed import __version__, resources
 from testbed.errors import TestbedError
 from testbed.network import rerun_viewer_url, unreachable
-from testbed.run import Progress
+
+if TYPE_CHECKING:  # the simulation's modules load inside main(), so a Ctrl-C while they load
+    from testbed.run import Progress  # is one line like any other
 
 EXIT_USAGE = 2
 

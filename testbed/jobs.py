@@ -187,4 +187,14 @@ def view_recording(path: Path) -> None:
     viewer = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
     if not Path(viewer).exists():
         raise TestbedError("the Rerun viewer (the 'rerun' command of rerun-sdk) is not installed")
-    subprocess.run([viewer, str(path)], check=False)
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
+                                                 or os.environ.get("WAYLAND_DISPLAY")):
+        raise TestbedError(f"{path}: the viewer needs a display, and there is none here "
+                           f"(neither DISPLAY nor WAYLAND_DISPLAY is set): open the file on a "
+                           f"desktop, or stream a run to a viewer there with --connect")
+    done = subprocess.run([viewer, str(path)], check=False, stdout=subprocess.DEVNULL,
+                          stderr=subprocess.PIPE, text=True, errors="replace")
+    if done.returncode != 0:  # the viewer's own log lines stay out of the way, but the last
+        said = (done.stderr.strip().splitlines() or ["no message"])[-1][:200]
+        raise TestbedError(f"{path}: the viewer stopped with exit code {done.returncode} "
+                           f"({said})")

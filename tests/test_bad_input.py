@@ -240,3 +240,26 @@ def test_viewing_a_recording_that_is_not_there_is_one_clear_line(tmp_path, capsy
     assert main(["view", str(tmp_path / "none.rrd")]) == 2
     assert capsys.readouterr().err.strip() == (
         f"testbed: error: {tmp_path / 'none.rrd'}: no such recording")
+
+
+def test_viewing_without_a_display_is_one_clear_line(tmp_path, capsys, monkeypatch):
+    rrd = tmp_path / "r.rrd"
+    rrd.write_bytes(b"not looked at")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    code, out, err = _run(["view", str(rrd)], capsys)
+    assert code == 2 and out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "the viewer needs a display" in lines[0]
+
+
+def test_the_command_loads_the_simulation_only_once_it_runs():
+    """So that a Ctrl-C while numpy and PyBullet load is caught like any other: one line."""
+    import subprocess
+    import sys
+
+    loaded = subprocess.run([sys.executable, "-c", "import sys, testbed.cli; print("
+                             "[m for m in ('numpy', 'pybullet', 'testbed.run') "
+                             "if m in sys.modules])"], capture_output=True, text=True,
+                            check=True).stdout.strip()
+    assert loaded == "[]"
