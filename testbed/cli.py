@@ -20,6 +20,7 @@ from testbed.network import rerun_viewer_url, unreachable
 if TYPE_CHECKING:  # the simulation's modules load inside main(), so a Ctrl-C while they load
     from testbed.run import Progress  # is one line like any other
 
+EXIT_FAILED = 1  # the command ran, and what it ran failed
 EXIT_USAGE = 2
 
 
@@ -97,6 +98,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             _clear_progress()
     print(sweep_table(summary))
     print(f"wrote {args.out}/summary.json, {args.out}/anees.csv and one run-seedN.json each")
+    if summary.runs == 0:
+        print(f"testbed: no run of the sweep finished ({len(summary.failed)} failed; their "
+              f"errors are in {args.out}/summary.json)", file=sys.stderr)
+        return EXIT_FAILED
     return 0
 
 

@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 from testbed.config import OmplParams
 from testbed.cspace import ConfigurationSpace
 from testbed.geometry import path_length
+from testbed.processes import end_with_parent
 
 Array = NDArray[np.float64]
 PRM_CONNECT_S = 1.0  # [s] PRM* may grow its roadmap this much longer if start and goal are
@@ -278,6 +279,7 @@ def _dedupe(points: Array, tolerance: float = 1e-6) -> Array:
 
 def _child(conn: Connection, cspace: ConfigurationSpace, start: tuple[float, float],
            goal: tuple[float, float], ompl_name: str, config: OmplParams, seed: int) -> None:
+    end_with_parent()
     try:
         conn.send(("ok", _plan_here(cspace, start, goal, ompl_name, config, seed)))
     except BaseException as err:  # reported to the parent, which raises it
@@ -312,8 +314,16 @@ class OmplPlanner:
                 child.kill()
                 status, payload = "error", f"no answer from the planning process in {wait:.0f} s"
         except EOFError:
+            child.join()
             status, payload = "error", f"the planning process died (exit code {child.exitcode})"
-        child.join()
+        except BaseException:  # interrupted: the child goes with the call
+            child.kill()
+            raise
+        finally:
+            child.join(timeout=5.0)
+            if child.is_alive():
+                child.kill()
+                child.join()
         if status != "ok":
             raise RuntimeError(f"planning failed: {payload}")
         result: Plan = payload

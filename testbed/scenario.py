@@ -472,6 +472,12 @@ def _scenario_data(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
     return _merge(inherited, data)
 
 
+def scenario_document(path: Path) -> dict[str, Any]:
+    """A scenario file's settings as read, with those of the scenarios it ``extends`` laid
+    under them (unchecked)."""
+    return _scenario_data(path)
+
+
 def load_scenario(path: Path, calibrated: bool = True) -> Scenario:
     """Read and validate a scenario file (and the world it names). A scenario may say
     ``extends = "other"`` to start from another scenario's settings and change some; its own

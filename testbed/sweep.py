@@ -1,38 +1,44 @@
 """Monte Carlo sweeps: one scenario over many seeds, in parallel, summarised.
 
-``sweep(...)`` runs seeds ``seed0 .. seed0 + runs - 1`` of a scenario in worker processes.
-Each run's results JSON (``run-seedN.json``) and its per-step NEES (``run-seedN.npz``) are
-written to the output folder as soon as it finishes, atomically; a run that fails is recorded
-with its error (``{"seed": N, "error": "..."}``) and the sweep carries on; ``resume`` skips the
-runs already there. ``summary.json`` then holds, per estimator, the mean and spread of its
-errors and the ANEES consistency test (Bar-Shalom, Li & Kirubarajan 2001, section 5.4): at each
-time step the NEES averaged over the N runs, over the steps all runs share, against the
-two-sided 95% chi-square interval ``chi2.ppf([0.025, 0.975], n N) / N`` for state dimension n;
-the estimator counts as consistent when at least 90% of the steps lie inside. The in-loop
-estimator is compared with every other on the same seeds (the share of seeds on which its
-position RMSE is the lower, and the Wilcoxon signed-rank test of the paired differences).
+``sweep(...)`` runs seeds ``seed0 .. seed0 + runs - 1`` of a scenario in worker processes. Each
+run's results JSON (``run-seedN.json``) and its per-step NEES (``run-seedN.npz``) are written
+to the output folder as soon as it finishes, atomically; a run that fails is recorded with its
+error (``{"seed": N, "error": "..."}``, a worker that dies included) and the sweep carries on;
+``resume`` skips the runs already there, of the same scenario and version (each run file keeps
+the sweep's :func:`fingerprint`). ``summary.json`` then holds, per estimator, the mean and
+spread of its errors and the ANEES consistency test (Bar-Shalom, Li & Kirubarajan 2001, section
+5.4): at each time step the NEES averaged over the N runs, over the steps all runs share,
+against the two-sided 95% chi-square interval ``chi2.ppf([0.025, 0.975], n N) / N`` for state
+dimension n; the estimator counts as consistent when at least 90% of the steps lie inside. The
+in-loop estimator is compared with every other on the same seeds (the share of seeds on which
+its position RMSE is the lower, and the Wilcoxon signed-rank test of the paired differences).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import multiprocessing
+import multiprocessing.process
+import signal
 import traceback
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
+from multiprocessing.connection import Connection, wait
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from scipy.stats import chi2, wilcoxon
 
+from testbed import __version__
 from testbed.errors import TestbedError
 from testbed.export import atomic_path, write_json, write_trajectories
 from testbed.metrics import nees
 from testbed.network import unreachable
+from testbed.processes import end_with_parent
 from testbed.run import run_scenario
-from testbed.scenario import load_scenario
+from testbed.scenario import load_scenario, scenario_document
 from testbed.summary import (
     Comparison,
     FailedRun,
@@ -79,6 +85,21 @@ def run_one(scenario_path: str, seed: int, tum: str | None = None) -> RunRecord:
         return RunRecord(seed, {"seed": seed, "error": detail}, None)
 
 
+def fingerprint(scenario_path: Path) -> str:
+    """What made a sweep's runs, as a SHA-256: the scenario as its files say it (``extends``
+    resolved), its world's and its calibration's files, and the testbed's version. Each run
+    file keeps it, so that ``--resume`` never mixes runs of different scenarios or code."""
+    scenario = load_scenario(scenario_path)
+    digest = hashlib.sha256()
+    digest.update(json.dumps(scenario_document(scenario_path), sort_keys=True,
+                             default=str).encode("utf-8"))
+    for path in (scenario.world.path, scenario.estimators.calibration):
+        if path is not None:
+            digest.update(Path(path).read_bytes())
+    digest.update(__version__.encode("utf-8"))
+    return digest.hexdigest()
+
+
 def write_run(out: Path, record: RunRecord) -> None:
     """Write one run's files (by the driver, as its task completes): the NEES first, then the
     results JSON, each atomically, so a results file on disk always has its NEES beside it."""
@@ -89,24 +110,83 @@ def write_run(out: Path, record: RunRecord) -> None:
     write_json(json_path, record.results)
 
 
-def _done(out: Path, seed: int) -> bool:
+def _done(out: Path, seed: int, made_by: str) -> bool:
+    """Whether a resumed sweep has this seed's run already: its file there, readable, of this
+    scenario and version (a file of another is a one-line error: nothing is mixed), with its
+    NEES beside it unless it failed. An empty or unreadable file is run again."""
     json_path, npz_path = run_files(out, seed)
     if not json_path.is_file():
         return False
-    data = json.loads(json_path.read_text(encoding="utf-8"))
+    try:
+        data = json.loads(json_path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return False
+    if not isinstance(data, dict):
+        return False
+    if data.get("fingerprint") != made_by:
+        raise TestbedError(f"{json_path}: --resume: this run was made by another scenario or "
+                           f"testbed version (its fingerprint differs); resume into the folder "
+                           f"it came from, or use a fresh --out")
     return "error" in data or npz_path.is_file()
 
 
 Task = tuple[str, int, str | None]  # run_one's arguments
 
 
+def _worker(connection: Connection, task: Task) -> None:
+    """One run in a worker process of its own, which ends with the driver however the driver
+    ends (:func:`testbed.processes.end_with_parent`), and sends its record back."""
+    end_with_parent()
+    connection.send(run_one(*task))
+    connection.close()
+
+
+def _death(process: multiprocessing.process.BaseProcess) -> str:
+    code = process.exitcode
+    if code is not None and code < 0:
+        try:
+            return f"its worker process was killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"its worker process was killed by signal {-code}"
+    return f"its worker process ended with exit code {code} before it reported"
+
+
 def _run_local(tasks: list[Task], jobs: int | None, done: Callable[[RunRecord], None]) -> None:
+    """Each run in a worker process of its own, ``jobs`` at a time. A worker that dies (killed,
+    out of memory) is that run's failure, and the sweep goes on with a fresh one; an interrupt
+    ends every worker at once, the runs finished so far kept."""
     # fork: workers start fast, and none has touched OMPL's RNG (each plan forks again)
     context = multiprocessing.get_context("fork")
-    with ProcessPoolExecutor(max_workers=jobs or multiprocessing.cpu_count(),
-                             mp_context=context) as pool:
-        for future in as_completed([pool.submit(run_one, *task) for task in tasks]):
-            done(future.result())
+    pending = list(tasks)
+    running: dict[Connection, tuple[multiprocessing.process.BaseProcess, int]] = {}
+    try:
+        while pending or running:
+            while pending and len(running) < (jobs or multiprocessing.cpu_count()):
+                task = pending.pop(0)
+                receive, send = context.Pipe(duplex=False)
+                process = context.Process(target=_worker, args=(send, task))  # its plans fork
+                process.start()
+                send.close()
+                running[receive] = (process, task[1])
+            ready = wait([*running, *(process.sentinel for process, _ in running.values())])
+            for connection in list(running):
+                process, seed = running[connection]
+                if connection not in ready and process.sentinel not in ready:
+                    continue
+                try:
+                    record = connection.recv()
+                except (EOFError, OSError):  # it died before it could report
+                    process.join()
+                    record = RunRecord(seed, {"seed": seed, "error": _death(process)}, None)
+                connection.close()
+                process.join()
+                del running[connection]
+                done(record)
+    finally:
+        for process, _ in running.values():
+            process.kill()
+        for process, _ in running.values():
+            process.join()
 
 
 def _run_on_ray(tasks: list[Task], address: str | None,
@@ -171,16 +251,18 @@ def sweep(scenario_path: Path, runs: int, out: Path, jobs: int | None = None, se
     if executor == "local" and address is not None:
         raise TestbedError("--address: is for --executor ray")
     load_scenario(scenario_path)  # a bad scenario fails here, once, before any worker starts
+    made_by = fingerprint(scenario_path)
     out.mkdir(parents=True, exist_ok=True)
     seeds = list(range(seed0, seed0 + runs))
-    todo = [s for s in seeds if not (resume and _done(out, s))]
+    todo = [s for s in seeds if not (resume and _done(out, s, made_by))]
     finished = len(seeds) - len(todo)
     if progress is not None:
         progress(finished, len(seeds))
 
     def done(record: RunRecord) -> None:
         nonlocal finished
-        write_run(out, record)
+        write_run(out, RunRecord(record.seed, {**record.results, "fingerprint": made_by},
+                                 record.arrays))
         finished += 1
         if progress is not None:
             progress(finished, len(seeds))
@@ -230,6 +312,7 @@ def summarize(out: Path, seeds: list[int]) -> SweepSummary:
     for seed in seeds:
         json_path, npz_path = run_files(out, seed)
         data = json.loads(json_path.read_text(encoding="utf-8"))
+        data.pop("fingerprint", None)
         if "error" in data:
             failed.append(FailedRun(seed, data["error"]))
             continue

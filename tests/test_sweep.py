@@ -10,6 +10,7 @@ import pytest
 
 from testbed import sweep as sweep_module
 from testbed.cli import main
+from testbed.errors import TestbedError
 from testbed.scenario import find_scenario
 from testbed.sweep import anees_test, sweep
 
@@ -120,7 +121,8 @@ def test_anees_test_on_consistent_and_overconfident_errors():
 
 def test_sweep_arguments_are_checked(capsys, tmp_path):
     assert main(["sweep", "paper", "--runs", "0", "--out", str(tmp_path)]) == 2
-    assert capsys.readouterr().err.strip() == "testbed: error: --runs: must be at least 1, not 0"
+    assert capsys.readouterr().err.strip() == ("testbed: error: --runs: must be from 1 to 1000000, "
+                                               "not 0")
 
 
 def test_the_faukf_r_follows_a_noise_burst_up_and_back_down():
@@ -235,3 +237,88 @@ def test_executor_options_that_do_not_go_together_are_one_line(tmp_path, capsys,
     assert main(["sweep", "paper", "--runs", "1", "--out", str(tmp_path), *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and problem in err[0]
+
+
+def test_a_worker_that_dies_is_that_run_s_failure_and_the_sweep_goes_on(tmp_path, monkeypatch):
+    import os
+    import signal
+
+    real = sweep_module.run_scenario
+
+    def killed(scenario, seed=None, progress=None):
+        if seed == 1:  # as the system's out-of-memory killer would
+            os.kill(os.getpid(), signal.SIGKILL)
+        return real(scenario, seed=seed)
+
+    monkeypatch.setattr(sweep_module, "run_scenario", killed)
+    summary = sweep(find_scenario("paper_route3"), runs=3, out=tmp_path, jobs=2)
+    assert summary.runs == 2 and [f.seed for f in summary.failed] == [1]
+    assert "killed by SIGKILL" in summary.failed[0].error
+
+
+def test_resume_refuses_the_runs_of_another_scenario_and_reruns_an_empty_file(swept, tmp_path):
+    out, first = swept
+    for seed in range(4):
+        for suffix in ("json", "npz"):
+            (tmp_path / f"run-seed{seed}.{suffix}").write_bytes(
+                (out / f"run-seed{seed}.{suffix}").read_bytes())
+    with pytest.raises(TestbedError, match="made by another scenario or testbed version"):
+        sweep(find_scenario("paper_route2"), runs=4, out=tmp_path, jobs=1, resume=True)
+    (tmp_path / "run-seed3.json").write_text("")  # a run cut short while it was written
+    ran = []
+    summary = sweep(find_scenario("paper_route3"), runs=4, out=tmp_path, jobs=1, resume=True,
+                    progress=lambda done, total: ran.append(done))
+    assert ran == [3, 4]  # seed 3 again, and only it
+    assert _without_timing(summary) == _without_timing(first)
+
+
+def test_a_sweep_whose_runs_all_fail_exits_1(tmp_path, monkeypatch, capsys):
+    def broken(scenario, seed=None, progress=None):
+        raise RuntimeError("no robot today")
+
+    monkeypatch.setattr(sweep_module, "run_scenario", broken)
+    code = main(["sweep", "paper_route3", "--runs", "2", "--out", str(tmp_path), "--jobs", "2"])
+    assert code == 1
+    assert "no run of the sweep finished (2 failed" in capsys.readouterr().err
+
+
+def _children(pid: int) -> list[int]:
+    from pathlib import Path
+
+    found = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        found += [int(p) for p in (task / "children").read_text().split()]
+    return found
+
+
+@pytest.mark.skipif(not __import__("sys").platform.startswith("linux"), reason="/proc")
+@pytest.mark.parametrize("how", ["SIGKILL", "SIGINT"])
+def test_workers_end_with_the_driver_however_it_ends(tmp_path, how):
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    driver = subprocess.Popen([sys.executable, "-m", "testbed", "sweep", "paper", "--runs", "6",
+                               "--out", str(tmp_path), "--jobs", "2"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    workers: list[int] = []
+    deadline = time.monotonic() + 60
+    while len(workers) < 2 and time.monotonic() < deadline:
+        time.sleep(0.2)
+        workers = _children(driver.pid)
+    assert len(workers) == 2
+    time.sleep(1.0)
+    driver.send_signal(getattr(signal, how))
+    code = driver.wait(timeout=20)
+    message = driver.stderr.read().strip()
+    driver.stderr.close()
+    if how == "SIGINT":  # promptly, in one line, with the runs finished so far kept
+        assert code == 130
+        assert message == "testbed: interrupted"
+        assert not list(tmp_path.glob("*.tmp*"))
+    time.sleep(1.0)
+    for pid in workers:  # gone, or a zombie waiting for its parent's end
+        stat = Path(f"/proc/{pid}/stat")
+        assert not stat.exists() or stat.read_text().split()[2] == "Z", pid
