@@ -22,6 +22,10 @@ RAY_MISS_RGBA = (255, 140, 140, 40)
 FAULT: Colour = (255, 120, 0)  # a fault: where it struck, the robot's path while it lasted
 FALSE_RETURN: Colour = (255, 255, 255)  # a spurious_landmarks fault's false returns
 RELOCALISED: Colour = (255, 230, 0)  # the in-loop estimate moved by a relocalisation
+LEFT: Colour = (235, 120, 30)  # the left wheel's series: measured
+LEFT_LIGHT: Colour = (250, 200, 140)  # and commanded
+RIGHT: Colour = (40, 120, 230)  # the right wheel's
+RIGHT_LIGHT: Colour = (150, 200, 250)
 
 # the shipped estimators' own colours, and those handed in turn to estimators without one
 ODOMETRY: Colour = (235, 235, 235)

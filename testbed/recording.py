@@ -156,10 +156,22 @@ def log_start(rec: rr.RecordingStream, scenario: Scenario, cspace: Configuration
             [_flat(np.array([scenario.start[:2], *scenario.route]), FLOOR_Z)],
             colors=[palette.ROUTE], radii=0.003), static=True)
     log_fault_schedule(rec, scenario)
+    for path, colour, name in SIGNAL_STYLES:
+        rec.log(path, rr.SeriesLines(colors=[colour], names=[name]), static=True)
     for name, colour in colours.items():
         for series in ("errors/position", "errors/heading", "nees"):
             rec.log(f"{series}/{name}", rr.SeriesLines(colors=[colour], names=[name]),
                     static=True)
+
+
+SIGNAL_STYLES = (  # each wheel a hue, commanded light and measured dark; ds_l, ds_r apart
+    ("wheels/left/commanded", palette.LEFT_LIGHT, "left commanded"),
+    ("wheels/left/measured", palette.LEFT, "left measured"),
+    ("wheels/right/commanded", palette.RIGHT_LIGHT, "right commanded"),
+    ("wheels/right/measured", palette.RIGHT, "right measured"),
+    ("encoders/ds_l", palette.LEFT, "ds_l (left)"),
+    ("encoders/ds_r", palette.RIGHT, "ds_r (right)"),
+)
 
 
 def fault_entity(index: int, fault: Fault) -> str:
@@ -464,16 +476,19 @@ def diagnostic_keys(result: RunResult) -> dict[str, list[str]]:
 
 def blueprint(world: World, diagnostics: dict[str, list[str]] | None = None,
               faults: bool = False) -> rrb.Blueprint:
-    """The layout a recording opens with: the summary and the time series on the left (a tab
-    for each diagnostic the estimators report, and with ``faults`` the faults' log and their
-    times); on the right the world, looked at from behind its lower edge, with a second tab
-    looking straight down on it like a map. Without ``diagnostics`` (None), the world
+    """The layout a recording opens with. On the left the time series, each panel tall
+    enough for its legend to list every series, in the corner where the series seldom run:
+    the position errors; a tab for each diagnostic the estimators report; the wheels' speeds,
+    the encoders' increments and (with ``faults``) the faults' log and times as tabs. On the
+    right the world, looked at from behind its lower edge, without the planner's tree and the
+    inflated outlines; a second tab, "map (from above)", looking straight down on it with
+    them; and the results, whole, in a third. Without ``diagnostics`` (None), the world
     alone."""
     (x0, y0), (x1, y1) = world.bounds_min, world.bounds_max
     centre = ((x0 + x1) / 2, (y0 + y1) / 2, 0.0)
     span = max(x1 - x0, y1 - y0)
     world_view = rrb.Spatial3DView(
-        origin="world", name="world",
+        origin="world", name="world", contents=["+ $origin/**", "- $origin/plan/**"],
         eye_controls=rrb.EyeControls3D(position=(centre[0], centre[1] - 0.55 * span, 0.95 * span),
                                        look_target=centre, eye_up=(0, 0, 1)))
     map_view = rrb.Spatial3DView(
@@ -482,21 +497,29 @@ def blueprint(world: World, diagnostics: dict[str, list[str]] | None = None,
                                        look_target=centre, eye_up=(0, 1, 0)))
     if diagnostics is None:
         return rrb.Blueprint(rrb.Tabs(world_view, map_view), collapse_panels=True)
+    legend = rrb.PlotLegend(corner=rrb.Corner2D.LeftTop, visible=True)
     panels = [rrb.TimeSeriesView(origin="diagnostics", name=f"{key} ({', '.join(names)})",
-                                 contents=[f"+ $origin/{name}/{key}" for name in names])
+                                 contents=[f"+ $origin/{name}/{key}" for name in names],
+                                 plot_legend=legend)
               for key, names in diagnostics.items()]
-    rows: list[Any] = [rrb.TextDocumentView(origin="summary", name="summary"),
-                       rrb.TimeSeriesView(origin="errors/position", name="position error [m]")]
+    rows: list[Any] = [rrb.TimeSeriesView(origin="errors/position", name="position error [m]",
+                                          plot_legend=legend)]
     if panels:
         rows.append(rrb.Tabs(*panels))  # one tab per diagnostic, in one row
+    signals = [rrb.TimeSeriesView(origin="wheels", name="wheel rim speeds [m/s]",
+                                  plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.RightBottom,
+                                                             visible=True)),
+               rrb.TimeSeriesView(origin="encoders", name="encoder increments [m]",
+                                  plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.RightBottom,
+                                                             visible=True))]
     if faults:
-        rows.append(rrb.Tabs(rrb.TextLogView(origin="faults/log", name="faults"),
-                             rrb.TimeSeriesView(origin="faults/active",
-                                                name="faults in force")))
-    rows += [rrb.TimeSeriesView(origin="wheels", name="wheel rim speeds [m/s]"),
-             rrb.TimeSeriesView(origin="encoders", name="encoder increments [m]")]
-    side = rrb.Vertical(*rows, row_shares=[1.6, *([1] * (len(rows) - 1))])
-    return rrb.Blueprint(rrb.Horizontal(side, rrb.Tabs(world_view, map_view),
+        signals += [rrb.TextLogView(origin="faults/log", name="faults"),
+                    rrb.TimeSeriesView(origin="faults/active", name="faults in force",
+                                       plot_legend=legend)]
+    rows.append(rrb.Tabs(*signals))
+    side = rrb.Vertical(*rows)
+    summary = rrb.TextDocumentView(origin="summary", name="results")
+    return rrb.Blueprint(rrb.Horizontal(side, rrb.Tabs(world_view, map_view, summary),
                                         column_shares=[1, 2]), collapse_panels=True)
 
 

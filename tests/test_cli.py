@@ -172,8 +172,9 @@ def test_the_recording_opens_in_its_own_layout(short_run):
     _, out = short_run
     listing = subprocess.run([RERUN, "rrd", "print", "-vvv", str(out / "r.rrd")],
                              capture_output=True, text=True, timeout=120, check=True).stdout
-    for view in ("world", "map (from above)", "summary", "position error [m]", "dom (faukf)",
-                 "alpha (faukf)", "r_trace (faukf, aukf)", "wheel rim speeds [m/s]"):
+    for view in ("world", "map (from above)", "results", "position error [m]", "dom (faukf)",
+                 "alpha (faukf)", "r_trace (faukf, aukf)", "wheel rim speeds [m/s]",
+                 "encoder increments [m]", "$origin/plan/**"):  # the tree, not in the 3-D view
         assert view in listing, view
 
 
