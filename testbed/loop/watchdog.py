@@ -21,14 +21,14 @@ estimator over the last ``window_scans`` scans that brought it a landmark
   changes nothing, and scans that saw nothing but false returns are rare.
 
 The in-loop estimator, once lost, is set again from the landmarks (:class:`Relocaliser`,
-with ``relocalise``): meanwhile the robot turns on the spot instead of driving on a pose it
-no longer knows, by ``look_every_deg`` at ``spin_deg_s`` and then standing still for
-``look_s`` to look (only the scans taken at rest are used), the wheel encoders carry the
-turn from one look to the next, and as soon as the observations since it stopped name two
-different landmarks whose
-fix agrees with all of them (within the gate, with the R the estimator now believes: an
-adaptive filter's own), and there are ``min_observations`` of them, the estimate and its
-covariance are reset to the fix and the robot drives on.
+with ``relocalise``). Meanwhile the robot turns on the spot instead of driving on a pose it
+no longer knows: by ``look_every_deg`` at ``spin_deg_s``, then standing still for ``look_s``
+to look (only the scans taken at rest are used), the wheel encoders carrying the turn from
+one look to the next. As soon as ``fix_observations`` observations since it stopped, of two
+landmarks or more, agree on a pose (within the gate, with the R the estimator now believes:
+an adaptive filter's own), the estimate and its covariance are reset to that fix; the robot
+turns on until the estimate's position and heading standard deviations are within
+``resume_sigma_m`` and ``resume_sigma_deg``, then drives on (``testbed.loop.estimation``).
 """
 
 from __future__ import annotations
