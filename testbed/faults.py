@@ -1,11 +1,12 @@
-"""A scenario's faults (``[[faults]]``, README "Faults"): what each one does to the run.
+"""A scenario's faults (``[[faults]]``, README "Faults and recovery"): what each one does.
 
 The sensors' faults are applied to what the sensors report, after their own noise was drawn,
 so that a fault never shifts the sensors' random stream:
 - ``lidar_blackout``: every ray of a scan begun in the window returns nothing;
 - ``spurious_landmarks``: each scan begun in the window gets a Poisson number of false
   returns (``rate_hz`` a second on average), each a point in the field of view labelled
-  with the id of a known landmark that is not there; drawn from the run's ``faults`` stream;
+  with the id of a known landmark the scan did not see; drawn from the run's ``faults``
+  stream;
 - ``lidar_bias``: the ranges and bearings of the scans begun in the window are off by the
   fault's amounts;
 - ``encoder_freeze``: the wheel's encoder stops counting while its wheel turns: it reports no
@@ -57,7 +58,7 @@ def spurious_returns(rng: np.random.Generator, rate_hz: float, scan_period: floa
     """False returns for one scan: how many is a Poisson draw of mean ``rate_hz *
     scan_period``; each has a range uniform in (0.05 max_range, max_range), a bearing
     uniform in the field of view, and the id of a known landmark (``ids``) this scan did not
-    see (``seen``), so that it is never where it claims to be. Returns (ids, ranges,
+    see (``seen``): a wrong id, not a second sighting of a true one. Returns (ids, ranges,
     bearings). Every draw comes from ``rng``, the same number whatever the scan saw."""
     count = int(rng.poisson(rate_hz * scan_period))
     ranges = rng.uniform(0.05 * max_range, max_range, count)
