@@ -51,7 +51,8 @@ class Actuation:
         self._touching = False
         faults = sim.scenario.faults
         self._stalls = tuple(f for f in faults if f.kind == "wheel_stall")
-        self._kidnaps = [(i, f) for i, f in enumerate(faults) if f.kind == "kidnap"]
+        self._kidnaps = sorted(((i, f) for i, f in enumerate(faults) if f.kind == "kidnap"),
+                               key=lambda item: item[1].from_s)  # in the order they happen
         self.kidnaps: list[Kidnap] = []
 
     def monitor(self) -> TruthSample:
