@@ -375,6 +375,12 @@ class EstimatorsConfig:
         return tuple(spec.name for spec in self.run)
 
 
+def check_r_factors(low: float, high: float) -> None:
+    """An adaptive filter's bounds on R, as multiples of its initial R, in order."""
+    if low > high:
+        raise ValueError(f"r_min_factor: must not exceed r_max_factor ({high:g}), not {low:g}")
+
+
 FUZZY_INPUT_SETS = ("S", "MS", "ZE", "MB", "B")
 FUZZY_OUTPUT_SETS = ("RL", "R", "M", "I", "IL")
 Corners = tuple[float, float, float, float]
@@ -416,9 +422,7 @@ class FuzzyParams:
                                 doc="and at most this multiple")
 
     def __post_init__(self) -> None:
-        if self.r_min_factor > self.r_max_factor:
-            raise ValueError(f"r_min_factor: must not exceed r_max_factor "
-                             f"({self.r_max_factor:g}), not {self.r_min_factor:g}")
+        check_r_factors(self.r_min_factor, self.r_max_factor)
         for key in ("input_range", "output_range"):
             lo, hi = getattr(self, key)
             if not hi > lo:
@@ -452,9 +456,7 @@ class SageHusaParams:
                                 doc="and at most this multiple")
 
     def __post_init__(self) -> None:
-        if self.r_min_factor > self.r_max_factor:
-            raise ValueError(f"r_min_factor: must not exceed r_max_factor "
-                             f"({self.r_max_factor:g}), not {self.r_min_factor:g}")
+        check_r_factors(self.r_min_factor, self.r_max_factor)
 
 
 # -- planning, replanning and control ---------------------------------------------------------

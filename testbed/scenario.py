@@ -504,17 +504,15 @@ def load_scenario(path: Path, calibrated: bool = True) -> Scenario:
     lidar = _read_lidar(root.table("lidar"), rates)
     reference, reference_source = _read_reference(root.table("reference"))
     planner, replan = _read_planner(root.table("planner"), world, here)
-    _check_run_size(root, duration_s, rates.control_hz, len(_peek_estimators(root)))
+    robot = _read_robot(root.table("robot"), here)
+    controller = _read_controller(root.table("controller"), here)
+    estimators = _read_estimators(root.table("estimators"), lidar, here, calibrated)
+    _check_run_size(root, duration_s, rates.control_hz, len(estimators.run))
     scenario = Scenario(
         name=name, description=description, path=path, world=world, seed=seed,
         duration_s=duration_s, start=(start[0], start[1], start[2]), goal=(goal[0], goal[1]),
-        waypoints=waypoints,
-        rates=rates,
-        robot=_read_robot(root.table("robot"), here),
-        lidar=lidar,
-        controller=_read_controller(root.table("controller"), here),
-        estimators=_read_estimators(root.table("estimators"), lidar, here, calibrated),
-        planner=planner, replan=replan,
+        waypoints=waypoints, rates=rates, robot=robot, lidar=lidar, controller=controller,
+        estimators=estimators, planner=planner, replan=replan,
         reference=reference, reference_source=reference_source,
         faults=_read_faults(root, duration_s),
     )
@@ -524,13 +522,6 @@ def load_scenario(path: Path, calibrated: bool = True) -> Scenario:
 
 MAX_DURATION_S = 86_400.0  # [s] a day of simulated time
 MAX_RUN_ROWS = 10_000_000  # control ticks times estimators: about 1 GB of trace
-
-
-def _peek_estimators(root: Fields) -> list[Any]:
-    """The estimators a scenario runs, as its file lists them (checked later)."""
-    table = root.data.get("estimators", {})
-    run = table.get("run") if isinstance(table, dict) else None
-    return run if isinstance(run, list) else list(DEFAULT_ESTIMATORS)
 
 
 def _check_run_size(root: Fields, duration_s: float, control_hz: int, estimators: int) -> None:

@@ -32,6 +32,7 @@ import numpy as np
 from scipy.stats import chi2, wilcoxon
 
 from testbed import __version__
+from testbed.config import Scenario
 from testbed.errors import TestbedError
 from testbed.export import atomic_path, write_json, write_trajectories
 from testbed.metrics import nees
@@ -85,11 +86,11 @@ def run_one(scenario_path: str, seed: int, tum: str | None = None) -> RunRecord:
         return RunRecord(seed, {"seed": seed, "error": detail}, None)
 
 
-def fingerprint(scenario_path: Path) -> str:
+def fingerprint(scenario_path: Path, scenario: Scenario) -> str:
     """What made a sweep's runs, as a SHA-256: the scenario as its files say it (``extends``
-    resolved), its world's and its calibration's files, and the testbed's version. Each run
-    file keeps it, so that ``--resume`` never mixes runs of different scenarios or code."""
-    scenario = load_scenario(scenario_path)
+    resolved), its world's and its calibration's files (``scenario``: the file loaded), and
+    the testbed's version. Each run file keeps it, so that ``--resume`` never mixes runs of
+    different scenarios or code."""
     digest = hashlib.sha256()
     digest.update(json.dumps(scenario_document(scenario_path), sort_keys=True,
                              default=str).encode("utf-8"))
@@ -250,8 +251,8 @@ def sweep(scenario_path: Path, runs: int, out: Path, jobs: int | None = None, se
         raise TestbedError("--tum: writes on the workers' disks; use it with --executor local")
     if executor == "local" and address is not None:
         raise TestbedError("--address: is for --executor ray")
-    load_scenario(scenario_path)  # a bad scenario fails here, once, before any worker starts
-    made_by = fingerprint(scenario_path)
+    # a bad scenario fails here, once, before any worker starts
+    made_by = fingerprint(scenario_path, load_scenario(scenario_path))
     out.mkdir(parents=True, exist_ok=True)
     seeds = list(range(seed0, seed0 + runs))
     todo = [s for s in seeds if not (resume and _done(out, s, made_by))]

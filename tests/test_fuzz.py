@@ -151,7 +151,10 @@ def worlds(draw) -> dict[str, Any]:
     return document
 
 
-def _loads_or_says_why(load: Any, path: Path) -> None:
+def _loads_or_says_why(load: Any, folder: Path, document: dict[str, Any]) -> None:
+    """Write ``document`` as TOML and load it: it loads, or the error is one line."""
+    path = folder / "document.toml"
+    path.write_text(to_toml(document), encoding="utf-8")
     try:
         load(path)
     except TestbedError as err:
@@ -163,17 +166,13 @@ def _loads_or_says_why(load: Any, path: Path) -> None:
 @SETTINGS
 @given(document=scenarios())
 def test_any_scenario_loads_or_fails_with_one_line(tmp_path_factory, document):
-    path = tmp_path_factory.mktemp("fuzz") / "scenario.toml"
-    path.write_text(to_toml(document), encoding="utf-8")
-    _loads_or_says_why(load_scenario, path)
+    _loads_or_says_why(load_scenario, tmp_path_factory.mktemp("fuzz"), document)
 
 
 @SETTINGS
 @given(document=worlds())
 def test_any_world_loads_or_fails_with_one_line(tmp_path_factory, document):
-    path = tmp_path_factory.mktemp("fuzz") / "world.toml"
-    path.write_text(to_toml(document), encoding="utf-8")
-    _loads_or_says_why(load_world, path)
+    _loads_or_says_why(load_world, tmp_path_factory.mktemp("fuzz"), document)
 
 
 def test_the_fuzzer_writes_toml_the_loader_reads_back(tmp_path):

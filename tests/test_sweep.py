@@ -76,12 +76,17 @@ def test_the_same_sweep_twice_gives_the_same_summary_but_for_timing(swept, tmp_p
     assert _without_timing(again) == _without_timing(first)
 
 
+def _copy_runs(source, target, seeds) -> None:
+    """The run files of ``seeds`` from one sweep folder into another."""
+    for seed in seeds:
+        for suffix in ("json", "npz"):
+            (target / f"run-seed{seed}.{suffix}").write_bytes(
+                (source / f"run-seed{seed}.{suffix}").read_bytes())
+
+
 def test_resume_runs_only_what_is_missing(swept, tmp_path):
     out, first = swept
-    for seed in range(3):
-        for suffix in ("json", "npz"):
-            (tmp_path / f"run-seed{seed}.{suffix}").write_bytes(
-                (out / f"run-seed{seed}.{suffix}").read_bytes())
+    _copy_runs(out, tmp_path, range(3))
     before = (tmp_path / "run-seed0.json").stat().st_mtime_ns
     ran = []
     summary = sweep(find_scenario("paper_route3"), runs=4, out=tmp_path, jobs=1, resume=True,
@@ -258,10 +263,7 @@ def test_a_worker_that_dies_is_that_run_s_failure_and_the_sweep_goes_on(tmp_path
 
 def test_resume_refuses_the_runs_of_another_scenario_and_reruns_an_empty_file(swept, tmp_path):
     out, first = swept
-    for seed in range(4):
-        for suffix in ("json", "npz"):
-            (tmp_path / f"run-seed{seed}.{suffix}").write_bytes(
-                (out / f"run-seed{seed}.{suffix}").read_bytes())
+    _copy_runs(out, tmp_path, range(4))
     with pytest.raises(TestbedError, match="made by another scenario or testbed version"):
         sweep(find_scenario("paper_route2"), runs=4, out=tmp_path, jobs=1, resume=True)
     (tmp_path / "run-seed3.json").write_text("")  # a run cut short while it was written

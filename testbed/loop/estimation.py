@@ -166,11 +166,16 @@ class Estimation:
         return self.relocaliser.began_at if self.relocaliser is not None else 0.0
 
     @property
+    def relocalising(self) -> bool:
+        """Whether the in-loop estimator is lost and not yet set again."""
+        return self.relocaliser is not None and self.relocaliser.active
+
+    @property
     def holding(self) -> bool:
         """Whether the in-loop estimator is lost, or set again but not yet sure enough of
         itself (its position's and heading's standard deviations above ``resume_sigma_m``
         and ``resume_sigma_deg``): the robot should not drive on its estimate."""
-        return self.relocaliser is not None and (self.relocaliser.active or self._settling)
+        return self.relocalising or self._settling
 
     def process(self, k: int, readings: list[Reading]) -> None:
         """Predict every estimator with the tick's wheel distances (from the second tick on:
@@ -183,7 +188,8 @@ class Estimation:
                     began = time.process_time()
                     estimator.predict(reading.odometry)
                     self.cpu[name] += time.process_time() - began
-                if self.relocaliser is not None and self.relocaliser.active:
+                if self.relocalising:
+                    assert self.relocaliser is not None
                     self.relocaliser.move(reading.odometry, reading.t)
         for reading in readings:
             measurement = reading.measurement
@@ -192,7 +198,7 @@ class Estimation:
             for name, estimator in self.estimators.items():
                 rejected = int(getattr(estimator, "rejected", 0))
                 watched = (len(measurement) > 0 and name == self.in_loop_name
-                           and self.relocaliser is not None and not self.relocaliser.active)
+                           and self.relocaliser is not None and not self.relocalising)
                 prior = best_prior_nis(estimator, measurement) if watched else None
                 began = time.process_time()
                 estimator.update(measurement)
@@ -205,7 +211,7 @@ class Estimation:
                 if prior is not None and self.watchdogs[name].judge_lost(prior):
                     assert self.relocaliser is not None
                     self.relocaliser.begin(measurement.t)
-            if self.relocaliser is not None and self.relocaliser.active and len(measurement):
+            if self.relocalising and len(measurement):
                 self._relocalise(measurement)
             elif self._settling:
                 P = np.asarray(self.in_loop.P)

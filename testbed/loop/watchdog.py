@@ -39,24 +39,13 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.stats import chi2
 
 from testbed import models
 from testbed.config import WatchdogConfig
+from testbed.estimators.common import gate_threshold
 from testbed.models import Measurement
 
 Array = NDArray[np.float64]
-
-_QUANTILES: dict[tuple[float, int], float] = {}
-
-
-def chi2_quantile(probability: float, dof: int) -> float:
-    """``chi2.ppf(probability, dof)``, remembered (scipy's costs tens of microseconds)."""
-    key = (probability, dof)
-    if key not in _QUANTILES:
-        _QUANTILES[key] = float(chi2.ppf(probability, dof))
-    return _QUANTILES[key]
-
 
 def best_prior_nis(estimator: Any, measurement: Measurement) -> float:
     """How well the best of a measurement's items agrees with an estimate before it is
@@ -117,7 +106,7 @@ class Watchdog:
         gated_total = sum(entry[2] for entry in self._window)
         items_total = sum(entry[3] for entry in self._window)
         config = self.config
-        if ((dof > 0 and total > chi2_quantile(config.probability, dof))
+        if ((dof > 0 and total > gate_threshold(config.probability, dof))
                 or (gated_total >= config.min_gated
                     and gated_total > config.gated_share * items_total)):
             self.diverged_at = t
@@ -171,7 +160,7 @@ class Relocaliser:
         self.wheel_base = wheel_base
         self.min_observations = min_observations
         self.R = np.asarray(R, dtype=float)
-        self.gate = chi2_quantile(0.999 if gate_probability is None else gate_probability, 2)
+        self.gate = gate_threshold(0.999 if gate_probability is None else gate_probability)
         self.active = False
         self.began_at = 0.0  # [s]
         self._moved = np.zeros(3)  # where the robot is now, in the frame it began in
