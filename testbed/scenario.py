@@ -305,18 +305,24 @@ def _read_watchdog(f: Fields) -> WatchdogConfig:
     return config
 
 
+def _pose(f: Fields, key: str, largest_m: float = math.inf) -> tuple[float, float, float]:
+    """An [x, y, heading] array: x and y [m] within +/-``largest_m``, the heading in degrees
+    within +/-360, returned in radians."""
+    x, y, heading = f.vector(key, 3)
+    for i, (value, limit) in enumerate(((x, largest_m), (y, largest_m), (heading, 360.0))):
+        if abs(value) > limit:
+            unit = "degrees" if i == 2 else "m"
+            raise f.error(f"{key}[{i}]", f"must lie within +/-{limit:g} {unit}, not {value:g}")
+    return x, y, math.radians(heading)
+
+
 def _read_fault(f: Fields, duration_s: float) -> Fault:
     kind = f.string("kind", choices=FAULT_KINDS)
     if kind == "kidnap":
         at_s = f.number("at_s", minimum=0.0, maximum=duration_s)
-        dx, dy, dheading = f.vector("offset", 3)
-        for i, (value, limit) in enumerate(((dx, 100.0), (dy, 100.0), (dheading, 360.0))):
-            if abs(value) > limit:
-                unit = "degrees" if i == 2 else "m"
-                raise f.error(f"offset[{i}]", f"must lie within +/-{limit:g} {unit}, "
-                              f"not {value:g}")
+        dx, dy, dheading = _pose(f, "offset", largest_m=100.0)
         f.finish()
-        return Fault(kind, at_s, at_s, offset=(dx, dy, math.radians(dheading)))
+        return Fault(kind, at_s, at_s, offset=(dx, dy, dheading))
     from_s = f.number("from_s", minimum=0.0, maximum=duration_s)
     to_s = f.number("to_s", maximum=1e9)
     if to_s <= from_s:
@@ -492,7 +498,7 @@ def load_scenario(path: Path, calibrated: bool = True) -> Scenario:
     world = load_world(world_path)
     seed = root.integer("seed", 0, minimum=0)
     duration_s = root.number("duration_s", positive=True, maximum=MAX_DURATION_S)
-    start = root.vector("start", 3)
+    start = _pose(root, "start")  # x, y inside the bounds: _check_place
     goal = root.vector("goal", 2)
     waypoints = root.points("waypoints", [])
     footprint = world_footprint(world)

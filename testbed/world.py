@@ -66,7 +66,7 @@ def load_world(path: Path) -> World:
             if s <= 0:
                 raise f.error(f"size[{i}]", f"must be positive, not {s:g}")
         height = f.number("height", DEFAULT_HEIGHT, positive=True)
-        yaw = math.radians(f.number("yaw_deg", 0.0))
+        yaw = math.radians(f.number("yaw_deg", 0.0, minimum=-360.0, maximum=360.0))
         f.finish()
         where(f, "center", center)
         boxes.append(Box((center[0], center[1]), (size[0], size[1]), height, yaw))

@@ -36,7 +36,8 @@ def write(tmp_path: Path):
 
 @pytest.fixture
 def make_scenario(write):
-    """Build a Scenario from a world's TOML text and extra scenario lines."""
+    """Build a Scenario from a world's TOML text and extra scenario lines (``start`` as the
+    file gives it: x, y [m], heading [deg])."""
 
     def _make(world: str = OPEN_WORLD, start: tuple[float, float, float] = (0.0, 0.0, 0.0),
               goal: tuple[float, float] = (1.0, 0.0), extra: str = "",

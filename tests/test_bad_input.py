@@ -46,6 +46,9 @@ def _replace(text: str, old: str, new: str) -> str:
 
 WORLD_CASES = {
     "syntax error": (lambda w: w + "\n[[landmarks]\n", "", "not valid TOML"),
+    "box yaw beyond a turn": (lambda w: _replace(w, "size = [0.2, 0.2]",
+                                                 "size = [0.2, 0.2]\nyaw_deg = -720"),
+                              "boxes[0].yaw_deg", "must be at least -360"),
     "unknown key deep": (lambda w: _replace(w, "size = [0.2, 0.2]",
                                             "size = [0.2, 0.2]\nhieght = 1"),
                          "boxes[0].hieght", "unknown key (did you mean 'height'?)"),
@@ -92,6 +95,9 @@ SCENARIO_CASES = {
     "robot does not fit at the start": (lambda s: _replace(s, "start = [0.3, 0.3, 0.0]",
                                                            "start = [0.97, 0.3, 0.0]"),
                                         "start", "needs more than 0.043 m (the robot's radius"),
+    "start heading beyond a turn": (lambda s: _replace(s, "start = [0.3, 0.3, 0.0]",
+                                                       "start = [0.3, 0.3, 400.0]"),
+                                    "start[2]", "must lie within +/-360 degrees, not 400"),
     "unknown key deep": (lambda s: s + "[lidar]\nray_range_sigma = 0.1\n",
                          "lidar.ray_range_sigma", "did you mean 'ray_range_sigma_m'?"),
     "moved key": (lambda s: s + "[lidar]\nrange_sigma_m = 0.1\n", "lidar.range_sigma_m",

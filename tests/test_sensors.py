@@ -132,7 +132,8 @@ def test_landmark_observation_matches_the_true_range_and_bearing(make_scenario, 
     bearing = theta + math.radians(20)
     pole = lidar + 0.3 * np.array([math.cos(bearing), math.sin(bearing)])
     world = _world_with([(3, *pole.round(6))])
-    with Simulation(make_scenario(world=world, start=pose, goal=(1.5, 1.5))) as sim:
+    start = (x, y, math.degrees(theta))  # the file gives the heading in degrees
+    with Simulation(make_scenario(world=world, start=start, goal=(1.5, 1.5))) as sim:
         true_pose = sim.robot.pose()
         _, seen = lidar_of(sim).scan()
     assert list(seen.ids) == [3]
