@@ -18,26 +18,44 @@ from testbed.errors import TestbedError
 from testbed.network import rerun_viewer_url, unreachable
 
 if TYPE_CHECKING:  # the simulation's modules load inside main(), so a Ctrl-C while they load
-    from testbed.run import Progress  # is one line like any other
+    from testbed.run import Progress, Status  # is one line like any other
 
 EXIT_FAILED = 1  # the command ran, and what it ran failed
 EXIT_USAGE = 2
 
 
 def _terminal_progress(label: str) -> Progress | None:
-    """A one-line progress display on stderr, when stderr is a terminal."""
+    """A one-line progress display on stderr, when stderr is a terminal: the phase, the
+    distance along the route over its length, the simulated time."""
     if not sys.stderr.isatty():
         return None
-    last = [0.0]
+    sys.stderr.write(f"{label}: setting up the world and the robot")
+    sys.stderr.flush()
+    last = [0.0, ""]
 
-    def show(t: float, limit: float) -> None:
+    def show(status: Status) -> None:
         now = time.monotonic()
-        if now - last[0] >= 0.1:
-            last[0] = now
-            sys.stderr.write(f"\r{label}: {t:6.2f} / {limit:.1f} s simulated")
-            sys.stderr.flush()
+        if now - last[0] < 0.1 and status.phase == last[1]:
+            return
+        last[:] = [now, status.phase]
+        sys.stderr.write(f"\r\033[K{label}: {status_line(status)}")
+        sys.stderr.flush()
 
     return show
+
+
+def status_line(status: Status) -> str:
+    """One line of where a run is, at most 80 characters past the label."""
+    clock = f"{status.t:.1f} of {status.limit_s:.0f} s simulated"
+    if status.phase == "planning":
+        if status.t == 0.0:
+            return "planning the route"
+        return f"replanning at {status.along_m:.2f} m along the route, {clock}"
+    if status.phase == "relocalising":
+        return f"lost, relocalising at {status.along_m:.2f} m along the route, {clock}"
+    share = status.along_m / status.route_m if status.route_m > 0 else 0.0
+    return (f"{status.along_m:5.2f} / {status.route_m:.2f} m along the route ({share:4.0%}), "
+            f"{clock}")
 
 
 def _clear_progress() -> None:

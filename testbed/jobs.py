@@ -70,14 +70,14 @@ def run_job(scenario: str | None, seed: int | None = None, record: Path | None =
                          (tum_dir, True)):
         if path is not None:
             check_writable(path, folder)
-    with ClosedLoop(loaded, seed) as loop:
+    with ClosedLoop(loaded, seed, progress=progress) as loop:
         recorder = None
         if record is not None or viewer is not None:
             from testbed.recording import RunRecorder  # rerun is only loaded when asked
 
             recorder = _writing(record, lambda: RunRecorder(loop, record, viewer))
         try:
-            loop.run(progress, None if recorder is None else recorder.tick)
+            loop.run(None if recorder is None else recorder.tick)
             result = loop.result()
         except BaseException as err:
             if recorder is not None:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from types import TracebackType
 
 import numpy as np
@@ -30,9 +31,21 @@ from testbed.loop.trace import RunResult, Trace
 from testbed.loop.watchdog import Relocaliser
 from testbed.sim import Simulation
 
-__all__ = ["ClosedLoop", "Progress", "RunResult", "run_scenario"]
+__all__ = ["ClosedLoop", "Progress", "RunResult", "Status", "run_scenario"]
 
-Progress = Callable[[float, float], None]  # (sim time, time limit) [s]
+
+@dataclass(frozen=True)
+class Status:
+    """Where a run is, for a progress display."""
+
+    phase: str  # "planning" (the first plan or a replan), "driving" or "relocalising"
+    t: float  # [s] simulated
+    limit_s: float  # [s] the scenario's time limit
+    along_m: float  # [m] how far the robot (truly) is along the route
+    route_m: float  # [m] the route's length as it stands: along so far plus the latest plan
+
+
+Progress = Callable[[Status], None]
 
 
 class ClosedLoop:
@@ -44,11 +57,12 @@ class ClosedLoop:
     lab with motion capture (``testbed calibrate``); the estimators still run beside it."""
 
     def __init__(self, scenario: Scenario, seed: int | None = None,
-                 steer_by_truth: bool = False) -> None:
+                 steer_by_truth: bool = False, progress: Progress | None = None) -> None:
         self.began = time.perf_counter()
         self.scenario = scenario
         self.seed = seed = scenario.seed if seed is None else seed
         self.steer_by_truth = steer_by_truth
+        self.progress = progress
         self.dt = dt = 1.0 / scenario.rates.control_hz
         self.ticks = math.floor(scenario.duration_s * scenario.rates.control_hz + 1e-9)
         self.sim = sim = Simulation(scenario, seed)
@@ -66,20 +80,24 @@ class ClosedLoop:
                 build_estimators(scenario.estimators, x0, wheel_base, dt, self.sensing.noise,
                                  seed, scenario.path, scenario.friction_at),
                 scenario.estimators.in_loop, watchdog, relocaliser)
-            self.navigation = Navigation(scenario, geometry.radius, geometry.wheel_base, dt, seed)
+            self.navigation = Navigation(scenario, geometry.radius, geometry.wheel_base, dt, seed,
+                                         None if progress is None else self._planning)
             self.actuation = Actuation(sim)
             self.trace = Trace(scenario, seed, self.ticks + 1, self.estimation.estimators)
         except BaseException:
             sim.close()
             raise
 
-    def run(self, progress: Progress | None = None,
-            on_row: Callable[[], None] | None = None) -> None:
+    def _planning(self, t: float, along_m: float, route_m: float) -> None:
+        assert self.progress is not None
+        self.progress(Status("planning", t, self.scenario.duration_s, along_m, route_m))
+
+    def run(self, on_row: Callable[[], None] | None = None) -> None:
         """Every tick, until the robot is at rest at the goal or the time limit; ``on_row`` is
         called each time a tick's row of the trace is complete (a recording streams them)."""
         scenario, dt, ticks = self.scenario, self.dt, self.ticks
         sensing, estimation, navigation = self.sensing, self.estimation, self.navigation
-        actuation, trace = self.actuation, self.trace
+        actuation, trace, progress = self.actuation, self.trace, self.progress
         for k in range(ticks + 1):
             t = k * dt
             readings = sensing.read(k, t)
@@ -87,7 +105,9 @@ class ClosedLoop:
             truth = actuation.monitor()
             trace.record(t, readings, truth, estimation)
             if progress is not None:
-                progress(t, scenario.duration_s)
+                progress(Status("relocalising" if estimation.holding else "driving", t,
+                                scenario.duration_s, navigation.along(truth.pose),
+                                navigation.route_m))
             if navigation.finished(t) or k == ticks:
                 trace.command((0.0, 0.0), navigation.target)
                 if on_row is not None:
@@ -123,6 +143,6 @@ def run_scenario(scenario: Scenario, seed: int | None = None,
                  progress: Progress | None = None, steer_by_truth: bool = False) -> RunResult:
     """Run ``scenario`` headless with ``seed`` (default: the scenario's) and return the result
     (:class:`ClosedLoop`, set up, run and gathered)."""
-    with ClosedLoop(scenario, seed, steer_by_truth) as loop:
-        loop.run(progress)
+    with ClosedLoop(scenario, seed, steer_by_truth, progress) as loop:
+        loop.run()
         return loop.result()

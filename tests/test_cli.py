@@ -16,9 +16,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from testbed.cli import main
+from testbed.cli import main, status_line
 from testbed.export import read_tum
 from testbed.metrics import error_summary
+from testbed.run import Status
 
 from .conftest import DATA
 
@@ -189,11 +190,37 @@ def test_list_names_the_shipped_files_and_every_component(capsys):
                          "controllers: follower"]
 
 
+def test_progress_tells_the_planning_then_the_distance_along_the_route(tmp_path):
+    from testbed.jobs import run_job
+
+    planned = tmp_path / "planned.toml"  # short.toml, its route planned
+    planned.write_text((DATA / "short.toml").read_text().replace("waypoints = [[1.6, 0.4]]\n",
+                                                                 ""))
+    seen: list[Status] = []
+    result, _ = run_job(str(planned), json_path=tmp_path / "r.json", progress=seen.append)
+    assert result.summary.goal_reached and len(result.plans) == 1
+    assert seen[0] == Status("planning", 0.0, result.scenario.duration_s, 0.0, 0.0)
+    driving = [s for s in seen if s.phase == "driving"]
+    assert len(driving) == len(seen) - 1 and driving[0].t == 0.0
+    route = result.summary.path_length_m
+    assert all(s.route_m == route for s in driving)
+    along = np.array([s.along_m for s in driving])
+    assert along[0] < 0.02 and route - along[-1] < 0.05  # from the start to the goal
+    assert np.all(np.diff(along) > -0.005)  # it only moves on (the pose jitters)
+    assert status_line(driving[-1]).startswith(f"{along[-1]:5.2f} / {route:.2f} m along the "
+                                               "route (")
+    assert status_line(seen[0]) == "planning the route"
+    lost = Status("relocalising", 20.04, 60.0, 2.5, 6.0)
+    assert status_line(lost) == "lost, relocalising at 2.50 m along the route, 20.0 of 60 s " \
+        "simulated"
+    assert len(status_line(Status("planning", 86_399.0, 86_400.0, 9999.99, 9999.99))) <= 80
+
+
 def test_an_interrupted_run_leaves_a_valid_recording_up_to_then(tmp_path):
     from testbed.jobs import run_job
 
-    def interrupt_at_two_seconds(t: float, limit: float) -> None:
-        if t >= 2.0:
+    def interrupt_at_two_seconds(status: Status) -> None:
+        if status.t >= 2.0:
             raise KeyboardInterrupt
 
     rrd, json_path = tmp_path / "cut.rrd", tmp_path / "cut.json"

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -98,9 +99,13 @@ class Navigation:
     """Where the robot goes and how: the route, the replans, the controller."""
 
     def __init__(self, scenario: Scenario, robot_radius: float, wheel_base: float, dt: float,
-                 seed: int) -> None:
+                 seed: int, on_plan: Callable[[float, float, float], None] | None = None) -> None:
+        """``on_plan(t, along_m, route_m)`` is called as each plan begins, for a progress
+        display (:meth:`along` and :attr:`route_m` as they stand)."""
         self.scenario = scenario
         self.seed = seed
+        self.on_plan = on_plan
+        self.route_m = 0.0  # [m] the route's length as it stands: along it so far + the plan
         self.replan = scenario.replan
         self.goal = np.asarray(scenario.goal, dtype=float)
         self._goal_x, self._goal_y = self.goal.tolist()
@@ -113,6 +118,7 @@ class Navigation:
         if scenario.waypoints:
             route = np.array(scenario.route, dtype=float)
             self.route_length = path_length(np.array([scenario.start[:2], *scenario.route]))
+            self.route_m = self.route_length
         else:
             self.cspace = configuration_space(scenario, robot_radius)
             check_plannable(scenario, self.cspace)
@@ -122,7 +128,7 @@ class Navigation:
                 raise ConfigError(scenario.path, "planner", f"{scenario.planner.spec.name} "
                                   "found no path from the start to the goal")
             route = first.path[1:]
-            self.route_length = first.length
+            self.route_length = self.route_m = first.length
         self.controller.follow(route, start)
         self.wheel_base = wheel_base
         self.arrived_at: float | None = None  # [s]
@@ -131,12 +137,24 @@ class Navigation:
     def _plan(self, t: float, here: tuple[float, float]) -> Plan | None:
         """A plan from ``here`` (recorded), or None if the planner found no exact path."""
         spec = self.scenario.planner.spec
+        along = self.along(here) if self.plans else 0.0
+        if self.on_plan is not None:
+            self.on_plan(t, along, self.route_m)
         began = time.perf_counter()
         plan = self.planner.plan(here, self.scenario.goal, plan_seed(self.seed, len(self.plans)))
         if not plan.exact:
             return None
         self.plans.append(PlanRecord(t, plan, spec.name, time.perf_counter() - began))
+        self.route_m = along + plan.length
         return plan
+
+    def along(self, position: Sequence[float]) -> float:
+        """How far [m] ``position`` is along the route, 0 to :attr:`route_m`: the route's
+        length less what is still to drive (to the controller's next waypoint, then on)."""
+        ahead = self.controller.remaining()[1:]
+        to_go = math.hypot(float(position[0]) - float(ahead[0][0]),
+                           float(position[1]) - float(ahead[0][1])) + path_length(ahead)
+        return min(max(self.route_m - to_go, 0.0), self.route_m)
 
     @property
     def target(self) -> Array:
