@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from testbed import __version__, resources
-from testbed.errors import TestbedError
+from testbed.errors import Interrupted, TestbedError
 from testbed.network import rerun_viewer_url, unreachable
 
 if TYPE_CHECKING:  # the simulation's modules load inside main(), so a Ctrl-C while they load
@@ -284,8 +284,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except TestbedError as err:
         print(f"testbed: error: {err}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("testbed: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as interrupt:
+        kept = f"; {interrupt.kept}" if isinstance(interrupt, Interrupted) else ""
+        print(f"testbed: interrupted{kept}", file=sys.stderr)
         return 130
 
 

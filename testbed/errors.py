@@ -11,6 +11,16 @@ class TestbedError(Exception):
     __test__ = False  # not a pytest test class, whatever its name
 
 
+class Interrupted(KeyboardInterrupt):
+    """An interrupt (Ctrl-C) that says what it left behind (``kept``, for example "3 of 20 runs
+    are in runs/"); the command line prints ``testbed: interrupted; <kept>`` and exits with
+    130."""
+
+    def __init__(self, kept: str) -> None:
+        super().__init__(kept)
+        self.kept = kept
+
+
 class ConfigError(TestbedError):
     """A world or scenario file that is missing, malformed or inconsistent.
 

@@ -10,7 +10,7 @@ from typing import TypeVar
 
 from testbed import resources
 from testbed.config import World
-from testbed.errors import TestbedError
+from testbed.errors import Interrupted, TestbedError
 from testbed.export import write_json, write_trajectories
 from testbed.run import ClosedLoop, Progress, RunResult
 from testbed.scenario import find_scenario, load_scenario
@@ -82,6 +82,8 @@ def run_job(scenario: str | None, seed: int | None = None, record: Path | None =
         except BaseException as err:
             if recorder is not None:
                 _writing(record or json_path, lambda error=err: recorder.stop(error))
+                if isinstance(err, KeyboardInterrupt) and record is not None:
+                    raise Interrupted(f"the recording up to then is in {record}") from None
             raise
         if recorder is not None:
             _writing(record or json_path, lambda: recorder.finish(result))
@@ -147,11 +149,16 @@ def calibrate_shipped_job(runs: int, jobs: int | None = None,
     from testbed.calibrate import calibrate, shipped_calibrations, write_calibration
 
     _check_calibration_counts(runs, jobs)
-    written = []
-    for source, target in shipped_calibrations():
-        found = calibrate(source, runs, jobs, progress)
-        _writing(target, lambda found=found, target=target: write_calibration(found, target))
-        written.append(target)
+    written: list[Path] = []
+    try:
+        for source, target in shipped_calibrations():
+            found = calibrate(source, runs, jobs, progress)
+            _writing(target, lambda found=found, target=target: write_calibration(found, target))
+            written.append(target)
+    except KeyboardInterrupt:
+        if not written:
+            raise
+        raise Interrupted(f"{', '.join(map(str, written))} written before it") from None
     return written
 
 

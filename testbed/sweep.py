@@ -33,7 +33,7 @@ from scipy.stats import chi2, wilcoxon
 
 from testbed import __version__
 from testbed.config import Scenario
-from testbed.errors import TestbedError
+from testbed.errors import Interrupted, TestbedError
 from testbed.export import atomic_path, write_json, write_trajectories
 from testbed.metrics import nees
 from testbed.network import unreachable
@@ -271,10 +271,16 @@ def sweep(scenario_path: Path, runs: int, out: Path, jobs: int | None = None, se
     if todo:
         tum = None if tum_dir is None else str(tum_dir)
         tasks: list[Task] = [(str(scenario_path), seed, tum) for seed in todo]
-        if executor == "ray":
-            _run_on_ray(tasks, address, done)
-        else:
-            _run_local(tasks, jobs, done)
+        try:
+            if executor == "ray":
+                _run_on_ray(tasks, address, done)
+            else:
+                _run_local(tasks, jobs, done)
+        except KeyboardInterrupt:
+            if not finished:
+                raise
+            raise Interrupted(f"{finished} of {len(seeds)} runs are in {out} (--resume runs "
+                              "the rest)") from None
     summary = summarize(out, seeds)
     write_json(out / "summary.json", summary.to_json())
     return summary

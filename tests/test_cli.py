@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from testbed.cli import main, status_line
+from testbed.errors import Interrupted
 from testbed.export import read_tum
 from testbed.metrics import error_summary
 from testbed.run import Status
@@ -224,7 +225,7 @@ def test_an_interrupted_run_leaves_a_valid_recording_up_to_then(tmp_path):
             raise KeyboardInterrupt
 
     rrd, json_path = tmp_path / "cut.rrd", tmp_path / "cut.json"
-    with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(Interrupted, match=f"^the recording up to then is in {rrd}$"):
         run_job(str(DATA / "short.toml"), record=rrd, json_path=json_path,
                 progress=interrupt_at_two_seconds)
     subprocess.run([RERUN, "rrd", "verify", str(rrd)], check=True, capture_output=True,
@@ -237,6 +238,18 @@ def test_an_interrupted_run_leaves_a_valid_recording_up_to_then(tmp_path):
                              text=True, timeout=120, check=True).stdout
     assert "The run was interrupted, at t = 1.98 s" in listing
     assert not json_path.exists() and not list(tmp_path.glob(".*.tmp"))
+
+
+def test_an_interrupt_is_one_line_naming_what_it_kept(monkeypatch, capsys):
+    import testbed.jobs
+
+    def interrupted(*args, **kwargs):
+        raise Interrupted("the recording up to then is in cut.rrd")
+
+    monkeypatch.setattr(testbed.jobs, "run_job", interrupted)
+    assert main(["run", "paper", "--quiet"]) == 130
+    assert capsys.readouterr().err == ("testbed: interrupted; the recording up to then is in "
+                                       "cut.rrd\n")
 
 
 def test_a_run_streams_its_recording_to_a_viewer(tmp_path):

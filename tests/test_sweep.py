@@ -318,7 +318,10 @@ def test_workers_end_with_the_driver_however_it_ends(tmp_path, how):
     driver.stderr.close()
     if how == "SIGINT":  # promptly, in one line, with the runs finished so far kept
         assert code == 130
-        assert message == "testbed: interrupted"
+        kept = len(list(tmp_path.glob("run-seed*.json")))
+        assert message == ("testbed: interrupted" if not kept else
+                           f"testbed: interrupted; {kept} of 6 runs are in {tmp_path} "
+                           "(--resume runs the rest)")
         assert not list(tmp_path.glob("*.tmp*"))
     time.sleep(1.0)
     for pid in workers:  # gone, or a zombie waiting for its parent's end
