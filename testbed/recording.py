@@ -38,6 +38,7 @@ from testbed.cspace import ConfigurationSpace, inflated_outlines
 from testbed.export import atomic_path, temporary_beside
 from testbed.footprint import rectangle_of
 from testbed.geometry import quaternion_from_yaw
+from testbed.legends import LegendPlace, place_legends
 from testbed.loop.estimation import DiagnosticSeries
 from testbed.loop.navigation import PlanRecord
 from testbed.loop.trace import RunResult, estimator_colours
@@ -190,17 +191,23 @@ def log_fault_schedule(rec: rr.RecordingStream, scenario: Scenario) -> None:
             events = [(fault.from_s, f"{fault.label}: the robot is lifted and set down "
                        f"{math.hypot(fault.offset[0], fault.offset[1]):.3f} m and "
                        f"{math.degrees(fault.offset[2]):.0f} deg away")]
-            steps = ([max(fault.from_s - 1e-3, 0.0), fault.from_s, fault.from_s + 0.1],
-                     [0.0, 1.0, 0.0])
         else:
             events = [(fault.from_s, f"{fault.label} begins"), (fault.to_s, f"{fault.label} ends")]
-            steps = ([max(fault.from_s - 1e-3, 0.0), fault.from_s, fault.to_s,
-                      fault.to_s + 1e-3], [0.0, 1.0, 1.0, 0.0])
         for t, text in events:
             rec.set_time(TIMELINE, duration=t)
             rec.log("faults/log", rr.TextLog(text, level=rr.TextLogLevel.WARN))
-        _scalars(rec, path, np.array(steps[0]), np.array(steps[1]))
+        _scalars(rec, path, *fault_steps(fault))
     rec.reset_time()
+
+
+def fault_steps(fault: Fault) -> tuple[np.ndarray, np.ndarray]:
+    """The fault's step series, times [s] and values: 1 while it lasts (a kidnap: for 0.1 s
+    at its moment), 0 just before and after."""
+    before = max(fault.from_s - 1e-3, 0.0)
+    if fault.kind == "kidnap":
+        return np.array([before, fault.from_s, fault.from_s + 0.1]), np.array([0.0, 1.0, 0.0])
+    return (np.array([before, fault.from_s, fault.to_s, fault.to_s + 1e-3]),
+            np.array([0.0, 1.0, 1.0, 0.0]))
 
 
 def log_faults(rec: rr.RecordingStream, result: RunResult) -> None:
@@ -415,8 +422,7 @@ class RunRecorder:
         try:
             self._send()
             log_end(self.rec, result)
-            self.rec.send_blueprint(blueprint(result.scenario.world, diagnostic_keys(result),
-                                              bool(result.scenario.faults)))
+            self.rec.send_blueprint(run_blueprint(result))
         finally:
             self._close()
 
@@ -474,16 +480,74 @@ def diagnostic_keys(result: RunResult) -> dict[str, list[str]]:
     return keys
 
 
+def plot_legends(result: RunResult) -> dict[str, LegendPlace]:
+    """Where each time-series plot's legend goes, and the ranges it needs, so that it covers
+    none of the run's data, the plots sharing one time axis (:mod:`testbed.legends`); keyed
+    by the plot's origin, a diagnostic's plot by ``diagnostics/<key>``."""
+    t = result.times
+    series: dict[str, list[tuple[Any, Any]]] = {"errors/position": [], "wheels": [],
+                                                "encoders": [], "faults/active": []}
+    labels: dict[str, list[str]] = {key: [] for key in series}
+    for name, estimate in result.estimates.items():
+        errors = pose_errors(result.truth, estimate)
+        series["errors/position"].append((t, np.hypot(errors[:, 0], errors[:, 1])))
+        labels["errors/position"].append(name)
+    commands, speeds, encoders = result.wheel_commands, result.wheel_speeds, result.encoders
+    signals = (commands[:, 0], speeds[:, 0], commands[:, 1], speeds[:, 1], encoders[:, 0],
+               encoders[:, 1])  # in the order of SIGNAL_STYLES
+    for (path, _, label), values in zip(SIGNAL_STYLES, signals, strict=True):
+        plot = path.split("/")[0]
+        series[plot].append((t[:len(values)], values))
+        labels[plot].append(label)
+    for fault in result.scenario.faults:
+        series["faults/active"].append(fault_steps(fault))
+        labels["faults/active"].append(fault.label)
+    for key, names in diagnostic_keys(result).items():
+        plot = f"diagnostics/{key}"
+        series[plot] = [(result.diagnostics[name][key].times,
+                         result.diagnostics[name][key].values) for name in names]
+        labels[plot] = names
+    span = (float(t[0]), float(t[-1])) if len(t) else (0.0, 0.0)
+    return place_legends({plot: (series[plot], labels[plot]) for plot in series}, span)
+
+
+VIEW_TABS = ("world", "map", "results")  # the right-hand tabs, as ``tab`` names them
+
+
+def run_blueprint(result: RunResult, tab: str = "world") -> rrb.Blueprint:
+    """The layout of a whole run's recording, ``tab`` in front (:func:`blueprint`), each
+    plot's legend where it covers no data (:func:`plot_legends`)."""
+    return blueprint(result.scenario.world, diagnostic_keys(result),
+                     bool(result.scenario.faults), tab, plot_legends(result))
+
+
+def _plot(origin: str, name: str, legends: dict[str, LegendPlace] | None, key: str = "",
+          contents: list[str] | None = None) -> rrb.TimeSeriesView:
+    """A time-series view, its legend in the corner ``legends`` gives for ``key`` (default:
+    the origin) with the y range it needs; without ``legends``, top left."""
+    place = (legends or {}).get(key or origin, LegendPlace("LeftTop"))
+    axis_y = None if place.y_range is None else rrb.ScalarAxis(range=place.y_range)
+    axis_x = None if place.t_range is None else rrb.TimeAxis(view_range=rrb.TimeRange(
+        start=rrb.TimeRangeBoundary.absolute(seconds=place.t_range[0]),
+        end=rrb.TimeRangeBoundary.absolute(seconds=place.t_range[1])))
+    return rrb.TimeSeriesView(origin=origin, name=name, axis_x=axis_x, axis_y=axis_y,
+                              contents=contents if contents is not None else "$origin/**",
+                              plot_legend=rrb.PlotLegend(
+                                  corner=getattr(rrb.Corner2D, place.corner), visible=True))
+
+
 def blueprint(world: World, diagnostics: dict[str, list[str]] | None = None,
-              faults: bool = False) -> rrb.Blueprint:
-    """The layout a recording opens with. On the left the time series, each panel tall
-    enough for its legend to list every series, in the corner where the series seldom run:
+              faults: bool = False, tab: str = "world",
+              legends: dict[str, LegendPlace] | None = None) -> rrb.Blueprint:
+    """The layout a recording opens with. On the left the time series, each legend listing
+    every series, in the corner and with the y range ``legends`` gives (top left and the
+    data's own range without it; :func:`plot_legends` finds them from a whole run):
     the position errors; a tab for each diagnostic the estimators report; the wheels' speeds,
     the encoders' increments and (with ``faults``) the faults' log and times as tabs. On the
     right the world, looked at from behind its lower edge, without the planner's tree and the
     inflated outlines; a second tab, "map (from above)", looking straight down on it with
-    them; and the results, whole, in a third. Without ``diagnostics`` (None), the world
-    alone."""
+    them; and the results, whole, in a third. ``tab`` (one of :data:`VIEW_TABS`) is the one
+    in front. Without ``diagnostics`` (None), the world alone."""
     (x0, y0), (x1, y1) = world.bounds_min, world.bounds_max
     centre = ((x0 + x1) / 2, (y0 + y1) / 2, 0.0)
     span = max(x1 - x0, y1 - y0)
@@ -495,31 +559,26 @@ def blueprint(world: World, diagnostics: dict[str, list[str]] | None = None,
         origin="world", name="map (from above)",
         eye_controls=rrb.EyeControls3D(position=(centre[0], centre[1], 1.25 * span),
                                        look_target=centre, eye_up=(0, 1, 0)))
+    front = VIEW_TABS.index(tab)
     if diagnostics is None:
-        return rrb.Blueprint(rrb.Tabs(world_view, map_view), collapse_panels=True)
-    legend = rrb.PlotLegend(corner=rrb.Corner2D.LeftTop, visible=True)
-    panels = [rrb.TimeSeriesView(origin="diagnostics", name=f"{key} ({', '.join(names)})",
-                                 contents=[f"+ $origin/{name}/{key}" for name in names],
-                                 plot_legend=legend)
+        return rrb.Blueprint(rrb.Tabs(world_view, map_view, active_tab=min(front, 1)),
+                             collapse_panels=True)
+    panels = [_plot("diagnostics", f"{key} ({', '.join(names)})", legends, f"diagnostics/{key}",
+                    [f"+ $origin/{name}/{key}" for name in names])
               for key, names in diagnostics.items()]
-    rows: list[Any] = [rrb.TimeSeriesView(origin="errors/position", name="position error [m]",
-                                          plot_legend=legend)]
+    rows: list[Any] = [_plot("errors/position", "position error [m]", legends)]
     if panels:
         rows.append(rrb.Tabs(*panels))  # one tab per diagnostic, in one row
-    signals = [rrb.TimeSeriesView(origin="wheels", name="wheel rim speeds [m/s]",
-                                  plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.RightBottom,
-                                                             visible=True)),
-               rrb.TimeSeriesView(origin="encoders", name="encoder increments [m]",
-                                  plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.RightBottom,
-                                                             visible=True))]
+    signals: list[Any] = [_plot("wheels", "wheel rim speeds [m/s]", legends),
+                          _plot("encoders", "encoder increments [m]", legends)]
     if faults:
         signals += [rrb.TextLogView(origin="faults/log", name="faults"),
-                    rrb.TimeSeriesView(origin="faults/active", name="faults in force",
-                                       plot_legend=legend)]
+                    _plot("faults/active", "faults in force", legends)]
     rows.append(rrb.Tabs(*signals))
     side = rrb.Vertical(*rows)
     summary = rrb.TextDocumentView(origin="summary", name="results")
-    return rrb.Blueprint(rrb.Horizontal(side, rrb.Tabs(world_view, map_view, summary),
+    return rrb.Blueprint(rrb.Horizontal(side, rrb.Tabs(world_view, map_view, summary,
+                                                       active_tab=front),
                                         column_shares=[1, 2]), collapse_panels=True)
 
 
