@@ -54,7 +54,9 @@ class ClosedLoop:
     :meth:`run` then drives it tick by tick and :meth:`result` gathers what it produced.
 
     With ``steer_by_truth`` the controller and the replanning follow the true pose, as in a
-    lab with motion capture (``testbed calibrate``); the estimators still run beside it."""
+    lab with motion capture (``testbed calibrate``); the estimators still run beside it.
+    ``progress``, if given, gets a :class:`Status` as each plan begins (the first one while
+    the loop is set up) and at every tick."""
 
     def __init__(self, scenario: Scenario, seed: int | None = None,
                  steer_by_truth: bool = False, progress: Progress | None = None) -> None:
