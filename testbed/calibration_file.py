@@ -16,6 +16,7 @@ from typing import Any
 
 from testbed.config import DEFAULT_PROCESS_NOISE, Calibration, Kinematics, ProcessNoiseConfig
 from testbed.tomlfields import Fields, load_toml
+from testbed.tomlwrite import toml_text
 
 
 def read_calibration(path: Path) -> Calibration:
@@ -48,37 +49,7 @@ def read_calibration(path: Path) -> Calibration:
                        math.radians(bearing_bias), kinematics, process)
 
 
-def _toml_value(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        if not math.isfinite(value):
-            raise ValueError(f"a calibration value is not finite: {value}")
-        return repr(value)
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(value, list | tuple):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    raise TypeError(f"cannot write {type(value).__name__} to a calibration file")
-
-
-def _toml_table(lines: list[str], name: str, table: dict[str, Any]) -> None:
-    plain = {k: v for k, v in table.items() if not isinstance(v, dict)}
-    nested = {k: v for k, v in table.items() if isinstance(v, dict)}
-    lines.append(f"[{name}]")
-    lines.extend(f"{key} = {_toml_value(value)}" for key, value in plain.items())
-    lines.append("")
-    for key, value in nested.items():
-        _toml_table(lines, f"{name}.{key}", value)
-
-
 def calibration_text(header: str, tables: dict[str, dict[str, Any]]) -> str:
     """A calibration file's text: ``header`` as comment lines, then each table in order
     (nested dicts become sub-tables)."""
-    lines = [f"# {line}".rstrip() for line in header.splitlines()] + [""]
-    for name, table in tables.items():
-        _toml_table(lines, name, table)
-    return "\n".join(lines).rstrip("\n") + "\n"
-
+    return toml_text(header, tables=tables)

@@ -184,6 +184,17 @@ def _cmd_worlds_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_worlds_import(args: argparse.Namespace) -> int:
+    from testbed.jobs import import_map_job
+
+    world = import_map_job(args.map, args.out, args.landmarks, args.spacing, args.unknown,
+                           args.clearance, args.friction)
+    (x0, y0), (x1, y1) = world.bounds_min, world.bounds_max
+    print(f"wrote {args.out}: {x1 - x0:g} x {y1 - y0:g} m, {len(world.boxes)} boxes, "
+          f"{len(world.landmarks)} landmarks")
+    return 0
+
+
 def _cmd_view(args: argparse.Namespace) -> int:
     from testbed.jobs import view_recording
 
@@ -265,6 +276,24 @@ def _parser() -> argparse.ArgumentParser:
     show.add_argument("file", metavar="FILE", help="world file or shipped name")
     show.add_argument("--record", type=Path, required=True, metavar="FILE.rrd")
     show.set_defaults(handler=_cmd_worlds_show)
+    importer = world_verbs.add_parser("import", help="make a world from a ROS map_server map "
+                                                     "(YAML and PGM or PNG)")
+    importer.add_argument("map", type=Path, metavar="MAP.yaml")
+    importer.add_argument("--out", type=Path, required=True, metavar="WORLD.toml")
+    importer.add_argument("--landmarks", choices=("skeleton", "grid", "none"),
+                          default="skeleton", help="where the poles go (default: along the "
+                                                   "free space's medial axis)")
+    importer.add_argument("--spacing", type=float, default=0.5, metavar="M",
+                          help="least distance between poles [m] (default 0.5: the lidar "
+                               "reaches 0.5 m)")
+    importer.add_argument("--clearance", type=float, default=0.35, metavar="M",
+                          help="least distance from a pole to anything blocked [m] "
+                               "(default 0.35)")
+    importer.add_argument("--unknown", choices=("occupied", "free"), default="occupied",
+                          help="what unknown cells are (default: occupied)")
+    importer.add_argument("--friction", type=float, default=0.8, metavar="MU",
+                          help="the floor's friction coefficient (default 0.8)")
+    importer.set_defaults(handler=_cmd_worlds_import)
 
     view = verbs.add_parser("view", help="open a recording in the Rerun viewer (at a desk)")
     view.add_argument("file", type=Path, metavar="FILE.rrd")

@@ -148,6 +148,7 @@ class World:
     cylinders: tuple[Cylinder, ...]
     landmarks: tuple[Landmark, ...]
     zones: tuple[FrictionZone, ...]
+    source_map: Path | None = None  # the map_server YAML it was imported from, if any
 
     def friction_at(self, x: float, y: float) -> float:
         """The floor's friction coefficient at a point."""

@@ -3,6 +3,7 @@ validate worlds, record a world. Each command-line verb calls one function here.
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -171,6 +172,50 @@ def validate_worlds(files: Iterable[str]) -> list[tuple[str, World | TestbedErro
         except TestbedError as err:
             checked.append((name, err))
     return checked
+
+
+def import_map_job(map_yaml: Path, out: Path, landmarks: str = "skeleton",
+                   spacing: float = 0.5, unknown: str = "occupied", clearance: float = 0.35,
+                   friction: float = 0.8) -> World:
+    """Make the world file ``out`` from a ROS map_server map (``testbed worlds import``):
+    checked by loading it before it replaces anything at ``out``."""
+    from testbed import __version__
+    from testbed.export import atomic_path
+    from testbed.mapworld import LANDMARK_RULES, UNKNOWN_AS, GridError, grid_world, world_text
+    from testbed.occupancy import read_map
+
+    for flag, value, zero_allowed, high in (("--spacing", spacing, False, 100.0),
+                                            ("--clearance", clearance, True, 100.0),
+                                            ("--friction", friction, False, 10.0)):
+        low_ok = value >= 0.0 if zero_allowed else value > 0.0
+        if not (math.isfinite(value) and low_ok and value <= high):
+            raise TestbedError(f"{flag}: must be {'at least 0' if zero_allowed else 'positive'}"
+                               f" and at most {high:g}, not {value}")
+    if landmarks not in LANDMARK_RULES or unknown not in UNKNOWN_AS:
+        raise TestbedError("--landmarks or --unknown: not one of the choices")
+    check_writable(out)
+    occupancy = read_map(map_yaml)
+    try:
+        grid = grid_world(occupancy.cells, occupancy.resolution, occupancy.origin, landmarks,
+                          spacing, clearance, unknown)
+    except GridError as err:
+        raise TestbedError(f"{map_yaml}: {err}") from None
+    source = Path(os.path.relpath(map_yaml.resolve(), out.resolve().parent))
+    rows, cols = occupancy.cells.shape
+    comment = (f"Imported from {map_yaml.name} ({cols} x {rows} cells of "
+               f"{occupancy.resolution:g} m, mode {occupancy.mode}) by `testbed worlds import` "
+               f"(testbed {__version__}):\n--landmarks {landmarks} --spacing {spacing:g} "
+               f"--clearance {clearance:g} --unknown {unknown} --friction {friction:g}")
+    text = world_text(grid, out.stem, f"imported from the map {map_yaml.name}", comment,
+                      friction, source)
+
+    def write() -> World:
+        with atomic_path(out) as tmp:
+            tmp.write_text(text, encoding="utf-8")
+            world = load_world(tmp)  # a world it makes is a world the testbed loads
+        return world
+
+    return _writing(out, write)
 
 
 def show_world(file: str, record: Path) -> World:

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+from itertools import pairwise
+
 import numpy as np
 from numpy.typing import NDArray
+from scipy.stats import chi2
 
 from testbed.linalg import mahalanobis2
 from testbed.models import wrap_angle
@@ -64,3 +67,67 @@ def recovery_time(times: NDArray[np.float64], errors: NDArray[np.float64], began
         if len(following) == 0 or t[following[0]] > t[start] + hold_s + 1e-9:
             return float(t[start] - ended)
     return None
+
+
+def rpe_pairs(positions: NDArray[np.float64], delta_m: float = 1.0) -> list[tuple[int, int]]:
+    """The pose pairs a relative pose error over ``delta_m`` of travel compares, chosen as
+    evo (1.38) chooses them for ``--delta_unit m``: along ``positions`` (k, 2+), the
+    estimate's, from pose 0, the next pose at which the path walked since the last one
+    reaches ``delta_m`` (what it overshoots is dropped), back to back."""
+    steps = np.hypot(*np.diff(np.asarray(positions, dtype=float)[:, :2], axis=0).T)
+    ids, walked = [0], 0.0
+    for i, step in enumerate(steps, start=1):
+        walked += float(step)
+        if walked >= delta_m:
+            ids.append(i)
+            walked = 0.0
+    return list(pairwise(ids))
+
+
+def relative_pose_errors(truth: NDArray[np.float64], estimate: NDArray[np.float64],
+                         delta_m: float = 1.0) -> tuple[NDArray[np.float64],
+                                                        NDArray[np.float64]]:
+    """The relative pose error over each of :func:`rpe_pairs` (on the estimate), as evo
+    defines it for the reference Q (``truth``) and the estimate P, both (k, 3) planar poses:
+    ``E = (Q_i^-1 Q_j)^-1 (P_i^-1 P_j)``; returns its translation's length [m] and its
+    rotation's angle [rad] per pair."""
+    q, p = np.asarray(truth, dtype=float), np.asarray(estimate, dtype=float)
+    pairs = np.array(rpe_pairs(p, delta_m), dtype=int).reshape(-1, 2)
+    i, j = pairs[:, 0], pairs[:, 1]
+
+    def relative(poses: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        c, s = np.cos(poses[i, 2]), np.sin(poses[i, 2])
+        d = poses[j, :2] - poses[i, :2]
+        return np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]]), \
+            poses[j, 2] - poses[i, 2]
+
+    (tq, aq), (tp, ap) = relative(q), relative(p)
+    # E's translation is R(-aq) (tp - tq): its length is that of tp - tq
+    return np.hypot(*(tp - tq).T), np.abs(wrap_angle(ap - aq))
+
+
+def rpe_rmse(truth: NDArray[np.float64], estimate: NDArray[np.float64],
+             delta_m: float = 1.0) -> tuple[float | None, float | None]:
+    """The RMSE over the pairs of :func:`relative_pose_errors`: translation [m], rotation
+    [rad] (what ``evo_rpe --delta 1 --delta_unit m`` prints as rmse with ``-r trans_part`` and
+    ``-r angle_rad``); None, None if the estimate did not travel ``delta_m``."""
+    trans, rot = relative_pose_errors(truth, estimate, delta_m)
+    if len(trans) == 0:
+        return None, None
+    return float(np.sqrt(np.mean(trans**2))), float(np.sqrt(np.mean(rot**2)))
+
+
+def nis_consistency(nis: NDArray[np.float64], dof: NDArray[np.int64],
+                    probability: float = 0.95) -> tuple[float | None, float | None]:
+    """Of innovations with normalised squared values ``nis`` and ``dof`` degrees of freedom
+    each: their mean NIS per degree of freedom (1 for a consistent filter), and the share
+    inside the two-sided ``probability`` interval of their chi-square distribution; None, None
+    without innovations."""
+    nis, dof = np.asarray(nis, dtype=float), np.asarray(dof, dtype=int)
+    keep = dof > 0
+    nis, dof = nis[keep], dof[keep]
+    if len(nis) == 0:
+        return None, None
+    tail = (1.0 - probability) / 2.0
+    low, high = chi2.ppf(tail, dof), chi2.ppf(1.0 - tail, dof)
+    return float(np.mean(nis / dof)), float(np.mean((nis >= low) & (nis <= high)))

@@ -71,6 +71,10 @@ class Fields:
     def has(self, key: str) -> bool:
         return key in self.data
 
+    def raw(self, key: str, default: Any = _REQUIRED) -> Any:
+        """The value as the file gives it, unchecked (required unless ``default``)."""
+        return self._raw(key, default)
+
     def _raw(self, key: str, default: Any) -> Any:
         self._taken.add(key)
         if key in self.data:

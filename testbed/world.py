@@ -42,6 +42,7 @@ def load_world(path: Path) -> World:
     floor = root.table("floor")
     floor_friction = floor.number("friction", 0.8, positive=True)
     floor.finish()
+    source_map = _read_source_map(root.table("map"), path)
 
     def where(f: Fields, key: str, value: tuple[float, ...], tol: float = 0.0) -> None:
         if not _inside(value, lo, hi, tol):
@@ -122,4 +123,18 @@ def load_world(path: Path) -> World:
         zones.append(FrictionZone(zone_name, (zmin[0], zmin[1]), (zmax[0], zmax[1]), friction))
     root.finish()
     return World(name, description, path, lo, hi, floor_friction, tuple(walls), tuple(boxes),
-                 tuple(cylinders), tuple(landmarks), tuple(zones))
+                 tuple(cylinders), tuple(landmarks), tuple(zones), source_map)
+
+
+def _read_source_map(f: Fields, path: Path) -> Path | None:
+    """``[map] yaml``: the map_server map the world was imported from (shown in its
+    recordings), relative to the world file."""
+    if not f.has("yaml"):
+        f.finish()
+        return None
+    name = f.string("yaml")
+    f.finish()
+    source = (path.parent / name) if not Path(name).is_absolute() else Path(name)
+    if not source.is_file():
+        raise f.error("yaml", f"no such map file: {source}")
+    return source
