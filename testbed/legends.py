@@ -60,7 +60,7 @@ def place_legend(series: Sequence[tuple[ArrayLike, ArrayLike]], labels: Sequence
     wide = (LEGEND_MARKER_PX + LEGEND_CHAR_PX * max((len(s) for s in labels), default=0)) \
         / PLOT_WIDTH_PX + MARGIN
     lo, hi = float(values.min()), float(values.max())
-    height = hi - lo if hi > lo else max(abs(hi), 1.0)
+    height = hi - lo if hi > lo else (abs(hi) or 1.0)
     lo, hi = lo - MARGIN * height, hi + MARGIN * height
     end = t1 if view_end is None else max(view_end, t1)
     if view_end is not None and (end - t1) / (end - t0) >= wide:  # it fits past the data
@@ -112,7 +112,7 @@ def given_up(place: LegendPlace, series: Sequence[tuple[ArrayLike, ArrayLike]],
     y = 1.0
     if place.y_range is not None and len(values):
         lo, hi = float(values.min()), float(values.max())
-        height = hi - lo if hi > lo else max(abs(hi), 1.0)
+        height = hi - lo if hi > lo else (abs(hi) or 1.0)
         y = min(1.0, (1.0 + 2.0 * MARGIN) * height / (place.y_range[1] - place.y_range[0]))
     return 1.0 - x * y
 

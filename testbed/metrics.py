@@ -6,6 +6,7 @@ from itertools import pairwise
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.signal import savgol_filter
 from scipy.stats import chi2
 
 from testbed.linalg import mahalanobis2
@@ -131,3 +132,36 @@ def nis_consistency(nis: NDArray[np.float64], dof: NDArray[np.int64],
     tail = (1.0 - probability) / 2.0
     low, high = chi2.ppf(tail, dof), chi2.ppf(1.0 - tail, dof)
     return float(np.mean(nis / dof)), float(np.mean((nis >= low) & (nis <= high)))
+
+
+def path_jerk(times: NDArray[np.float64], positions: NDArray[np.float64],
+              window_s: float = 0.2) -> float:
+    """The integrated squared jerk [m^2/s^5] of a path sampled at regular ``times``: the
+    integral of |d^3 p / dt^3|^2, the jerk from a Savitzky-Golay fit (cubic, over
+    ``window_s``), which keeps the physics' sub-millimetre rattle from swamping it."""
+    p = np.asarray(positions, dtype=float)[:, :2]
+    if len(p) < 5:
+        return 0.0
+    dt = float(times[1] - times[0])
+    window = max(5, round(window_s / dt) | 1)
+    if window > len(p):
+        window = len(p) if len(p) % 2 else len(p) - 1
+    if window < 5:
+        return 0.0
+    jerk = savgol_filter(p, window, 3, deriv=3, delta=dt, axis=0)
+    return float(np.sum(jerk**2) * dt)
+
+
+def path_curvature(positions: NDArray[np.float64], step_m: float = 0.01) -> float:
+    """The mean absolute curvature [1/m] of a path: how far its direction of travel turns,
+    in total, per metre driven (the path resampled every ``step_m``, so that standing or
+    turning on the spot adds nothing but the turn); 0 for a path shorter than two steps."""
+    p = np.asarray(positions, dtype=float)[:, :2]
+    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
+    length = float(along[-1])
+    if length < 2 * step_m:
+        return 0.0
+    s = np.arange(0.0, length, step_m)
+    x, y = np.interp(s, along, p[:, 0]), np.interp(s, along, p[:, 1])
+    heading = np.arctan2(np.diff(y), np.diff(x))
+    return float(np.sum(np.abs(wrap_angle(np.diff(heading)))) / length)

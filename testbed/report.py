@@ -90,6 +90,9 @@ def summary_table(summary: RunSummary, reference: dict[str, dict[str, float]] | 
         f"lidar: {lidar.scans} scans, {lidar.observations} landmark observations, "
         f"longest stretch without one {lidar.longest_blind_s:.1f} s",
         robot_line(summary),
+        navigation_line(summary.distance_m, summary.optimal_path_m, summary.spl,
+                        summary.time_to_goal_s, summary.min_clearance_m, summary.path_jerk,
+                        summary.path_curvature),
         "",
     ]
     reference = {name: row for name, row in (reference or {}).items()
@@ -101,6 +104,12 @@ def summary_table(summary: RunSummary, reference: dict[str, dict[str, float]] | 
         rows.append((name, *(f"{getattr(e, k):.4f}" for k, _ in TABLE_COLUMNS),
                      *(f"{getattr(e, k):.4f}" if k == "final_error_m" else f"{getattr(e, k):.2f}"
                        for k, _ in EXTRA_COLUMNS), str(e.updates), str(e.rejected)))
+    consistency = ["", *_table([("estimator", "rpe 1 m [m]", "rpe 1 m [rad]", "nis/dof",
+                                 "nis in 95%"),
+                                *((name, _maybe(e.rpe_trans_m, ".4f"),
+                                   _maybe(e.rpe_rot_rad, ".4f"), _maybe(e.nis_mean, ".2f"),
+                                   _maybe(e.nis_in_bounds, ".0%"))
+                                  for name, e in summary.estimators.items())])]
     published: list[str] = []
     if reference:  # the paper's numbers in a table of their own, beside ours in layout
         source = reference_source or "published"
@@ -111,14 +120,35 @@ def summary_table(summary: RunSummary, reference: dict[str, dict[str, float]] | 
     notes = ["", "errors in m and rad; cpu s: process time in the estimator; final: position "
              "error at the end [m];",
              "nees/nees3: mean NEES of the position (expected 2) and the pose (expected 3); "
-             "used/gated: landmark observations used and rejected by the gate"]
+             "used/gated: landmark observations used and rejected by the gate;",
+             "rpe 1 m: RMSE of the relative pose error over 1 m of travel (as evo_rpe --delta 1 "
+             "--delta_unit m); nis/dof: the innovations' mean NIS per degree of freedom "
+             "(expected 1), and the share inside their chi-square 95% interval"]
     notes += ["", *watchdog_lines(summary)]
     diagnostics = _diagnostic_lines({
         name: {key: f"{d.mean:.4g} (last {d.final:.4g})" for key, d in e.diagnostics.items()}
         for name, e in summary.estimators.items()})
     if diagnostics:
         notes += ["", "diagnostics, mean over the updates (last value):", *diagnostics]
-    return "\n".join(_wrapped(head) + _table(rows) + published + _wrapped(notes))
+    return "\n".join(_wrapped(head) + _table(rows) + consistency + published
+                     + _wrapped(notes))
+
+
+def _maybe(value: float | None, form: str) -> str:
+    return "-" if value is None else format(value, form)
+
+
+def navigation_line(driven: float | None, optimal: float | None, spl: float | None,
+                    time_to_goal: float | None, clearance: float | None, jerk: float | None,
+                    curvature: float | None) -> str:
+    """How the robot drove, in one line: the path against the shortest possible, SPL, time
+    to the goal, least clearance, smoothness."""
+    parts = [f"driven {_maybe(driven, '.2f')} m against the shortest possible "
+             f"{_maybe(optimal, '.2f')} m (SPL {_maybe(spl, '.3f')})",
+             f"time to goal {_maybe(time_to_goal, '.1f')} s",
+             f"least clearance {_maybe(clearance, '.3f')} m",
+             f"jerk {_maybe(jerk, '.4g')} m^2/s^5", f"curvature {_maybe(curvature, '.3f')} /m"]
+    return "navigation: " + ", ".join(parts)
 
 
 def sweep_table(summary: SweepSummary) -> str:
@@ -130,6 +160,11 @@ def sweep_table(summary: SweepSummary) -> str:
         return "\n".join([*head, "no run finished"])
     head.append(f"goal reached in {100 * summary.goal_rate:.0f}% of runs, "
                 f"{summary.collisions} collisions")
+    head += _wrapped([navigation_line(None, summary.optimal_path_m, summary.spl_mean,
+                                      summary.time_to_goal_mean_s, summary.min_clearance_m,
+                                      summary.path_jerk_mean, summary.path_curvature_mean)
+                      .replace("driven - m against the shortest possible", "means over the "
+                               "runs: shortest possible path")])
     head.append("")
     rows: list[tuple[str, ...]] = [("estimator", "rmse pos", "+/-", "mae x", "mae y", "mae th",
                                     "cpu s", "ANEES", "95% interval", "inside", "verdict")]
@@ -140,7 +175,11 @@ def sweep_table(summary: SweepSummary) -> str:
                      f"[{e.anees_low:.2f}, {e.anees_high:.2f}]",
                      f"{100 * e.anees_in_bounds:.0f}%",
                      "consistent" if e.anees_consistent else "inconsistent"))
-    lines = head + _table(rows)
+    lines = head + _table(rows) + [""] + _table(
+        [("estimator", "rpe 1 m [m]", "rpe 1 m [rad]", "nis/dof", "nis in 95%"),
+         *((name, _maybe(e.rpe_trans_m_mean, ".4f"), _maybe(e.rpe_rot_rad_mean, ".4f"),
+            _maybe(e.nis_mean, ".2f"), _maybe(e.nis_in_bounds, ".0%"))
+           for name, e in summary.estimators.items())]) + [""]
     for c in summary.comparisons.values():
         lines.append(f"{c.ours} beats {c.other} on {100 * c.win_rate:.0f}% of seeds "
                      f"(Wilcoxon signed-rank p = {c.p_value:.3g})")

@@ -87,6 +87,10 @@ class EstimatorSummary:
     diagnostics: dict[str, DiagnosticSummary] = field(default_factory=dict)
     diverged: bool = False  # its watchdog judged it inconsistent (testbed.loop.watchdog)
     diverged_at_s: float | None = None  # [s] the first time
+    rpe_trans_m: float | None = None  # [m] RMSE of the relative pose error over 1 m, as evo's
+    rpe_rot_rad: float | None = None  # [rad]  (testbed.metrics.rpe_rmse; None: under 1 m)
+    nis_mean: float | None = None  # its innovations' NIS per degree of freedom (1 if consistent)
+    nis_in_bounds: float | None = None  # share of them inside their chi-square 95% interval
 
     nested: ClassVar[dict[str, tuple[type, bool]]] = {"diagnostics": (DiagnosticSummary, True)}
 
@@ -180,6 +184,10 @@ class RunSummary:
     calibration: str = "none"  # the calibration file the estimators were told by (its name)
     faults: list[FaultSummary] = field(default_factory=list)
     relocalisations: list[RelocalisationSummary] = field(default_factory=list)
+    optimal_path_m: float | None = None  # [m] the shortest path for the robot (visibility graph)
+    spl: float | None = None  # success weighted by path length: optimal / max(driven, optimal)
+    path_jerk: float = 0.0  # [m^2/s^5] integrated squared jerk of the true path
+    path_curvature: float = 0.0  # [1/m] mean absolute curvature of the true path
 
     nested: ClassVar[dict[str, tuple[type, bool | str]]] = {
         "lidar": (LidarSummary, False), "estimators": (EstimatorSummary, True),
@@ -231,6 +239,10 @@ class SweepEstimatorSummary:
     anees3_in_bounds: float
     anees3_consistent: bool
     diagnostics: dict[str, float] = field(default_factory=dict)  # mean over runs of each run's
+    rpe_trans_m_mean: float | None = None  # [m] over the runs that drove 1 m
+    rpe_rot_rad_mean: float | None = None  # [rad]
+    nis_mean: float | None = None  # the runs' NIS per degree of freedom, averaged
+    nis_in_bounds: float | None = None  # the runs' shares inside the 95% interval, averaged
 
 
 @dataclass(frozen=True)
@@ -252,6 +264,11 @@ class SweepSummary:
     goal_rate: float | None = None
     collisions: int = 0
     time_to_goal_mean_s: float | None = None
+    optimal_path_m: float | None = None  # [m] the runs' mean (one world: all the same)
+    spl_mean: float | None = None
+    path_jerk_mean: float | None = None  # [m^2/s^5]
+    path_curvature_mean: float | None = None  # [1/m]
+    min_clearance_m: float | None = None  # [m] the least over the runs
 
     def to_json(self) -> dict[str, Any]:
         data: dict[str, Any] = _plain(self)

@@ -343,6 +343,10 @@ def summarize(out: Path, seeds: list[int]) -> SweepSummary:
             stats[prefix] = test["anees"]
             for key in ("low", "high", "in_bounds", "consistent"):
                 stats[f"{prefix}_{key}"] = test[key]
+        for key, out_key in (("rpe_trans_m", "rpe_trans_m_mean"),
+                             ("rpe_rot_rad", "rpe_rot_rad_mean"), ("nis_mean", "nis_mean"),
+                             ("nis_in_bounds", "nis_in_bounds")):
+            stats[out_key] = _mean_of_known([getattr(e, key) for e in rows])
         keys = dict.fromkeys(key for e in rows for key in e.diagnostics)
         stats["diagnostics"] = {key: float(np.mean([e.diagnostics[key].mean for e in rows
                                                     if key in e.diagnostics]))
@@ -358,7 +362,18 @@ def summarize(out: Path, seeds: list[int]) -> SweepSummary:
         estimators=estimators, comparisons=comparisons,
         goal_rate=float(np.mean([r.goal_reached for r in results])),
         collisions=int(sum(r.collisions for r in results)),
-        time_to_goal_mean_s=float(np.mean(arrived)) if arrived else None)
+        time_to_goal_mean_s=float(np.mean(arrived)) if arrived else None,
+        optimal_path_m=_mean_of_known([r.optimal_path_m for r in results]),
+        spl_mean=_mean_of_known([r.spl for r in results]),
+        path_jerk_mean=float(np.mean([r.path_jerk for r in results])),
+        path_curvature_mean=float(np.mean([r.path_curvature for r in results])),
+        min_clearance_m=float(min(r.min_clearance_m for r in results)))
+
+
+def _mean_of_known(values: list[float | None]) -> float | None:
+    """The mean of the values that are not None; None if none is."""
+    known = [v for v in values if v is not None]
+    return float(np.mean(known)) if known else None
 
 
 def _write_anees_csv(path: Path, times: np.ndarray, series: dict[str, np.ndarray]) -> None:

@@ -1,104 +1,305 @@
-"""The shortest collision-free path in a configuration space, from a visibility graph rather
-than a planner: the yardstick the planners are measured against (``benchmarks/planning.py``).
+"""The shortest collision-free path for a disc among a world's obstacles, exactly, from a
+visibility graph rather than a planner: the yardstick the planners are measured against
+(``benchmarks/planning.py``) and the ``optimal_path_m`` of every run.
 
-The inflated obstacles, as the planners see them (rectangles grown into rounded rectangles,
-circles into larger circles, by the inflation plus the configuration space's interpolation
-margin), are replaced by polygons inscribed in them, with their corners on the true boundary;
-the shortest path among those polygons (a visibility graph over their
-corners, with Dijkstra) is never longer than the shortest path among the true shapes, so a
-planned path's length over it is, if anything, pessimistic for the planner. It falls short of
-the true shortest only along the arcs where a path wraps an obstacle (round a single pole, by
-less than 0.5%: ``tests/test_planning.py``).
+Every obstacle grown by the disc's radius is convex and bounded by straight edges and arcs: a
+rectangle becomes a rounded rectangle, the hull of four circles at its corners; a circle a
+larger circle. The shortest path among such shapes is made of straight segments tangent to
+those circles and of arcs along them (the tangent visibility graph), so its nodes are the start,
+the goal and the tangent points: from the start and the goal to each circle, and of the four
+common tangents of each pair of circles. A segment is an edge if no grown obstacle comes
+closer to it than its own circles' radius; an arc between neighbouring tangent points on a
+circle is an edge if it lies wholly in free space (it runs along the boundary of its own
+obstacle, so it does where no other one overlaps it). Dijkstra on that graph gives the
+shortest path's length, exactly up to the floating point, and its polyline (arcs drawn at
+2 degrees a point).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
+from itertools import pairwise
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import cKDTree
 
 from testbed.cspace import ConfigurationSpace
+from testbed.footprint import Footprint, Rectangle, rectangle_distance
 
 Array = NDArray[np.float64]
-
-
-def inscribed_polygons(cspace: ConfigurationSpace, arc_points: int = 3,
-                       circle_points: int = 8) -> list[Array]:
-    """Polygons (k, 2), counter-clockwise, inscribed in the obstacles inflated as the planners
-    see them (the inflation plus the configuration space's interpolation margin)."""
-    r = cspace.inflation + cspace.margin
-    polygons = []
-    for rect in cspace.footprint.rectangles:
-        hx, hy = rect.half_extents
-        pts = []
-        for cx, cy, a0 in ((hx, hy, 0.0), (-hx, hy, 0.5 * math.pi), (-hx, -hy, math.pi),
-                           (hx, -hy, 1.5 * math.pi)):
-            for a in np.linspace(a0, a0 + 0.5 * math.pi, arc_points):
-                pts.append((cx + r * math.cos(a), cy + r * math.sin(a)))
-        c, s = math.cos(rect.yaw), math.sin(rect.yaw)
-        polygons.append(np.array(pts) @ np.array([[c, s], [-s, c]]) + np.asarray(rect.center))
-    for k, circle in enumerate(cspace.footprint.circles):
-        # each polygon turned its own way, so that no straight lane of poles lines up corners
-        twist = (0.13 + 0.618 * k) % (2 * math.pi / circle_points)
-        a = twist + np.linspace(0, 2 * math.pi, circle_points, endpoint=False)
-        radius = circle.radius + r
-        polygons.append(np.column_stack([circle.center[0] + radius * np.cos(a),
-                                         circle.center[1] + radius * np.sin(a)]))
-    return polygons
-
-
-def _cross(o: Array, a: Array, b: Array) -> Array:
-    return (a[..., 0] - o[..., 0]) * (b[..., 1] - o[..., 1]) - (a[..., 1] - o[..., 1]) * (
-        b[..., 0] - o[..., 0])
+TOLERANCE = 1e-7  # [m] a tangent touches its circle: distances are compared this loosely
+ARC_STEP = math.radians(2.0)
+CHUNK = 2048  # segments tested against every obstacle at once
+SAMPLES = 7  # points on a segment that are tested first
 
 
 def shortest_path_length(cspace: ConfigurationSpace, start: tuple[float, float],
                          goal: tuple[float, float]) -> float:
-    """The length [m] of the shortest free path from ``start`` to ``goal`` (inf: none)."""
-    polygons = inscribed_polygons(cspace)
-    nodes = np.concatenate([np.array([start, goal]), *polygons])
-    owner = np.concatenate([[-1, -1], *[np.full(len(p), i) for i, p in enumerate(polygons)]])
-    corner = np.concatenate([[0, 0], *[np.arange(len(p)) for p in polygons]])
-    edges_a = np.concatenate([p for p in polygons])
-    edges_b = np.concatenate([np.roll(p, -1, axis=0) for p in polygons])
-    lo, hi = np.asarray(cspace.footprint.bounds_min), np.asarray(cspace.footprint.bounds_max)
-    grown = cspace.inflation + cspace.margin
-    inside = np.all((nodes >= lo + grown) & (nodes <= hi - grown), axis=1)
-    # corners lie on their own obstacle's grown boundary; one that lies inside another
-    # (overlapping) obstacle is no waypoint: drop it
-    inside &= cspace.footprint.distance(nodes) >= grown - 1e-9
-    n = len(nodes)
-    rows, cols, weights = [], [], []
-    for i in range(n):
-        if not inside[i]:
+    """The length [m] of the shortest free path from ``start`` to ``goal`` in the
+    configuration space as the planners see it (its inflation plus its interpolation margin);
+    inf if there is none."""
+    return shortest_path(cspace.footprint, cspace.inflation + cspace.margin, start, goal)[0]
+
+
+def shortest_path(footprint: Footprint, clearance: float, start: tuple[float, float],
+                  goal: tuple[float, float]) -> tuple[float, Array]:
+    """The shortest path [m] for a disc of radius ``clearance`` from ``start`` to ``goal``
+    among the footprint's obstacles and inside its bounds, and its polyline (k, 2); inf and
+    an empty polyline if there is none (or the start or goal is not free)."""
+    ends = np.array([start, goal], dtype=float)
+    centres, radii = _circles(footprint, clearance)
+    points, owner = [ends], [np.array([-1, -1])]
+    pairs: list[tuple[int, int]] = [(0, 1)]
+    count = 2
+    # tangents from the start and the goal to every circle
+    for e in range(2):
+        touch = _point_tangents(ends[e], centres, radii)
+        for k, (a, b) in enumerate(touch):
+            if a is None:
+                continue
+            points.append(np.array([a, b]))
+            owner.append(np.array([k, k]))
+            pairs += [(e, count), (e, count + 1)]
+            count += 2
+    # the four common tangents of every pair of circles
+    n = len(radii)
+    i, j = np.triu_indices(n, 1)
+    for a, b, ki, kj in _bitangents(centres, radii, i, j):
+        m = len(a)
+        if m == 0:
             continue
-        j = np.arange(i + 1, n)
-        j = j[inside[j]]
-        a = np.broadcast_to(nodes[i], (len(j), 2))[:, None, :]
-        b = nodes[j][:, None, :]
-        # proper crossings of any polygon edge (touching at shared corners allowed)
-        d1 = _cross(a, b, edges_a[None])
-        d2 = _cross(a, b, edges_b[None])
-        d3 = _cross(edges_a[None], edges_b[None], a)
-        d4 = _cross(edges_a[None], edges_b[None], b)
-        eps = 1e-12
-        # a crossing of an edge, or a pass through one of its corners on the way from one side
-        # of it to the other (the segment's own ends may lie on an edge: that is touching)
-        crossing = ((d1 * d2) <= eps) & ((d3 * d4) < -eps)
-        blocked = crossing.any(axis=1)
-        # two corners of one convex polygon see each other only along its own edges
-        same = (owner[j] == owner[i]) & (owner[i] >= 0)
-        if same.any():
-            size = len(polygons[owner[i]])
-            apart = np.abs(corner[j] - corner[i])
-            blocked |= same & (apart != 1) & (apart != size - 1)
-        ok = j[~blocked]
-        rows.extend([i] * len(ok))
-        cols.extend(ok)
-        weights.extend(np.linalg.norm(nodes[ok] - nodes[i], axis=1))
-    graph = csr_matrix((weights, (rows, cols)), shape=(n, n))
-    distance = dijkstra(graph, directed=False, indices=0)
-    return float(distance[1])
+        block = np.empty((2 * m, 2))
+        block[0::2], block[1::2] = a, b
+        points.append(block)
+        own = np.empty(2 * m, dtype=int)
+        own[0::2], own[1::2] = ki, kj
+        owner.append(own)
+        pairs += [(count + 2 * q, count + 2 * q + 1) for q in range(m)]
+        count += 2 * m
+    nodes = np.concatenate(points)
+    owners = np.concatenate(owner)
+    free = _free_points(footprint, clearance, nodes)
+    if not (free[0] and free[1]):
+        return math.inf, np.zeros((0, 2))
+    edges = np.array(pairs, dtype=int)
+    edges = edges[free[edges[:, 0]] & free[edges[:, 1]]]
+    keep = _free_segments(footprint, clearance, nodes[edges[:, 0]], nodes[edges[:, 1]])
+    edges = edges[keep]
+    lengths = list(np.hypot(*(nodes[edges[:, 1]] - nodes[edges[:, 0]]).T))
+    rows, cols = list(edges[:, 0]), list(edges[:, 1])
+    # a tangent point no free segment reaches is no waypoint: the arcs either side of it
+    # join into one, free if both are
+    ends = np.zeros(len(nodes), dtype=bool)
+    ends[edges.ravel()] = True
+    arcs = _arcs(footprint, clearance, nodes, owners, ends, centres, radii)
+    for (u, v), (k, _, sweep) in arcs.items():
+        if u < v:  # each arc once (it is keyed both ways)
+            rows.append(u)
+            cols.append(v)
+            lengths.append(radii[k] * sweep)
+    graph = csr_matrix((np.maximum(lengths, 1e-12), (rows, cols)), shape=(len(nodes),) * 2)
+    distance, previous = dijkstra(graph, directed=False, indices=0, return_predecessors=True)
+    if not math.isfinite(distance[1]):
+        return math.inf, np.zeros((0, 2))
+    return float(distance[1]), _polyline(nodes, previous, arcs, centres, radii)
+
+
+def _circles(footprint: Footprint, clearance: float) -> tuple[Array, Array]:
+    """The circles whose hulls are the grown obstacles: each rectangle's corners with radius
+    ``clearance``, each circle grown by it."""
+    centres = [rect.corners() for rect in footprint.rectangles]
+    radii = [np.full(4, clearance) for _ in footprint.rectangles]
+    if footprint.circles:
+        centres.append(np.array([c.center for c in footprint.circles], dtype=float))
+        radii.append(np.array([c.radius + clearance for c in footprint.circles]))
+    if not centres:
+        return np.zeros((0, 2)), np.zeros(0)
+    return np.concatenate(centres), np.concatenate(radii)
+
+
+def _point_tangents(p: Array, centres: Array, radii: Array) -> list[tuple[Array | None,
+                                                                          Array | None]]:
+    """The two points where the tangents from ``p`` touch each circle (None if p is inside)."""
+    found: list[tuple[Array | None, Array | None]] = []
+    for c, r in zip(centres, radii, strict=True):
+        d = math.dist(p, c)
+        if d <= r:
+            found.append((None, None))
+            continue
+        base = math.atan2(p[1] - c[1], p[0] - c[0])
+        half = math.acos(r / d)
+        found.append((c + r * np.array([math.cos(base + half), math.sin(base + half)]),
+                      c + r * np.array([math.cos(base - half), math.sin(base - half)])))
+    return found
+
+
+def _bitangents(centres: Array, radii: Array, i: NDArray[np.int64], j: NDArray[np.int64]
+                ) -> Iterator[tuple[Array, Array, NDArray[np.int64], NDArray[np.int64]]]:
+    """For the circle pairs (i, j): the outer and inner common tangents, each as its touching
+    points on the first and the second circle and the two circles' indices; in batches."""
+    c1, c2, r1, r2 = centres[i], centres[j], radii[i], radii[j]
+    delta = c2 - c1
+    d = np.hypot(delta[:, 0], delta[:, 1])
+    phi = np.arctan2(delta[:, 1], delta[:, 0])
+    for inner in (False, True):
+        touch = r1 + r2 if inner else r1 - r2
+        ok = d > np.abs(touch) + 1e-12
+        beta = np.arccos(np.clip(touch[ok] / d[ok], -1.0, 1.0))
+        for sign in (1.0, -1.0):
+            a1 = phi[ok] + sign * beta
+            a2 = a1 + math.pi if inner else a1
+            a = c1[ok] + r1[ok, None] * np.column_stack([np.cos(a1), np.sin(a1)])
+            b = c2[ok] + r2[ok, None] * np.column_stack([np.cos(a2), np.sin(a2)])
+            yield a, b, i[ok], j[ok]
+
+
+def _free_points(footprint: Footprint, clearance: float, points: Array) -> NDArray[np.bool_]:
+    """Points where the disc fits: inside the bounds by ``clearance`` and that far from every
+    obstacle (to :data:`TOLERANCE`)."""
+    free = footprint.inside_bounds(points, clearance - TOLERANCE)
+    # circles of one radius (the poles, mostly): the nearest centre is the one that decides
+    by_radius: dict[float, list[tuple[float, float]]] = {}
+    for circle in footprint.circles:
+        by_radius.setdefault(circle.radius, []).append(circle.center)
+    for radius, centres in by_radius.items():
+        nearest, _ = cKDTree(np.array(centres, dtype=float)).query(points)
+        free &= nearest >= radius + clearance - TOLERANCE
+    for rect in footprint.rectangles:
+        free &= rectangle_distance(rect, points) >= clearance - TOLERANCE
+    return free
+
+
+def _free_segments(footprint: Footprint, clearance: float, a: Array,
+                   b: Array) -> NDArray[np.bool_]:
+    """Whether the disc can slide along each segment a-b (both ends free): no obstacle comes
+    closer than ``clearance`` to it."""
+    # most are blocked somewhere along them: a few points on each, cheaply, turn those away
+    fractions = np.linspace(0.0, 1.0, SAMPLES + 2)[1:-1]
+    samples = (a[:, None, :] + fractions[None, :, None] * (b - a)[:, None, :]).reshape(-1, 2)
+    ok = _free_points(footprint, clearance, samples).reshape(len(a), SAMPLES).all(axis=1)
+    left = np.flatnonzero(ok)
+    for s in range(0, len(left), CHUNK):
+        some = left[s:s + CHUNK]
+        ok[some] = _segments_clear(footprint, clearance, a[some], b[some])
+    return ok
+
+
+def _segments_clear(footprint: Footprint, clearance: float, a: Array,
+                    b: Array) -> NDArray[np.bool_]:
+    ok = np.ones(len(a), dtype=bool)
+    if footprint.circles:
+        centres = np.array([c.center for c in footprint.circles], dtype=float)
+        reach = np.array([c.radius for c in footprint.circles]) + clearance - TOLERANCE
+        ok &= np.all(_point_segment_distance(centres[None], a[:, None], b[:, None])
+                     >= reach[None], axis=1)
+    for rect in footprint.rectangles:
+        if not ok.any():
+            break
+        ok &= _segment_rectangle_distance(rect, a, b) >= clearance - TOLERANCE
+    return ok
+
+
+def _point_segment_distance(p: Array, a: Array, b: Array) -> Array:
+    """Distance from points p to segments a-b, broadcast over their leading axes."""
+    d = b - a
+    length2 = np.sum(d * d, axis=-1)
+    t = np.clip(np.sum((p - a) * d, axis=-1) / np.where(length2 > 0, length2, 1.0), 0.0, 1.0)
+    return np.linalg.norm(a + t[..., None] * d - p, axis=-1)
+
+
+def _segment_rectangle_distance(rect: Rectangle, a: Array, b: Array) -> Array:
+    """Distance from each segment a-b to the (solid) rectangle: 0 where they meet."""
+    c, s = math.cos(rect.yaw), math.sin(rect.yaw)
+    centre = np.asarray(rect.center)
+    turn = np.array([[c, -s], [s, c]])  # world -> the rectangle's frame, as row vectors
+    la, lb = (a - centre) @ turn, (b - centre) @ turn
+    h = np.asarray(rect.half_extents)
+    # they meet if the segment's part inside both slabs is not empty (Liang-Barsky)
+    d = lb - la
+    t0, t1 = np.zeros(len(a)), np.ones(len(a))
+    for axis in range(2):
+        moving = np.abs(d[:, axis]) > 1e-15
+        with np.errstate(divide="ignore", invalid="ignore"):
+            e0 = np.where(moving, (-h[axis] - la[:, axis]) / d[:, axis], -np.inf)
+            e1 = np.where(moving, (h[axis] - la[:, axis]) / d[:, axis], np.inf)
+        lo, hi = np.minimum(e0, e1), np.maximum(e0, e1)
+        still_out = ~moving & (np.abs(la[:, axis]) > h[axis])
+        t0 = np.maximum(t0, lo)
+        t1 = np.where(still_out, -1.0, np.minimum(t1, hi))
+    meets = t0 <= t1
+    # apart: the nearest points are an end of the segment or a corner of the rectangle
+    ends = np.minimum(_box_distance(la, h), _box_distance(lb, h))
+    corners = np.array([[h[0], h[1]], [-h[0], h[1]], [-h[0], -h[1]], [h[0], -h[1]]])
+    to_corners = _point_segment_distance(corners[None], la[:, None], lb[:, None]).min(axis=1)
+    return np.where(meets, 0.0, np.minimum(ends, to_corners))
+
+
+def _box_distance(p: Array, h: Array) -> Array:
+    q = np.abs(p) - h
+    return np.linalg.norm(np.maximum(q, 0.0), axis=1)
+
+
+def _arcs(footprint: Footprint, clearance: float, nodes: Array, owners: NDArray[np.int64],
+          ends: NDArray[np.bool_], centres: Array,
+          radii: Array) -> dict[tuple[int, int], tuple[int, float, float]]:
+    """The free arcs between neighbouring tangent points on each circle, of those that end a
+    free segment (``ends``), keyed by both node orders: (circle, start angle, sweep), the
+    sweep anticlockwise from the start."""
+    found: list[tuple[int, int, int, float, float]] = []
+    for k in range(len(radii)):
+        on = np.flatnonzero((owners == k) & ends)
+        if len(on) < 2:
+            continue
+        angle = np.arctan2(nodes[on, 1] - centres[k, 1], nodes[on, 0] - centres[k, 0])
+        order = np.argsort(angle, kind="stable")
+        on, angle = on[order], angle[order]
+        sweeps = (np.roll(angle, -1) - angle) % (2.0 * math.pi)
+        found += [(k, int(u), int(v), float(a), float(w))
+                  for u, v, a, w in zip(on, np.roll(on, -1), angle, sweeps, strict=True)]
+    if not found:
+        return {}
+    # every arc's inner points at ARC_STEP, tested at once
+    steps = np.array([max(2, math.ceil(w / ARC_STEP)) for *_, w in found])
+    owner = np.repeat(np.arange(len(found)), steps - 1)
+    fraction = np.concatenate([np.arange(1, m) / m for m in steps])
+    circle = np.array([f[0] for f in found])[owner]
+    angles = np.array([f[3] for f in found])[owner] + np.array([f[4] for f in found])[owner] \
+        * fraction
+    points = centres[circle] + radii[circle, None] * np.column_stack([np.cos(angles),
+                                                                      np.sin(angles)])
+    blocked = np.bincount(owner, weights=~_free_points(footprint, clearance, points),
+                          minlength=len(found))
+    arcs: dict[tuple[int, int], tuple[int, float, float]] = {}
+    for (k, u, v, a, w), bad in zip(found, blocked, strict=True):
+        if bad == 0 and u != v and ((u, v) not in arcs or w < arcs[(u, v)][2]):
+            arcs[(u, v)] = arcs[(v, u)] = (k, a, w)  # two nodes alone: the shorter way round
+    return arcs
+
+
+def _polyline(nodes: Array, previous: NDArray[np.int32],
+              arcs: dict[tuple[int, int], tuple[int, float, float]], centres: Array,
+              radii: Array) -> Array:
+    """The path from node 0 to node 1, arcs drawn as points."""
+    chain = [1]
+    while chain[-1] != 0:
+        chain.append(int(previous[chain[-1]]))
+    chain.reverse()
+    points = [nodes[0]]
+    for u, v in pairwise(chain):
+        arc = arcs.get((u, v))
+        if arc is not None and math.dist(nodes[u], nodes[v]) > 1e-12:
+            k, a0, sweep = arc
+            # walk from u to v along the arc, whichever end a0 belongs to
+            au = math.atan2(nodes[u][1] - centres[k][1], nodes[u][0] - centres[k][0])
+            forward = abs(math.remainder(au - a0, 2 * math.pi)) < 1e-9
+            steps = max(1, math.ceil(sweep / ARC_STEP))
+            t = np.arange(1, steps) / steps
+            angles = a0 + sweep * (t if forward else t[::-1])
+            points.extend(centres[k] + radii[k] * np.column_stack([np.cos(angles),
+                                                                   np.sin(angles)]))
+        points.append(nodes[v])
+    return np.array(points)

@@ -122,8 +122,8 @@ def _around_pole(distance: float, radius: float) -> float:
 def test_the_visibility_graph_finds_the_shortest_way_past_a_pole_and_none_through_a_wall():
     cspace = ConfigurationSpace(POLE, 0.1)
     exact = _around_pole(1.5, 0.2 + cspace.inflation + cspace.margin)
-    # round an octagon inscribed in the grown pole: never longer, and hardly shorter
-    assert 0.995 * exact <= shortest_path_length(cspace, (0.5, 1.0), (3.5, 1.0)) <= exact
+    # tangent, arc, tangent: exactly
+    assert shortest_path_length(cspace, (0.5, 1.0), (3.5, 1.0)) == pytest.approx(exact, 1e-12)
     assert shortest_path_length(cspace, (0.5, 0.3), (3.5, 0.3)) == pytest.approx(3.0)
     wall = Rectangle((2.0, 1.0), (0.05, 1.0), 0.0)  # from the bottom edge to the top
     walled = Footprint((0.0, 0.0), (4.0, 2.0), rectangles=(wall,), circles=())

@@ -104,6 +104,7 @@ class Navigation:
         display (:meth:`along` and :attr:`route_m` as they stand)."""
         self.scenario = scenario
         self.seed = seed
+        self.robot_radius = robot_radius
         self.on_plan = on_plan
         self.route_m = 0.0  # [m] the route's length as it stands: along it so far + the plan
         self.replan = scenario.replan

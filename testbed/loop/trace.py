@@ -3,8 +3,10 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from itertools import pairwise
 from typing import Any
 
 import numpy as np
@@ -18,7 +20,15 @@ from testbed.geometry import path_length
 from testbed.loop.actuation import Actuation, Kidnap, TruthSample
 from testbed.loop.estimation import DiagnosticSeries, Estimation, Relocalisation, diagnostics_of
 from testbed.loop.navigation import Navigation, PlanRecord
-from testbed.metrics import error_summary, nees, recovery_time
+from testbed.metrics import (
+    error_summary,
+    nees,
+    nis_consistency,
+    path_curvature,
+    path_jerk,
+    recovery_time,
+    rpe_rmse,
+)
 from testbed.robot import Robot, RobotGeometry
 from testbed.sensors import Reading
 from testbed.sensors.lidar import ScanRecord
@@ -32,6 +42,7 @@ from testbed.summary import (
     RobotSummary,
     RunSummary,
 )
+from testbed.visibility import shortest_path
 
 Array = NDArray[np.float64]
 
@@ -165,16 +176,19 @@ def summarize(result: RunResult, estimation: Estimation, navigation: Navigation,
             rejected=int(getattr(estimator, "rejected", 0)),
             diagnostics=_diagnostic_summaries(result.diagnostics[name], estimator),
             diverged=estimation.watchdogs[name].diverged_at is not None,
-            diverged_at_s=estimation.watchdogs[name].diverged_at)
+            diverged_at_s=estimation.watchdogs[name].diverged_at,
+            **_consistency(truth, estimate, estimation.watchdogs[name].innovations))
     first = result.plans[0] if result.plans else None
     arrived = bool(navigation.controller.arrived)
+    goal_reached = arrived and final_distance <= scenario.controller.goal_tolerance
+    driven = path_length(truth)
+    optimal = optimal_path(scenario, navigation.robot_radius)
     told = scenario.estimators.calibration
     calibration = told.stem if told is not None else "none"
     return RunSummary(
         scenario=scenario.name, world=scenario.world.name, seed=result.seed,
         sim_s=float(result.times[-1]), wall_s=wall_s, physics_steps=actuation.physics_steps,
-        distance_m=path_length(truth),
-        goal_reached=arrived and final_distance <= scenario.controller.goal_tolerance,
+        distance_m=driven, goal_reached=goal_reached,
         goal_distance_m=final_distance, collisions=actuation.collisions,
         max_tilt_deg=actuation.max_tilt_deg, estimator_in_loop=estimation.in_loop_name,
         lidar=LidarSummary(scans=len(scans),
@@ -190,7 +204,37 @@ def summarize(result: RunResult, estimation: Estimation, navigation: Navigation,
         robot=robot_summary(actuation.robot), calibration=calibration,
         faults=fault_summaries(result),
         relocalisations=[RelocalisationSummary(r.lost_at, r.t, float(np.hypot(
-            r.after[0] - r.before[0], r.after[1] - r.before[1]))) for r in result.relocalisations])
+            r.after[0] - r.before[0], r.after[1] - r.before[1]))) for r in result.relocalisations],
+        optimal_path_m=optimal,
+        spl=None if optimal is None else float(goal_reached) * optimal / max(driven, optimal),
+        path_jerk=path_jerk(result.times, truth), path_curvature=path_curvature(truth))
+
+
+def optimal_path(scenario: Scenario, robot_radius: float) -> float | None:
+    """The length [m] of the shortest path a disc of the robot's radius could take from the
+    start to the goal (through the waypoints, if the route is fixed) among the world's
+    obstacles and poles: exact, from a visibility graph (:mod:`testbed.visibility`); None if
+    there is none. The planner's margin plays no part: this is what no robot could beat."""
+    footprint = world_footprint(scenario.world)
+    stops = [scenario.start[:2], *scenario.waypoints, scenario.goal]
+    total = 0.0
+    for a, b in pairwise(stops):
+        length, _ = shortest_path(footprint, robot_radius, (a[0], a[1]), (b[0], b[1]))
+        if not math.isfinite(length):
+            return None
+        total += length
+    return total
+
+
+def _consistency(truth: Array, estimate: Array,
+                 innovations: list[tuple[float, int]]) -> dict[str, float | None]:
+    """The relative pose error over 1 m (as evo's) and the innovations' NIS statistics."""
+    rpe_trans, rpe_rot = rpe_rmse(truth, estimate)
+    nis = np.array([n for n, _ in innovations], dtype=float)
+    dof = np.array([d for _, d in innovations], dtype=int)
+    nis_mean, nis_in_bounds = nis_consistency(nis, dof)
+    return {"rpe_trans_m": rpe_trans, "rpe_rot_rad": rpe_rot, "nis_mean": nis_mean,
+            "nis_in_bounds": nis_in_bounds}
 
 
 def fault_summaries(result: RunResult) -> list[FaultSummary]:

@@ -83,6 +83,8 @@ class Watchdog:
         self._priors: deque[float] = deque(maxlen=config.lost_scans)
         self.lost = False
         self.diverged_at: float | None = None  # [s] the first time it was inconsistent
+        # every update's NIS and its degrees of freedom, the whole run (reset keeps them)
+        self.innovations: list[tuple[float, int]] = []
 
     def observe(self, t: float, estimator: Any, items: int, gated: int) -> None:
         """Judge the estimator after an update at ``t`` [s] with ``items`` observations, of
@@ -98,6 +100,7 @@ class Watchdog:
                 nis = math.inf
             if not math.isfinite(nis):
                 nis = math.inf
+            self.innovations.append((nis, len(y)))
         self._window.append((nis, len(y), gated, items))
         if self.diverged_at is not None:
             return

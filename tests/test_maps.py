@@ -1,0 +1,254 @@
+"""ROS map_server maps: read as Nav2's map_io (Humble) reads them, and made into worlds that
+load, plan and drive (``testbed worlds import``)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from testbed.cli import main
+from testbed.mapworld import (
+    blocked_cells,
+    clearance_map,
+    grid_world,
+    place_landmarks,
+    rectangles,
+)
+from testbed.occupancy import OCCUPIED, UNKNOWN, classify, read_map
+
+YAML = ("image: {image}\nmode: {mode}\nresolution: 0.05\norigin: [{x}, {y}, {yaw}]\n"
+        "negate: {negate}\noccupied_thresh: 0.65\nfree_thresh: 0.196\n")
+
+
+def write_pgm(path: Path, pixels: np.ndarray, maxval: int = 255, plain: bool = False) -> Path:
+    """A PGM of ``pixels`` (rows top first), binary (P5) or plain (P2)."""
+    height, width = pixels.shape
+    if plain:
+        body = "\n".join(" ".join(str(int(v)) for v in row) for row in pixels)
+        path.write_bytes(f"P2\n# a comment\n{width} {height}\n{maxval}\n{body}\n".encode())
+    else:
+        dtype = ">u2" if maxval > 255 else np.uint8
+        path.write_bytes(f"P5\n{width} {height}\n# between\n{maxval}\n".encode()
+                         + pixels.astype(dtype).tobytes())
+    return path
+
+
+def write_map(folder: Path, pixels: np.ndarray, name: str = "map", mode: str = "trinary",
+              negate: int = 0, origin: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Path:
+    write_pgm(folder / f"{name}.pgm", pixels)
+    yaml = folder / f"{name}.yaml"
+    yaml.write_text(YAML.format(image=f"{name}.pgm", mode=mode, x=origin[0], y=origin[1],
+                                yaw=origin[2], negate=negate))
+    return yaml
+
+
+def test_trinary_thresholds_are_strict_and_occupied_is_dark():
+    # p = 1 - shade: shade 0 -> p 1 occupied; shade 1 -> p 0 free; in between unknown
+    shades = np.array([[0.0, 0.34, 0.36, 0.5, 0.8, 0.81, 1.0]])
+    cells = classify(shades, None, "trinary", False, 0.65, 0.196)
+    assert cells.tolist() == [[OCCUPIED, OCCUPIED, UNKNOWN, UNKNOWN, UNKNOWN, 0, 0]]
+    # exactly at a threshold is unknown (Humble compares strictly)
+    at = classify(np.array([[0.5, 0.75]]), None, "trinary", False, 0.5, 0.25)
+    assert at.tolist() == [[UNKNOWN, UNKNOWN]]
+    assert classify(shades, None, "trinary", True, 0.65, 0.196)[0, 0] == 0  # negated
+
+
+def test_scale_interpolates_and_raw_takes_the_value():
+    shades = np.array([[1.0 - 0.4, 0.0, 1.0]])  # p = 0.4, 1, 0
+    scaled = classify(shades, None, "scale", False, 0.6, 0.2)
+    assert scaled.tolist() == [[50, OCCUPIED, 0]]
+    raw = classify(np.array([[0.0, 50 / 255, 100 / 255, 101 / 255, 1.0]]), None, "raw", False,
+                   0.65, 0.196)
+    assert raw.tolist() == [[0, 50, 100, UNKNOWN, UNKNOWN]]
+
+
+def test_alpha_is_a_fourth_channel_in_trinary_and_unknown_in_scale():
+    white, alpha = np.array([[1.0, 1.0]]), np.array([[1.0, 0.0]])
+    # transparent white: shade (3 + 0) / 4 = 0.75, p = 0.25: neither free nor occupied
+    assert classify(white, alpha, "trinary", False, 0.65, 0.196).tolist() == [[0, UNKNOWN]]
+    assert classify(white, alpha, "scale", False, 0.65, 0.196).tolist() == [[0, UNKNOWN]]
+
+
+def test_the_image_s_top_row_is_the_map_s_highest(tmp_path):
+    pixels = np.full((4, 6), 254)
+    pixels[0, 0] = 0  # top left of the image
+    loaded = read_map(write_map(tmp_path, pixels, origin=(1.0, -2.0, 0.0)))
+    assert loaded.cells.shape == (4, 6)
+    assert loaded.cells[3, 0] == OCCUPIED and np.count_nonzero(loaded.cells) == 1
+    assert loaded.bounds_min == (1.0, -2.0)
+    assert loaded.bounds_max == pytest.approx((1.3, -1.8))
+
+
+@pytest.mark.parametrize("maxval, plain", [(255, False), (255, True), (65535, False),
+                                           (100, True)])
+def test_pgm_depths_and_encodings_read_alike(tmp_path, maxval, plain):
+    grey = np.array([[0, maxval // 2, maxval]])
+    write_pgm(tmp_path / "m.pgm", grey, maxval, plain)
+    (tmp_path / "m.yaml").write_text(YAML.format(image="m.pgm", mode="raw", x=0, y=0, yaw=0,
+                                                 negate=0))
+    cells = read_map(tmp_path / "m.yaml").cells
+    # raw: round(255 shade), unknown above 100; half of maxval is about 127
+    assert cells[0, 0] == 0 and cells[0, 1] == UNKNOWN and cells[0, 2] == UNKNOWN
+
+
+def test_png_reads_grey_colour_and_sixteen_bits(tmp_path):
+    from PIL import Image
+
+    rgb = np.zeros((2, 3, 3), np.uint8)
+    rgb[0, 0] = (255, 255, 255)  # white: free
+    rgb[0, 1] = (255, 0, 0)  # red: the mean is 85, p = 0.67: occupied (luma would be 76)
+    rgb[1, :] = 254
+    Image.fromarray(rgb, "RGB").save(tmp_path / "c.png")
+    (tmp_path / "c.yaml").write_text(YAML.format(image="c.png", mode="trinary", x=0, y=0,
+                                                 yaw=0, negate=0))
+    cells = read_map(tmp_path / "c.yaml").cells
+    assert cells[1].tolist() == [0, OCCUPIED, OCCUPIED] and cells[0].tolist() == [0, 0, 0]
+    deep = np.array([[0, 65535]], np.uint16)
+    Image.fromarray(deep).save(tmp_path / "d.png")  # mode I;16
+    (tmp_path / "d.yaml").write_text(YAML.format(image="d.png", mode="trinary", x=0, y=0,
+                                                 yaw=0, negate=0))
+    assert read_map(tmp_path / "d.yaml").cells.tolist() == [[OCCUPIED, 0]]
+
+
+BAD_MAPS = {
+    "missing image": (lambda t: t.replace("image: map.pgm", "image: nowhere.pgm"), "image",
+                      "no such image file"),
+    "threshold above one": (lambda t: t.replace("occupied_thresh: 0.65", "occupied_thresh: 1.5"),
+                            "occupied_thresh", "at most 1"),
+    "thresholds crossed": (lambda t: t.replace("free_thresh: 0.196", "free_thresh: 0.7"),
+                           "free_thresh", "must be below occupied_thresh"),
+    "a rotated map": (lambda t: t.replace("0.0, 0.0, 0.0]", "0.0, 0.0, 0.3]"), "origin[2]",
+                      "a rotated map (yaw 0.3 rad) is not supported"),
+    "missing key": (lambda t: t.replace("resolution: 0.05\n", ""), "resolution",
+                    "is required but missing"),
+    "negative resolution": (lambda t: t.replace("resolution: 0.05", "resolution: -1"),
+                            "resolution", "must be positive"),
+    "NaN origin": (lambda t: t.replace("[0.0, 0.0, 0.0]", "[.nan, 0.0, 0.0]"), "origin[0]",
+                   "must be finite"),
+    "unknown mode": (lambda t: t.replace("mode: trinary", "mode: fancy"), "mode",
+                     "must be one of trinary, scale, raw"),
+    "negate as text": (lambda t: t.replace("negate: 0", "negate: maybe"), "negate",
+                       "must be 0, 1, true or false, not a str"),
+    "not YAML": (lambda t: "image: [unclosed\n", "", "is not valid YAML (line 2)"),
+    "not a mapping": (lambda t: "- a\n- b\n", "", "not a mapping of keys"),
+    "empty": (lambda t: "", "", "the file is empty"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_MAPS))
+def test_a_bad_map_is_one_line_naming_the_key(tmp_path, capsys, case):
+    edit, field, problem = BAD_MAPS[case]
+    yaml = write_map(tmp_path, np.full((10, 10), 254))
+    yaml.write_text(edit(yaml.read_text()))
+    out = tmp_path / "w.toml"
+    assert main(["worlds", "import", str(yaml), "--out", str(out)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1, lines
+    where = f"{yaml}: {field}: " if field else f"{yaml}: "
+    assert lines[0].startswith(f"testbed: error: {where}") and problem in lines[0], lines[0]
+    assert not out.exists() and not list(tmp_path.glob(".*.tmp*"))
+
+
+@pytest.mark.parametrize("image, problem", [
+    (b"GIF89a....", "is not a PGM (P2 or P5) or PNG image"),
+    (b"P5\n10 10\n255\n" + bytes(50), "the PGM's pixels end early"),
+    (b"P5\n10", "a PGM header that ends early"),
+    (b"P5\n99999 99999\n255\n", "is more than 25000000"),
+    (b"P2\n2 1\n255\n3 300\n", "a pixel above the PGM's maxval 255"),
+    (b"\x89PNG\r\n\x1a\n" + bytes(20), "not a PNG image Pillow can read"),
+])
+def test_a_bad_image_is_one_line(tmp_path, capsys, image, problem):
+    yaml = write_map(tmp_path, np.full((10, 10), 254))
+    (tmp_path / "map.pgm").write_bytes(image)
+    assert main(["worlds", "import", str(yaml), "--out", str(tmp_path / "w.toml")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"testbed: error: {yaml}: image: ")
+    assert problem in err[0], err[0]
+
+
+def test_a_map_without_free_space_makes_no_world(tmp_path, capsys):
+    yaml = write_map(tmp_path, np.full((10, 10), 205))  # all unknown
+    assert main(["worlds", "import", str(yaml), "--out", str(tmp_path / "w.toml")]) == 2
+    assert "the map has no free cell (unknown cells count as occupied: --unknown free)" in \
+        capsys.readouterr().err
+
+
+def test_rectangles_cover_the_blocked_cells_exactly_and_few():
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        blocked = rng.random((int(rng.integers(1, 30)), int(rng.integers(1, 30)))) < 0.4
+        blocked[:, :3] = True  # a wall
+        cover = np.zeros(blocked.shape, int)
+        found = rectangles(blocked)
+        for r, c, h, w in found:
+            cover[r:r + h, c:c + w] += 1
+        assert np.array_equal(cover, blocked.astype(int))  # all of them, each once
+        runs = sum(int(np.sum(np.diff(np.concatenate([[0], row, [0]])) == 1))
+                   for row in blocked.astype(int))
+        assert len(found) <= runs
+    walls = np.zeros((40, 60), bool)
+    walls[0, :] = walls[-1, :] = walls[:, 0] = walls[:, -1] = True
+    assert len(rectangles(walls)) == 4
+
+
+def test_poles_keep_their_clearance_and_spacing():
+    cells = np.zeros((80, 120), np.int8)
+    cells[:2, :] = cells[-2:, :] = cells[:, :2] = cells[:, -2:] = OCCUPIED
+    cells[:, 59:61] = OCCUPIED
+    cells[30:46, 59:61] = 0
+    blocked = blocked_cells(cells)
+    clearance = clearance_map(blocked, 0.05)
+    for rule in ("skeleton", "grid"):
+        poles = place_landmarks(blocked, 0.05, rule, 0.5, 0.3)
+        assert len(poles) > 10
+        spots = np.array(poles)
+        assert np.all(clearance[spots[:, 0], spots[:, 1]] >= 0.3)
+        gaps = np.hypot(*(spots[:, None, :] - spots[None, :, :]).transpose(2, 0, 1)) * 0.05
+        assert np.min(gaps + np.eye(len(spots)) * 9) >= 0.5 - 1e-9
+    assert place_landmarks(blocked, 0.05, "none", 0.5, 0.3) == []
+    world = grid_world(cells, 0.05, (0.0, 0.0))
+    assert len(world.boxes) <= 6 and world.bounds_max == (6.0, 4.0)
+
+
+def _rooms_and_doors() -> np.ndarray:
+    """A 6 x 4 m map at 5 cm, top row first: three rooms off a corridor, with doors, an
+    unknown margin outside the walls and furniture."""
+    free, wall, unknown = 254, 0, 205
+    img = np.full((84, 124), unknown, np.uint8)
+    img[2:82, 2:122] = wall
+    img[4:80, 4:120] = free
+    img[40:44, 4:120] = wall  # the corridor's upper wall (y 2.5-2.7 m) ...
+    img[54:58, 4:120] = wall  # ... and its lower one (y 1.8-2.0 m)
+    img[4:40, 62:64] = wall  # two rooms above it
+    img[58:80, 40:42] = wall  # and two below
+    for door in (14, 90):  # 0.6 m doors: into each room above ...
+        img[40:44, door:door + 12] = free
+    for door in (20, 90):  # ... and each room below
+        img[54:58, door:door + 12] = free
+    img[70:76, 70:86] = wall  # a table in the lower right room
+    return img
+
+
+def test_a_drawn_map_imports_plans_and_drives_to_the_goal(tmp_path, capsys):
+    import json
+
+    yaml = write_map(tmp_path, _rooms_and_doors(), name="floor", origin=(-1.0, 0.5, 0.0))
+    world = tmp_path / "floor.toml"
+    assert main(["worlds", "import", str(yaml), "--out", str(world)]) == 0
+    said = capsys.readouterr().out
+    assert said.startswith(f"wrote {world}: 6.2 x 4.2 m, ") and "landmarks" in said
+    assert main(["worlds", "validate", str(world)]) == 0
+    text = world.read_text()
+    assert 'yaml = "floor.yaml"' in text and "[[landmarks]]" in text
+    scenario = tmp_path / "across.toml"  # from the room above to the lower right room
+    scenario.write_text('name = "across"\nworld = "floor.toml"\nduration_s = 60.0\n'
+                        "start = [0.3, 3.6, -90.0]\ngoal = [4.5, 1.0]\n")
+    out = tmp_path / "r.json"
+    code = main(["run", str(scenario), "--quiet", "--json", str(out)])
+    results = json.loads(out.read_text())
+    assert code == 0 and results["goal_reached"] and results["collisions"] == 0
+    assert results["lidar"]["observations"] > 5  # no pole fits the 0.5 m corridor
+    assert math.isclose(results["estimators"]["faukf"]["rmse_pos"], 0.0, abs_tol=0.03)
