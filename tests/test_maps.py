@@ -232,6 +232,14 @@ def _rooms_and_doors() -> np.ndarray:
     return img
 
 
+def test_the_example_map_is_the_drawing(tmp_path):
+    # the README's walkthrough imports worlds/maps/rooms.yaml: the map this module draws
+    write_map(tmp_path, _rooms_and_doors(), name="rooms", origin=(-1.0, 0.5, 0.0))
+    shipped = Path(__file__).resolve().parents[1] / "worlds" / "maps"
+    for name in ("rooms.pgm", "rooms.yaml"):
+        assert (shipped / name).read_bytes() == (tmp_path / name).read_bytes(), name
+
+
 def test_a_drawn_map_imports_plans_and_drives_to_the_goal(tmp_path, capsys):
     import json
 

@@ -68,6 +68,18 @@ def test_a_sweep_writes_every_run_and_a_summary(swept):
     assert summary.estimators["ekf"].diagnostics == {}
     header = (out / "anees.csv").read_text().splitlines()[0].split(",")
     assert header[0] == "t" and "faukf.anees" in header and "faukf.anees3" in header
+    # the navigation metrics: means over the runs (the least clearance the least)
+    runs = [json.loads((out / f"run-seed{seed}.json").read_text()) for seed in range(4)]
+    for key, mean in (("spl", summary.spl_mean), ("path_jerk", summary.path_jerk_mean),
+                      ("path_curvature", summary.path_curvature_mean),
+                      ("optimal_path_m", summary.optimal_path_m)):
+        assert mean == pytest.approx(np.mean([r[key] for r in runs])), key
+    assert summary.min_clearance_m == min(r["min_clearance_m"] for r in runs)
+    assert summary.optimal_path_m == pytest.approx(3.2)  # paper_route3: straight across
+    ekf = summary.estimators["ekf"]
+    assert ekf.rpe_trans_m_mean == pytest.approx(np.mean([r["estimators"]["ekf"]["rpe_trans_m"]
+                                                          for r in runs]))
+    assert 0.5 < ekf.nis_mean < 2.0 and summary.estimators["odometry"].nis_mean is None
 
 
 def test_the_same_sweep_twice_gives_the_same_summary_but_for_timing(swept, tmp_path):

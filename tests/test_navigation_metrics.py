@@ -1,0 +1,141 @@
+"""The navigation and localisation metrics beside the APE: the shortest possible path (an exact
+visibility graph), SPL, jerk, curvature, the relative pose error as evo computes it, and the
+innovations' NIS."""
+
+from __future__ import annotations
+
+import math
+from itertools import pairwise
+
+import numpy as np
+import pytest
+
+from testbed.footprint import Circle, Footprint, Rectangle
+from testbed.metrics import (
+    nis_consistency,
+    path_curvature,
+    path_jerk,
+    relative_pose_errors,
+    rpe_pairs,
+    rpe_rmse,
+)
+from testbed.visibility import shortest_path
+
+
+def _evo_trajectories() -> tuple[np.ndarray, np.ndarray]:
+    """The pair of planar trajectories ``evo_rpe`` (evo 1.38.1) was run on: 601 poses at
+    50 Hz; the truth x = 0.5 t, y = 0.4 sin(0.5 t), heading along the tangent; the estimate
+    off by a few centimetres and degrees, smoothly."""
+    t = np.round(np.arange(0, 601) * 0.02, 6)
+    x, y = 0.5 * t, 0.4 * np.sin(0.5 * t)
+    yaw = np.arctan2(0.2 * np.cos(0.5 * t), 0.5 * np.ones_like(t))
+    ex, ey = 0.03 * np.sin(0.7 * t) + 0.004 * t, 0.02 * np.cos(0.4 * t) - 0.02
+    eyaw = np.deg2rad(2.0 * np.sin(0.6 * t) + 0.25 * t)
+    return np.column_stack([x, y, yaw]), np.column_stack([x + ex, y + ey, yaw + eyaw])
+
+
+def test_the_relative_pose_error_is_evo_s():
+    # `evo_rpe tum truth.tum est.tum --delta 1 --delta_unit m` with -r trans_part and
+    # -r angle_rad printed rmse 0.045425 m and 0.029943 rad over 6 pairs, these ones
+    truth, estimate = _evo_trajectories()
+    assert rpe_pairs(estimate) == [(0, 92), (92, 193), (193, 292), (292, 385), (385, 480),
+                                   (480, 575)]
+    trans, rot = rpe_rmse(truth, estimate)
+    assert trans == pytest.approx(0.045425, abs=1e-6)
+    assert rot == pytest.approx(0.029943, abs=1e-6)
+    per_pair, _ = relative_pose_errors(truth, estimate)
+    np.testing.assert_allclose(per_pair, [0.036537, 0.054057, 0.069666, 0.018742, 0.044200,
+                                          0.031072], atol=1e-6)
+
+
+def test_the_relative_pose_error_of_a_perfect_or_short_estimate():
+    truth, _ = _evo_trajectories()
+    assert rpe_rmse(truth, truth) == (0.0, 0.0)
+    assert rpe_rmse(truth[:50], truth[:50]) == (None, None)  # 0.5 m: no pair
+
+
+def test_nis_statistics_of_a_consistent_and_an_overconfident_filter():
+    rng = np.random.default_rng(5)
+    dof = rng.integers(2, 9, size=4000)
+    nis = rng.chisquare(dof)
+    mean, inside = nis_consistency(nis, dof)
+    assert mean == pytest.approx(1.0, abs=0.03) and inside == pytest.approx(0.95, abs=0.01)
+    mean, inside = nis_consistency(4.0 * nis, dof)
+    assert mean == pytest.approx(4.0, abs=0.12) and inside < 0.5
+    assert nis_consistency(np.zeros(0), np.zeros(0, int)) == (None, None)
+
+
+def test_jerk_and_curvature_of_a_circle_and_a_line():
+    t = np.arange(0.0, 10.0, 0.02)
+    circle = np.column_stack([0.5 * np.cos(t), 0.5 * np.sin(t)])  # 0.5 m/s round r = 0.5 m
+    # |jerk| = v^3 / r^2 = 0.5 m/s^3: 0.25 * 10 s; curvature 1 / r
+    assert path_jerk(t, circle) == pytest.approx(2.5, rel=0.01)
+    assert path_curvature(circle) == pytest.approx(2.0, rel=0.01)
+    line = np.column_stack([0.3 * t, np.zeros_like(t)])
+    assert path_jerk(t, line) == pytest.approx(0.0, abs=1e-12)
+    assert path_curvature(line) == pytest.approx(0.0, abs=1e-12)
+    # standing still, then turning on the spot, adds nothing
+    assert path_curvature(np.zeros((50, 2))) == 0.0
+
+
+def _around_disc(distance: float, radius: float) -> float:
+    return 2.0 * math.sqrt(distance**2 - radius**2) + radius * (
+        math.pi - 2.0 * math.acos(radius / distance))
+
+
+def test_the_shortest_path_wraps_a_pole_exactly_and_passes_a_gap():
+    pole = Footprint((0.0, 0.0), (4.0, 2.0), (), (Circle((2.0, 1.0), 0.2),))
+    length, path = shortest_path(pole, 0.1, (0.5, 1.0), (3.5, 1.0))
+    assert length == pytest.approx(_around_disc(1.5, 0.3), rel=1e-12)
+    assert np.allclose(path[0], (0.5, 1.0)) and np.allclose(path[-1], (3.5, 1.0))
+    # two walls with a 0.3 m gap between them: through it, with 0.1 m to spare on each side
+    walls = Footprint((0.0, 0.0), (4.0, 2.0), (Rectangle((2.0, 0.5), (0.05, 0.5), 0.0),
+                                               Rectangle((2.0, 1.65), (0.05, 0.35), 0.0)), ())
+    length, path = shortest_path(walls, 0.1, (0.5, 1.15), (3.5, 1.15))
+    assert length == pytest.approx(3.0, abs=1e-9)
+    assert shortest_path(walls, 0.16, (0.5, 1.15), (3.5, 1.15))[0] == math.inf  # too wide
+    assert shortest_path(pole, 0.1, (2.0, 1.25), (3.5, 1.0))[0] == math.inf  # start not free
+
+
+def test_the_shortest_path_is_free_and_as_long_as_it_says():
+    rng = np.random.default_rng(11)
+    for _ in range(15):
+        circles = tuple(Circle((float(rng.uniform(0.5, 3.5)), float(rng.uniform(0.3, 2.7))),
+                               float(rng.uniform(0.03, 0.25))) for _ in range(8))
+        boxes = tuple(Rectangle((float(rng.uniform(0.8, 3.2)), float(rng.uniform(0.5, 2.5))),
+                                (float(rng.uniform(0.05, 0.4)), float(rng.uniform(0.05, 0.4))),
+                                float(rng.uniform(0, math.pi))) for _ in range(3))
+        world = Footprint((0.0, 0.0), (4.0, 3.0), boxes, circles)
+        start, goal = (0.15, float(rng.uniform(0.2, 2.8))), (3.85, float(rng.uniform(0.2, 2.8)))
+        length, path = shortest_path(world, 0.1, start, goal)
+        if not math.isfinite(length):
+            continue
+        # the polyline draws arcs by chords 2 degrees apart: a hair shorter than the arcs
+        drawn = float(np.sum(np.hypot(*np.diff(path, axis=0).T)))
+        assert length * (1 - 1e-4) <= drawn <= length + 1e-9
+        along = np.concatenate([np.linspace(a, b, max(2, int(np.hypot(*(b - a)) / 0.001)))
+                                for a, b in pairwise(path)])
+        assert np.min(world.distance(along)) >= 0.1 - 1e-4
+        assert length >= math.dist(start, goal) - 1e-12
+
+
+def test_a_run_reports_how_it_drove_against_the_shortest_path(tmp_path):
+    import json
+
+    from testbed.cli import main
+
+    from .conftest import DATA
+
+    out = tmp_path / "r.json"
+    assert main(["run", str(DATA / "short.toml"), "--quiet", "--json", str(out)]) == 0
+    results = json.loads(out.read_text())
+    # the fixed route: start, its waypoint, the goal, on an open lane
+    assert results["optimal_path_m"] == pytest.approx(1.2 + 0.4, abs=0.01)
+    # the follower rounds the waypoint's corner, so it drives less than the route through it
+    assert results["goal_reached"] and results["distance_m"] < results["optimal_path_m"]
+    assert results["spl"] == 1.0
+    assert results["path_curvature"] > 0.0 and results["path_jerk"] > 0.0
+    for name, row in results["estimators"].items():
+        assert row["rpe_trans_m"] is not None and row["rpe_rot_rad"] is not None
+        assert (row["nis_mean"] is None) == (name == "odometry")
+    assert 0.8 <= results["estimators"]["ekf"]["nis_in_bounds"] <= 1.0
