@@ -98,12 +98,30 @@ def log_world(rec: rr.RecordingStream, world: World) -> None:
             centers=[(*m.position, m.height / 2) for m in world.landmarks],
             labels=[f"L{m.id}" for m in world.landmarks], show_labels=False,
             colors=[palette.LANDMARK], fill_mode="solid"), static=True)
+    if world.source_map is not None:
+        log_occupancy(rec, world.source_map)
     if world.zones:
         rec.log("world/map/zones", rr.Boxes3D(
             mins=[(*z.min, 0.0) for z in world.zones],
             sizes=[(z.max[0] - z.min[0], z.max[1] - z.min[1], FLOOR_Z) for z in world.zones],
             labels=[f"{z.name} (friction {z.friction:g})" for z in world.zones],
             colors=[palette.ZONE_RGBA], fill_mode="solid"), static=True)
+
+
+def log_occupancy(rec: rr.RecordingStream, map_yaml: Path) -> None:
+    """The map a world was imported from, as an occupancy grid on the floor under its
+    geometry (``world/map/occupancy``), in RViz's map colours: free white, occupied black,
+    unknown grey-green."""
+    from testbed.occupancy import read_map
+
+    grid = read_map(map_yaml)
+    rows, cols = grid.cells.shape
+    rec.log("world/map/occupancy", rr.GridMap(
+        data=np.ascontiguousarray(grid.cells[::-1]).view(np.uint8).tobytes(),  # top row first
+        format=rr.components.ImageFormat(width=cols, height=rows, color_model="L",
+                                         channel_datatype="U8"),
+        cell_size=grid.resolution, translation=[grid.origin[0], grid.origin[1], FLOOR_Z / 2],
+        colormap=rr.components.Colormap.RvizMap), static=True)
 
 
 def _log_robot_model(rec: rr.RecordingStream) -> None:

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import re
+import shutil
+import subprocess
+import sys
 import textwrap
 from pathlib import Path
 
@@ -53,3 +57,20 @@ def make_scenario(write):
         return load_scenario(scenario_path)
 
     return _make
+
+
+RERUN = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
+
+
+def recording_entities(path: Path) -> dict[str, int]:
+    """Entity path -> number of rows of data (styling such as series colours aside), as
+    ``rerun rrd print`` reads the file back."""
+    listing = subprocess.run([RERUN, "rrd", "print", str(path)], capture_output=True, text=True,
+                             timeout=120, check=True).stdout
+    rows: dict[str, int] = {}
+    pattern = r"with (\d+) rows \([^)]*\) - (/\S*) - data columns: \[([^\]]*)\]"
+    for match in re.finditer(pattern, listing):
+        if match.group(3).startswith("SeriesLines:"):
+            continue
+        rows[match.group(2)] = rows.get(match.group(2), 0) + int(match.group(1))
+    return rows

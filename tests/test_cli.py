@@ -4,14 +4,10 @@ from __future__ import annotations
 
 import json
 import math
-import re
-import shutil
 import signal
 import socket
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,23 +18,7 @@ from testbed.export import read_tum
 from testbed.metrics import error_summary
 from testbed.run import Status
 
-from .conftest import DATA
-
-RERUN = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
-
-
-def recording_entities(path: Path) -> dict[str, int]:
-    """Entity path -> number of rows of data (styling such as series colours aside), as
-    ``rerun rrd print`` reads the file back."""
-    listing = subprocess.run([RERUN, "rrd", "print", str(path)], capture_output=True, text=True,
-                             timeout=120, check=True).stdout
-    rows: dict[str, int] = {}
-    pattern = r"with (\d+) rows \([^)]*\) - (/\S*) - data columns: \[([^\]]*)\]"
-    for match in re.finditer(pattern, listing):
-        if match.group(3).startswith("SeriesLines:"):
-            continue
-        rows[match.group(2)] = rows.get(match.group(2), 0) + int(match.group(1))
-    return rows
+from .conftest import DATA, RERUN, recording_entities
 
 
 @pytest.fixture(scope="module")

@@ -19,6 +19,8 @@ from testbed.mapworld import (
 )
 from testbed.occupancy import OCCUPIED, UNKNOWN, classify, read_map
 
+from .conftest import recording_entities
+
 YAML = ("image: {image}\nmode: {mode}\nresolution: 0.05\norigin: [{x}, {y}, {yaw}]\n"
         "negate: {negate}\noccupied_thresh: 0.65\nfree_thresh: 0.196\n")
 
@@ -249,6 +251,10 @@ def test_a_drawn_map_imports_plans_and_drives_to_the_goal(tmp_path, capsys):
     said = capsys.readouterr().out
     assert said.startswith(f"wrote {world}: 6.2 x 4.2 m, ") and "landmarks" in said
     assert main(["worlds", "validate", str(world)]) == 0
+    rrd = tmp_path / "floor.rrd"  # its recording shows the map under the geometry
+    assert main(["worlds", "show", str(world), "--record", str(rrd)]) == 0
+    rows = recording_entities(rrd)
+    assert rows.get("/world/map/occupancy") == 1 and rows.get("/world/map/boxes") == 1
     text = world.read_text()
     assert 'yaml = "floor.yaml"' in text and "[[landmarks]]" in text
     scenario = tmp_path / "across.toml"  # from the room above to the lower right room
