@@ -195,6 +195,18 @@ def _cmd_worlds_import(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_worlds_generate(args: argparse.Namespace) -> int:
+    from testbed.jobs import generate_world_job
+
+    size = tuple(args.size) if args.size else None
+    world, scenario = generate_world_job(args.kind, args.seed, size, args.out, args.scenario)
+    (x0, y0), (x1, y1) = world.bounds_min, world.bounds_max
+    print(f"wrote {args.out}: a {args.kind} world, {x1 - x0:g} x {y1 - y0:g} m, "
+          f"{len(world.boxes)} boxes, {len(world.landmarks)} landmarks"
+          + (f"; and {scenario}" if scenario else ""))
+    return 0
+
+
 def _cmd_view(args: argparse.Namespace) -> int:
     from testbed.jobs import view_recording
 
@@ -294,6 +306,17 @@ def _parser() -> argparse.ArgumentParser:
     importer.add_argument("--friction", type=float, default=0.8, metavar="MU",
                           help="the floor's friction coefficient (default 0.8)")
     importer.set_defaults(handler=_cmd_worlds_import)
+    generator = world_verbs.add_parser("generate", help="make an indoor world from a seed, "
+                                                        "connected by construction")
+    generator.add_argument("--kind", choices=("rooms", "maze", "warehouse"), required=True)
+    generator.add_argument("--seed", type=int, default=0)
+    generator.add_argument("--size", type=float, nargs=2, metavar=("W", "H"),
+                           help="the floor [m] (default: rooms 8 x 6, maze 6 x 6, warehouse "
+                                "10 x 6)")
+    generator.add_argument("--out", type=Path, required=True, metavar="WORLD.toml")
+    generator.add_argument("--scenario", type=Path, metavar="SCEN.toml",
+                           help="also write a scenario from one room to another")
+    generator.set_defaults(handler=_cmd_worlds_generate)
 
     view = verbs.add_parser("view", help="open a recording in the Rerun viewer (at a desk)")
     view.add_argument("file", type=Path, metavar="FILE.rrd")

@@ -218,6 +218,52 @@ def import_map_job(map_yaml: Path, out: Path, landmarks: str = "skeleton",
     return _writing(out, write)
 
 
+def generate_world_job(kind: str, seed: int, size: tuple[float, float] | None, out: Path,
+                       scenario_out: Path | None = None) -> tuple[World, Path | None]:
+    """Write a generated world (``testbed worlds generate``), and with ``scenario_out`` a
+    scenario across it; each loaded and checked before it replaces anything."""
+    from testbed.export import atomic_path
+    from testbed.worldgen import (
+        KINDS,
+        MAX_SIZE,
+        MIN_SIZE,
+        generate,
+        scenario_document,
+        world_document,
+    )
+
+    if kind not in KINDS:
+        raise TestbedError(f"--kind: must be one of {', '.join(KINDS)}, not {kind!r}")
+    if seed < 0 or seed >= 2**63:
+        raise TestbedError(f"--seed: must be a non-negative integer below 2^63, not {seed}")
+    if size is not None:
+        for value in size:
+            if not (math.isfinite(value) and MIN_SIZE <= value <= MAX_SIZE):
+                raise TestbedError(f"--size: each side must be from {MIN_SIZE:g} to "
+                                   f"{MAX_SIZE:g} m, not {value:g}")
+    for path in (out, scenario_out):
+        if path is not None:
+            check_writable(path)
+    generated = generate(kind, seed, size)
+    text = world_document(generated, out.stem)
+
+    def write() -> tuple[World, Path | None]:
+        with atomic_path(out) as tmp:
+            tmp.write_text(text, encoding="utf-8")
+            world = load_world(tmp)
+            if scenario_out is not None:
+                reference = os.path.relpath(out.resolve(), scenario_out.resolve().parent)
+                scenario_text = scenario_document(generated, world, scenario_out.stem,
+                                                  Path(reference).as_posix())
+                with atomic_path(scenario_out) as scenario_tmp:
+                    scenario_tmp.write_text(scenario_text, encoding="utf-8")
+        if scenario_out is not None:
+            load_scenario(scenario_out)  # both in place: the scenario names the world's path
+        return world, scenario_out
+
+    return _writing(out, write)
+
+
 def show_world(file: str, record: Path) -> World:
     """Write a recording of one world's geometry (path or shipped name)."""
     world = load_world(resources.resolve("world", file, Path.cwd()))

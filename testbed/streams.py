@@ -4,7 +4,8 @@ shifts the draws of another.
 Every random draw of a run comes from its seed through here: the sensors' noise, the robot's
 deviations from its drawing (:mod:`testbed.variation`), the estimators' initial estimate (a
 draw from P0 around the true start), each estimator's own stream (for filters that sample),
-and the false returns of a scenario's faults (:mod:`testbed.faults`). The planner seeds OMPL
+the false returns of a scenario's faults (:mod:`testbed.faults`) and a generated world
+(:mod:`testbed.worldgen`). The planner seeds OMPL
 itself from the seed (:func:`testbed.planning.plan_seed`). The sensors' stream is the seed's
 own sequence, as ``np.random.default_rng(seed)`` makes it; the others are children of it, told
 apart by a fixed key, and an estimator's also by its name.
@@ -16,12 +17,14 @@ import zlib
 
 import numpy as np
 
-_KEYS = {"sensors": (), "estimators": (1,), "robot": (2,), "initial": (3,), "faults": (4,)}
+_KEYS = {"sensors": (), "estimators": (1,), "robot": (2,), "initial": (3,), "faults": (4,),
+         "world": (5,)}
 
 
 def stream(seed: int, purpose: str, name: str = "") -> np.random.Generator:
     """The generator for ``purpose`` (``"sensors"``, ``"robot"``, ``"initial"``,
-    ``"estimators"`` or ``"faults"``: a scenario's false returns) in a run with
+    ``"estimators"``, ``"faults"``: a scenario's false returns, or ``"world"``: a generated
+    world's drawing, :mod:`testbed.worldgen`) in a run with
     ``seed``; ``name`` tells apart the streams of one purpose (one per estimator)."""
     key = _KEYS[purpose] + ((zlib.crc32(name.encode("utf-8")),) if name else ())
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=key))

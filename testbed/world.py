@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 from testbed.config import Box, Cylinder, FrictionZone, Landmark, Wall, World
 from testbed.footprint import obstacle_footprint
@@ -35,7 +36,12 @@ def _inside(point: tuple[float, ...], lo: tuple[float, float], hi: tuple[float, 
 
 def load_world(path: Path) -> World:
     """Read and validate a world file; any problem is a one-line ConfigError."""
-    root = Fields(load_toml(path), path)
+    return world_from_document(load_toml(path), path)
+
+
+def world_from_document(document: dict[str, Any], path: Path) -> World:
+    """Validate a world's parsed TOML (``path``: the file it came from, or that made it)."""
+    root = Fields(document, path)
     name = root.string("name", path.stem)
     description = root.string("description", "")
     lo, hi = _read_bounds(root)
