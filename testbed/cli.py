@@ -110,7 +110,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     progress = _run_progress()
     try:
         summary = sweep_job(args.scenario, args.runs, args.out, args.jobs, args.seed0,
-                            args.resume, progress, args.tum, args.executor, args.address)
+                            args.resume, progress, args.tum, args.executor, args.address,
+                            tuple(args.vary or ()))
     finally:
         if progress is not None:
             _clear_progress()
@@ -264,6 +265,9 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--address", metavar="ADDR",
                        help="with --executor ray: the cluster's address (default: a Ray "
                             "started here)")
+    sweep.add_argument("--vary", action="append", choices=("world",),
+                       help="draw this anew per seed too: world, a generated world per seed "
+                            "(the scenario's world must be generated)")
     sweep.set_defaults(handler=_cmd_sweep)
 
     calibrate = verbs.add_parser(

@@ -101,9 +101,10 @@ def sweep_job(scenario: str | None, runs: int, out: Path, jobs: int | None = Non
               seed0: int = 0, resume: bool = False,
               progress: Callable[[int, int], None] | None = None,
               tum_dir: Path | None = None, executor: str = "local",
-              address: str | None = None) -> SweepSummary:
+              address: str | None = None, vary: tuple[str, ...] = ()) -> SweepSummary:
     """Run a Monte Carlo sweep of a scenario (shipped name or path) into ``out``, in local
-    worker processes or as Ray tasks (``executor = "ray"``, on the cluster at ``address``)."""
+    worker processes or as Ray tasks (``executor = "ray"``, on the cluster at ``address``);
+    ``vary = ("world",)`` draws a generated world per seed."""
     if not 1 <= runs <= MAX_SWEEP_RUNS:
         raise TestbedError(f"--runs: must be from 1 to {MAX_SWEEP_RUNS}, not {runs}")
     if jobs is not None and jobs < 1:
@@ -116,7 +117,7 @@ def sweep_job(scenario: str | None, runs: int, out: Path, jobs: int | None = Non
     path = find_scenario(scenario)
     try:
         return sweep(path, runs, out, jobs, seed0, resume, progress, tum_dir, executor,
-                     address)
+                     address, vary)
     except OSError as err:
         raise TestbedError(f"{out}: cannot write: {err.strerror or err}") from None
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import re
+import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -57,7 +58,7 @@ from testbed.registry import (
     Registry,
 )
 from testbed.tomlfields import Fields, load_toml, read_params
-from testbed.world import load_world
+from testbed.world import load_world, world_from_document
 
 DEFAULT_SCENARIO = "paper"
 # the tables of settings every estimator shares, not estimators' own
@@ -444,6 +445,36 @@ def _read_reference(f: Fields) -> tuple[dict[str, dict[str, float]], str]:
     return numbers, source
 
 
+def _read_world(root: Fields, path: Path, here: Path,
+                world_seed: int | None) -> tuple[World, Any]:
+    """The scenario's world: a file (a path or a shipped name), or generated from a table
+    ``{ generate = KIND, seed = S, size = [W, H] }`` (then also what the generator drew, for
+    the start and the goal)."""
+    if not isinstance(root.raw("world"), dict):
+        if world_seed is not None:
+            raise root.error("world", "a world drawn anew for every seed (--vary world) must "
+                             "be generated: world = { generate = \"rooms\", seed = 0 }")
+        world_path = resources.resolve("world", root.string("world"), here, (path, "world"))
+        return load_world(world_path), None
+    from testbed.worldgen import KINDS, MAX_SIZE, MIN_SIZE, generate, world_document
+
+    f = root.table("world")
+    kind = f.string("generate", choices=KINDS)
+    seed = f.integer("seed", 0, minimum=0)
+    size = None
+    if f.has("size"):
+        size = f.vector("size", 2)
+        for i, side in enumerate(size):
+            if not MIN_SIZE <= side <= MAX_SIZE:
+                raise f.error(f"size[{i}]", f"must be from {MIN_SIZE:g} to {MAX_SIZE:g} m, "
+                              f"not {side:g}")
+    f.finish()
+    drawn = generate(kind, seed if world_seed is None else world_seed,
+                     (size[0], size[1]) if size else None)
+    text = world_document(drawn, f"{kind}-seed{drawn.seed}")
+    return world_from_document(tomllib.loads(text), path), drawn
+
+
 def _check_place(f: Fields, key: str, footprint: Footprint, xy: tuple[float, ...]) -> None:
     problem = placement_problem(footprint, xy, float(footprint.distance([xy[:2]])[0]), 0.0, "")
     if problem:
@@ -484,22 +515,34 @@ def scenario_document(path: Path) -> dict[str, Any]:
     return _scenario_data(path)
 
 
-def load_scenario(path: Path, calibrated: bool = True) -> Scenario:
+def load_scenario(path: Path, calibrated: bool = True,
+                  world_seed: int | None = None) -> Scenario:
     """Read and validate a scenario file (and the world it names). A scenario may say
     ``extends = "other"`` to start from another scenario's settings and change some; its own
     name and description are never inherited, and paths (and plug-in modules) are taken
     relative to this file. With ``calibrated`` false the estimators' calibration file is not
-    read (``testbed calibrate`` makes it)."""
+    read (``testbed calibrate`` makes it). A generated world (``world = { generate = ... }``)
+    is drawn from ``world_seed`` when given (``testbed sweep --vary world``), else from its
+    own ``seed``."""
     root = Fields(_scenario_data(path), path)
     here = path.parent
     name = _run_name(root, root.string("name", path.stem))
     description = root.string("description", "")
-    world_path = resources.resolve("world", root.string("world"), here, (path, "world"))
-    world = load_world(world_path)
+    world, generated = _read_world(root, path, here, world_seed)
     seed = root.integer("seed", 0, minimum=0)
     duration_s = root.number("duration_s", positive=True, maximum=MAX_DURATION_S)
-    start = _pose(root, "start")  # x, y inside the bounds: _check_place
-    goal = root.vector("goal", 2)
+    if generated is not None and not (root.has("start") or root.has("goal")):
+        from testbed.worldgen import ROBOT_CLEARANCE, endpoints
+
+        start_deg, goal = endpoints(generated, world, ROBOT_CLEARANCE)  # in different rooms
+        start = (start_deg[0], start_deg[1], math.radians(start_deg[2]))
+    else:
+        if generated is not None and not (root.has("start") and root.has("goal")):
+            raise root.error("start" if not root.has("start") else "goal",
+                             "give both start and goal, or neither (a generated world's "
+                             "generator then picks them, in different rooms)")
+        start = _pose(root, "start")  # x, y inside the bounds: _check_place
+        goal = root.vector("goal", 2)
     waypoints = root.points("waypoints", [])
     footprint = world_footprint(world)
     _check_place(root, "start", footprint, start)

@@ -66,12 +66,14 @@ class RunRecord:
     arrays: dict[str, np.ndarray] | None  # times and each estimator's NEES; None if it failed
 
 
-def run_one(scenario_path: str, seed: int, tum: str | None = None) -> RunRecord:
+def run_one(scenario_path: str, seed: int, tum: str | None = None,
+            vary_world: bool = False) -> RunRecord:
     """Run one seed (a worker's task, in a local process or on a Ray node); with ``tum``, also
-    write its trajectories and per-step CSV in ``tum/seedN/``. A failure is recorded, not
-    raised: the sweep goes on."""
+    write its trajectories and per-step CSV in ``tum/seedN/``; with ``vary_world``, in a world
+    generated from the seed. A failure is recorded, not raised: the sweep goes on."""
     try:
-        result = run_scenario(load_scenario(Path(scenario_path)), seed=seed)
+        scenario = load_scenario(Path(scenario_path), world_seed=seed if vary_world else None)
+        result = run_scenario(scenario, seed=seed)
         if tum is not None:
             folder = Path(tum) / f"seed{seed}"
             write_trajectories(result, folder, folder / "steps.csv")
@@ -86,7 +88,7 @@ def run_one(scenario_path: str, seed: int, tum: str | None = None) -> RunRecord:
         return RunRecord(seed, {"seed": seed, "error": detail}, None)
 
 
-def fingerprint(scenario_path: Path, scenario: Scenario) -> str:
+def fingerprint(scenario_path: Path, scenario: Scenario, vary: tuple[str, ...] = ()) -> str:
     """What made a sweep's runs, as a SHA-256: the scenario as its files say it (``extends``
     resolved), its world's and its calibration's files (``scenario``: the file loaded), and
     the testbed's version. Each run file keeps it, so that ``--resume`` never mixes runs of
@@ -98,6 +100,7 @@ def fingerprint(scenario_path: Path, scenario: Scenario) -> str:
         if path is not None:
             digest.update(Path(path).read_bytes())
     digest.update(__version__.encode("utf-8"))
+    digest.update(",".join(vary).encode("utf-8"))  # what varies with the seed
     return digest.hexdigest()
 
 
@@ -131,7 +134,7 @@ def _done(out: Path, seed: int, made_by: str) -> bool:
     return "error" in data or npz_path.is_file()
 
 
-Task = tuple[str, int, str | None]  # run_one's arguments
+Task = tuple[str, int, str | None, bool]  # run_one's arguments
 
 
 def _worker(connection: Connection, task: Task) -> None:
@@ -236,23 +239,39 @@ def _check_reachable(address: str) -> None:
 
 
 EXECUTORS = ("local", "ray")
+VARIES = ("world",)
+
+
+def _fixes_the_route(scenario_path: Path) -> bool:
+    """Whether the scenario (``extends`` resolved) gives its own start or goal."""
+    document = scenario_document(scenario_path)
+    return "start" in document or "goal" in document
 
 
 def sweep(scenario_path: Path, runs: int, out: Path, jobs: int | None = None, seed0: int = 0,
           resume: bool = False, progress: SweepProgress | None = None,
           tum_dir: Path | None = None, executor: str = "local",
-          address: str | None = None) -> SweepSummary:
+          address: str | None = None, vary: tuple[str, ...] = ()) -> SweepSummary:
     """Run the sweep and write ``summary.json``; returns the summary. ``executor`` is
     ``"local"`` (``jobs`` worker processes) or ``"ray"`` (a task per run on the Ray cluster at
-    ``address``); the runs' results are the same either way."""
+    ``address``); the runs' results are the same either way. ``vary`` names what each seed
+    draws anew besides the noise and the robot: ``("world",)``, a generated world per seed."""
     if executor not in EXECUTORS:
         raise TestbedError(f"--executor: must be one of {', '.join(EXECUTORS)}, not {executor!r}")
     if executor == "ray" and tum_dir is not None:
         raise TestbedError("--tum: writes on the workers' disks; use it with --executor local")
     if executor == "local" and address is not None:
         raise TestbedError("--address: is for --executor ray")
+    for thing in vary:
+        if thing not in VARIES:
+            raise TestbedError(f"--vary: must be one of {', '.join(VARIES)}, not {thing!r}")
+    vary_world = "world" in vary
     # a bad scenario fails here, once, before any worker starts
-    made_by = fingerprint(scenario_path, load_scenario(scenario_path))
+    loaded = load_scenario(scenario_path, world_seed=seed0 if vary_world else None)
+    if vary_world and _fixes_the_route(scenario_path):
+        raise TestbedError(f"{scenario_path}: start: --vary world draws a new world per seed, "
+                           "so start and goal must be left to its generator (leave both out)")
+    made_by = fingerprint(scenario_path, loaded, vary)
     out.mkdir(parents=True, exist_ok=True)
     seeds = list(range(seed0, seed0 + runs))
     todo = [s for s in seeds if not (resume and _done(out, s, made_by))]
@@ -270,7 +289,7 @@ def sweep(scenario_path: Path, runs: int, out: Path, jobs: int | None = None, se
 
     if todo:
         tum = None if tum_dir is None else str(tum_dir)
-        tasks: list[Task] = [(str(scenario_path), seed, tum) for seed in todo]
+        tasks: list[Task] = [(str(scenario_path), seed, tum, vary_world) for seed in todo]
         try:
             if executor == "ray":
                 _run_on_ray(tasks, address, done)
