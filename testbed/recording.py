@@ -124,16 +124,29 @@ def log_occupancy(rec: rr.RecordingStream, map_yaml: Path) -> None:
         colormap=rr.components.Colormap.RvizMap), static=True)
 
 
-def _log_robot_model(rec: rr.RecordingStream) -> None:
-    """A simple model of the robot in its base frame (the axle centre), below ``world/robot``."""
-    rec.log("world/robot/chassis", rr.Boxes3D(centers=[(-0.003, 0, 0)],
-                                              half_sizes=[(0.03, 0.02, 0.01)],
-                                              colors=[palette.CHASSIS], fill_mode="solid"),
-            static=True)
-    rec.log("world/robot/wheels", rr.Cylinders3D(
-        lengths=[0.008, 0.008], radii=[0.015, 0.015], centers=[(0, 0.025, 0), (0, -0.025, 0)],
-        rotation_axis_angles=[rr.RotationAxisAngle(axis=(1, 0, 0), degrees=90)] * 2,
-        colors=[palette.TYRE], fill_mode="solid"), static=True)
+WHEEL_JOINTS = ("left_wheel_joint", "right_wheel_joint")
+
+
+def log_robot_urdf(rec: rr.RecordingStream, urdf: Path) -> Any:
+    """The robot drawn from its URDF by Rerun's URDF loader (``world/robot/urdf``), its base
+    link mounted on ``world/robot``, whose transform is the true base pose at each tick;
+    returns the URDF's wheel joints, whose turning :func:`log_wheel_joints` logs."""
+    rec.log_file_from_path(urdf, entity_path_prefix="world/robot/urdf", static=True)
+    rec.log("world/robot/urdf_mount", rr.Transform3D(parent_frame="tf#/world/robot",
+                                                     child_frame="base_link"), static=True)
+    tree = rr.urdf.UrdfTree.from_file_path(urdf)
+    return [tree.get_joint_by_name(name) for name in WHEEL_JOINTS]
+
+
+def log_wheel_joints(rec: rr.RecordingStream, joints: Any, times: np.ndarray,
+                     angles: np.ndarray) -> None:
+    """Each wheel joint's angle [rad] (k, 2) at ``times``, as columns."""
+    for joint, column in zip(joints, angles.T, strict=True):
+        if joint is None:
+            continue
+        rec.send_columns(f"world/robot/joints/{joint.name}",
+                         indexes=[rr.TimeColumn(TIMELINE, duration=times)],
+                         columns=joint.compute_transform_columns(column.tolist(), clamp=False))
 
 
 def _scalars(rec: rr.RecordingStream, path: str, times: np.ndarray, values: np.ndarray) -> None:
@@ -158,11 +171,12 @@ class Rows:
 
 
 def log_start(rec: rr.RecordingStream, scenario: Scenario, cspace: ConfigurationSpace | None,
-              colours: dict[str, palette.Colour]) -> None:
+              colours: dict[str, palette.Colour]) -> Any:
     """What is known before the first tick: the world, the robot's model, the goal, the
-    planner's footprint, a fixed route, and each estimator's series style."""
+    planner's footprint, a fixed route, and each estimator's series style; returns the
+    robot's wheel joints (:func:`log_robot_urdf`)."""
     log_world(rec, scenario.world)
-    _log_robot_model(rec)
+    joints = log_robot_urdf(rec, scenario.robot.urdf)
     rec.log("world/goal", rr.Points3D(np.array([[*scenario.goal, FLOOR_Z]]),
                                       radii=scenario.controller.goal_tolerance,
                                       colors=[palette.ROUTE], labels=["goal"]), static=True)
@@ -181,6 +195,7 @@ def log_start(rec: rr.RecordingStream, scenario: Scenario, cspace: Configuration
         for series in ("errors/position", "errors/heading", "nees"):
             rec.log(f"{series}/{name}", rr.SeriesLines(colors=[colour], names=[name]),
                     static=True)
+    return joints
 
 
 SIGNAL_STYLES = (  # each wheel a hue, commanded light and measured dark; ds_l, ds_r apart
@@ -403,11 +418,13 @@ class RunRecorder:
         if viewer is not None:
             sinks.append(rr.GrpcSink(viewer))
         # the layout until the run has shown which diagnostics its estimators report
-        self.rec.set_sinks(*sinks, default_blueprint=blueprint(scenario.world, {},
-                                                                   bool(scenario.faults)))
+        self.rec.set_sinks(*sinks, default_blueprint=blueprint(
+            scenario.world, {}, bool(scenario.faults), robot=urdf_name(scenario.robot.urdf)))
         self._rows = self._plans = self._scans = 0  # sent so far
         self._diagnostics: dict[tuple[str, str], int] = {}
-        log_start(self.rec, scenario, loop.navigation.cspace, self.colours)
+        self._joints = log_start(self.rec, scenario, loop.navigation.cspace, self.colours)
+        self._wheel_radii = np.array(loop.sim.robot.nominal.wheel_radii)
+        self._rolled = np.zeros(2)  # [rad] each wheel's angle, as its encoder counted it
 
     def tick(self) -> None:
         """A tick's row is complete: send a chunk once there are ``CHUNK_TICKS`` of them."""
@@ -425,6 +442,11 @@ class RunRecorder:
             {n: rows[a:b] for n, rows in trace.covariances.items()}, trace.targets[a:b],
             trace.commands[a:b], trace.wheel_speeds[a:b],
             np.array([r.odometry for r in encoders]).reshape(-1, 2)), self.colours)
+        increments = np.array([r.odometry for r in encoders]).reshape(-1, 2)
+        if len(increments):
+            angles = self._rolled + np.cumsum(increments, axis=0) / self._wheel_radii
+            log_wheel_joints(self.rec, self._joints, trace.times[a:a + len(angles)], angles)
+            self._rolled = angles[-1]
         self._rows = b
         plans = self.loop.navigation.plans
         log_plans(self.rec, plans[self._plans:])
@@ -536,7 +558,13 @@ def run_blueprint(result: RunResult, tab: str = "world") -> rrb.Blueprint:
     """The layout of a whole run's recording, ``tab`` in front (:func:`blueprint`), each
     plot's legend where it covers no data (:func:`plot_legends`)."""
     return blueprint(result.scenario.world, diagnostic_keys(result),
-                     bool(result.scenario.faults), tab, plot_legends(result))
+                     bool(result.scenario.faults), tab, plot_legends(result),
+                     urdf_name(result.scenario.robot.urdf))
+
+
+def urdf_name(urdf: Path) -> str:
+    """The robot's name in its URDF (under which Rerun's loader logs its links)."""
+    return str(rr.urdf.UrdfTree.from_file_path(urdf).name)
 
 
 def _plot(origin: str, name: str, legends: dict[str, LegendPlace] | None, key: str = "",
@@ -556,7 +584,8 @@ def _plot(origin: str, name: str, legends: dict[str, LegendPlace] | None, key: s
 
 def blueprint(world: World, diagnostics: dict[str, list[str]] | None = None,
               faults: bool = False, tab: str = "world",
-              legends: dict[str, LegendPlace] | None = None) -> rrb.Blueprint:
+              legends: dict[str, LegendPlace] | None = None,
+              robot: str | None = None) -> rrb.Blueprint:
     """The layout a recording opens with. On the left the time series, each legend listing
     every series, in the corner and with the y range ``legends`` gives (top left and the
     data's own range without it; :func:`plot_legends` finds them from a whole run):
@@ -565,16 +594,19 @@ def blueprint(world: World, diagnostics: dict[str, list[str]] | None = None,
     right the world, looked at from behind its lower edge, without the planner's tree and the
     inflated outlines; a second tab, "map (from above)", looking straight down on it with
     them; and the results, whole, in a third. ``tab`` (one of :data:`VIEW_TABS`) is the one
-    in front. Without ``diagnostics`` (None), the world alone."""
+    in front; ``robot``, the robot's name in its URDF, whose collision shapes the 3-D views
+    leave out (they draw its visual shapes). Without ``diagnostics`` (None), the world
+    alone."""
     (x0, y0), (x1, y1) = world.bounds_min, world.bounds_max
     centre = ((x0 + x1) / 2, (y0 + y1) / 2, 0.0)
     span = max(x1 - x0, y1 - y0)
+    hidden = [] if robot is None else [f"- $origin/robot/urdf/{robot}/collision_geometries/**"]
     world_view = rrb.Spatial3DView(
-        origin="world", name="world", contents=["+ $origin/**", "- $origin/plan/**"],
+        origin="world", name="world", contents=["+ $origin/**", "- $origin/plan/**", *hidden],
         eye_controls=rrb.EyeControls3D(position=(centre[0], centre[1] - 0.55 * span, 0.95 * span),
                                        look_target=centre, eye_up=(0, 0, 1)))
     map_view = rrb.Spatial3DView(
-        origin="world", name="map (from above)",
+        origin="world", name="map (from above)", contents=["+ $origin/**", *hidden],
         eye_controls=rrb.EyeControls3D(position=(centre[0], centre[1], 1.25 * span),
                                        look_target=centre, eye_up=(0, 1, 0)))
     front = VIEW_TABS.index(tab)

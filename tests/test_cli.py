@@ -89,10 +89,13 @@ def test_recording_verifies_and_holds_the_run(short_run):
     result = json.loads((out / "r.json").read_text())
     ticks = round(result["sim_s"] * 50) + 1
     for static in ("/world/map/walls", "/world/map/boxes", "/world/map/landmarks",
-                   "/world/truth/path", "/world/route", "/summary", "/world/robot/chassis",
-                   "/world/robot/wheels"):
+                   "/world/truth/path", "/world/route", "/summary", "/world/robot/urdf_mount"):
         assert rows.get(static) == 1, static
-    for series in ("/world/robot", "/encoders/ds_l", "/encoders/ds_r", "/wheels/left/commanded"):
+    for link in ("base_link", "left_wheel", "right_wheel", "lidar_link"):  # the robot's URDF
+        assert rows.get(f"/world/robot/urdf/diffbot/visual_geometries/{link}/visual_0"), link
+    for series in ("/world/robot", "/encoders/ds_l", "/encoders/ds_r", "/wheels/left/commanded",
+                   "/world/robot/joints/left_wheel_joint",
+                   "/world/robot/joints/right_wheel_joint"):  # the URDF's wheels turn
         assert rows.get(series) == ticks, series
     for name in ("odometry", "ekf", "ukf", "faukf", "aukf"):
         assert rows.get(f"/world/{name}/path") == 1, name
