@@ -167,14 +167,14 @@ def sweep_table(summary: SweepSummary) -> str:
                                "runs: shortest possible path")])
     head.append("")
     rows: list[tuple[str, ...]] = [("estimator", "rmse pos", "+/-", "mae x", "mae y", "mae th",
-                                    "cpu s", "ANEES", "95% interval", "inside", "verdict")]
+                                    "cpu s", "ANEES", "95% interval", "inside", "consistent")]
     for name, e in summary.estimators.items():
         rows.append((name, f"{e.rmse_pos_mean:.4f}", f"{e.rmse_pos_std:.4f}",
                      f"{e.mae_x_mean:.4f}", f"{e.mae_y_mean:.4f}", f"{e.mae_theta_mean:.4f}",
                      f"{e.cpu_s_mean:.3f}", f"{e.anees:.2f}",
                      f"[{e.anees_low:.2f}, {e.anees_high:.2f}]",
                      f"{100 * e.anees_in_bounds:.0f}%",
-                     "consistent" if e.anees_consistent else "inconsistent"))
+                     "yes" if e.anees_consistent else "no"))
     lines = head + _table(rows) + [""] + _table(
         [("estimator", "rpe 1 m [m]", "rpe 1 m [rad]", "nis/dof", "nis in 95%"),
          *((name, _maybe(e.rpe_trans_m_mean, ".4f"), _maybe(e.rpe_rot_rad_mean, ".4f"),

@@ -61,13 +61,19 @@ def test_the_run_table_prints_each_estimator_in_the_paper_s_layout():
     assert " ".join(lines[3:5]).replace("   ", " ") == (
         "robot (against nominal): wheel radii +0.20% / -0.10%, wheel base +1.00%, "
         "tyre friction -5.00% / +2.00%, mass +5.00%, motor gains +1.00% / -1.00%")
+    assert " ".join(lines[5:7]).replace("   ", " ") == (
+        "navigation: driven 5.04 m against the shortest possible - m (SPL -), time to goal "
+        "12.5 s, least clearance 0.110 m, jerk 0 m^2/s^5, curvature 0.000 /m")
     assert all(len(line) <= 100 for line in lines), max(lines, key=len)
-    header = lines[6].split()
+    header = lines[8].split()
     assert header == ["estimator", "mae", "x", "mae", "y", "mae", "th", "rmse", "pos",
                       "cpu", "s", "final", "nees", "nees3", "used", "gated"]
     mine = next(line for line in lines if line.startswith("mine "))
     assert mine.split() == ["mine", "0.0015", "0.0010", "0.0050", "0.0042", "0.0312", "0.0060",
                             "2.04", "3.10", "60", "4"]
+    # the relative pose error and the NIS in a table of their own ("-": not reported)
+    rpe = lines.index(next(line for line in lines if line.startswith("estimator  rpe 1 m")))
+    assert lines[rpe + 2].split() == ["odometry", "-", "-", "-", "-"]
     # the paper's numbers in a second table, for the estimators that ran
     paper = lines.index(next(line for line in lines if line.startswith("paper, Table 1")))
     assert lines[paper].split() == ["paper,", "Table", "1", "mae", "x", "mae", "y", "mae", "th",
@@ -80,7 +86,8 @@ def test_the_run_table_prints_each_estimator_in_the_paper_s_layout():
 
 def test_without_a_reference_there_are_no_paper_columns():
     text = summary_table(RUN)
-    assert sum(line.startswith("---") for line in text.splitlines()) == 1  # ours alone
+    # ours and the relative pose errors alone
+    assert sum(line.startswith("---") for line in text.splitlines()) == 2
 
 
 def test_a_run_summary_reads_back_what_it_wrote():
@@ -118,8 +125,10 @@ def test_the_sweep_table_prints_the_anees_test_and_the_paired_comparisons():
     assert lines[1] == "goal reached in 95% of runs, 1 collisions"
     ukf = next(line for line in lines if line.startswith("ukf "))
     assert ukf.split() == ["ukf", "0.0041", "0.0011", "0.0023", "0.0020", "0.0043", "0.068",
-                           "2.44", "[1.22,", "2.97]", "69%", "inconsistent"]
-    assert next(line for line in lines if line.startswith("faukf ")).endswith(" consistent")
+                           "2.44", "[1.22,", "2.97]", "69%", "no"]
+    assert next(line for line in lines if line.startswith("faukf ")).endswith(" yes")
+    assert lines[2].startswith("navigation: means over the runs: shortest possible path - m ")
+    assert max(map(len, lines)) <= 100
     assert "faukf beats ukf on 55% of seeds (Wilcoxon signed-rank p = 0.0042)" in lines
     assert lines[-1] == "faukf: r_trace 0.00231"
     assert summary.to_json()["failed"] == [{"seed": 3, "error": "RuntimeError: boom"}]
