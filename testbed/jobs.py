@@ -224,6 +224,7 @@ def generate_world_job(kind: str, seed: int, size: tuple[float, float] | None, o
     """Write a generated world (``testbed worlds generate``), and with ``scenario_out`` a
     scenario across it; each loaded and checked before it replaces anything."""
     from testbed.export import atomic_path
+    from testbed.mapworld import GridError
     from testbed.worldgen import (
         KINDS,
         MAX_SIZE,
@@ -246,7 +247,10 @@ def generate_world_job(kind: str, seed: int, size: tuple[float, float] | None, o
         if path is not None:
             check_writable(path)
     generated = generate(kind, seed, size)
-    text = world_document(generated, out.stem)
+    try:
+        text = world_document(generated, out.stem)
+    except GridError as err:
+        raise TestbedError(f"--size: {err}") from None
 
     def write() -> tuple[World, Path | None]:
         with atomic_path(out) as tmp:

@@ -73,6 +73,8 @@ def read_map(path: Path) -> OccupancyMap:
     image_name = fields.string("image")
     if not image_name:
         raise fields.error("image", "is empty")
+    if not image_name.isprintable() or len(image_name) > 4096:
+        raise fields.error("image", "must be a file name of printable characters (at most 4096)")
     image = Path(image_name) if image_name.startswith("/") else path.parent / image_name
     resolution = fields.number("resolution", positive=True, maximum=1000.0)
     x, y, yaw = fields.vector("origin", 3)

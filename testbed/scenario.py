@@ -456,6 +456,7 @@ def _read_world(root: Fields, path: Path, here: Path,
                              "be generated: world = { generate = \"rooms\", seed = 0 }")
         world_path = resources.resolve("world", root.string("world"), here, (path, "world"))
         return load_world(world_path), None
+    from testbed.mapworld import GridError
     from testbed.worldgen import KINDS, MAX_SIZE, MIN_SIZE, generate, world_document
 
     f = root.table("world")
@@ -471,7 +472,10 @@ def _read_world(root: Fields, path: Path, here: Path,
     f.finish()
     drawn = generate(kind, seed if world_seed is None else world_seed,
                      (size[0], size[1]) if size else None)
-    text = world_document(drawn, f"{kind}-seed{drawn.seed}")
+    try:
+        text = world_document(drawn, f"{kind}-seed{drawn.seed}")
+    except GridError as err:
+        raise f.error("size" if size else "generate", str(err)) from None
     return world_from_document(tomllib.loads(text), path), drawn
 
 

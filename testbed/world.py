@@ -9,8 +9,11 @@ import math
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+from scipy.spatial import cKDTree
+
 from testbed.config import Box, Cylinder, FrictionZone, Landmark, Wall, World
-from testbed.footprint import obstacle_footprint
+from testbed.footprint import Footprint, obstacle_footprint
 from testbed.tomlfields import Fields, load_toml
 
 DEFAULT_WALL_THICKNESS = 0.05  # [m]
@@ -89,6 +92,7 @@ def world_from_document(document: dict[str, Any], path: Path) -> World:
 
     obstacles = obstacle_footprint(lo, hi, walls, boxes, cylinders)
     landmarks: list[Landmark] = []
+    tables: list[Fields] = []
     seen: dict[int, int] = {}
     for i, f in enumerate(root.tables("landmarks")):
         ident = f.integer("id", minimum=0)
@@ -100,16 +104,9 @@ def world_from_document(document: dict[str, Any], path: Path) -> World:
             raise f.error("id", f"duplicate landmark id {ident} (also landmarks[{seen[ident]}])")
         seen[ident] = i
         where(f, "position", position)
-        clearance = float(obstacles.distance([position])[0])
-        if clearance < radius:
-            raise f.error("position", f"landmark {ident} at {list(position)} lies inside or "
-                          f"touches a wall or obstacle (clearance {clearance:.3f} m < radius "
-                          f"{radius:g} m)")
-        for j, other in enumerate(landmarks):
-            if math.dist(other.position, position) < other.radius + radius:
-                raise f.error("position", f"landmark {ident} overlaps landmark {other.id} "
-                              f"(landmarks[{j}])")
         landmarks.append(Landmark(ident, (position[0], position[1]), radius, height))
+        tables.append(f)
+    _check_poles(landmarks, tables, obstacles)
 
     zones: list[FrictionZone] = []
     for i, f in enumerate(root.tables("zones")):
@@ -130,6 +127,32 @@ def world_from_document(document: dict[str, Any], path: Path) -> World:
     root.finish()
     return World(name, description, path, lo, hi, floor_friction, tuple(walls), tuple(boxes),
                  tuple(cylinders), tuple(landmarks), tuple(zones), source_map)
+
+
+def _check_poles(landmarks: list[Landmark], tables: list[Fields],
+                 obstacles: Footprint) -> None:
+    """No pole inside or touching an obstacle, none overlapping another: the first one in the
+    file's order that does is the error (all of them measured at once: a generated or imported
+    world has thousands)."""
+    if not landmarks:
+        return
+    positions = np.array([m.position for m in landmarks], dtype=float)
+    radii = np.array([m.radius for m in landmarks])
+    clearance = obstacles.distance(positions)
+    overlaps: dict[int, int] = {}  # a pole -> the first earlier one it overlaps
+    for a, b in sorted(cKDTree(positions).query_pairs(2.0 * float(radii.max()))):
+        i, j = min(a, b), max(a, b)
+        if math.dist(landmarks[i].position, landmarks[j].position) < radii[i] + radii[j]:
+            overlaps[j] = min(overlaps.get(j, i), i)
+    for j, (pole, f) in enumerate(zip(landmarks, tables, strict=True)):
+        if clearance[j] < pole.radius:
+            raise f.error("position", f"landmark {pole.id} at {list(pole.position)} lies inside "
+                          f"or touches a wall or obstacle (clearance {clearance[j]:.3f} m < "
+                          f"radius {pole.radius:g} m)")
+        if j in overlaps:
+            other = landmarks[overlaps[j]]
+            raise f.error("position", f"landmark {pole.id} overlaps landmark {other.id} "
+                          f"(landmarks[{overlaps[j]}])")
 
 
 def _read_source_map(f: Fields, path: Path) -> Path | None:

@@ -41,7 +41,7 @@ MIN_ROOM = 32  # cells: 1.6 m
 MAZE_PITCH = 20  # cells: 1 m, a cell and one wall
 AISLE = 20  # cells: 1 m
 SHELF = 8  # cells: 0.4 m
-MIN_SIZE, MAX_SIZE = 3.0, 60.0  # [m] a side
+MIN_SIZE, MAX_SIZE = 3.0, 30.0  # [m] a side: 30 x 30 m of rooms is about 1800 poles
 SPACING, CLEARANCE = 0.5, 0.35  # the poles'
 
 Region = tuple[int, int, int, int]  # rows r0..r1, columns c0..c1 (half open), free cells

@@ -181,3 +181,46 @@ def test_the_fuzzer_writes_toml_the_loader_reads_back(tmp_path):
 
     document = {"a": 1, "b": [1.5, "x\\"], "c": {"d": True, "e b": float("inf")}}
     assert tomllib.loads(to_toml(document)) == document
+
+
+MAP_KEYS = ["image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh", "mode"]
+MAP_BASE = {"image": "m.pgm", "resolution": 0.05, "origin": [0.0, 0.0, 0.0], "negate": 0,
+            "occupied_thresh": 0.65, "free_thresh": 0.196}
+
+
+@st.composite
+def maps(draw) -> tuple[dict[str, Any], bytes]:
+    """A map_server YAML document that starts from a valid one and has a few keys set to
+    anything, and the bytes of its image: a valid PGM, a hostile header, or anything."""
+    document = dict(MAP_BASE)
+    for _ in range(draw(st.integers(0, 3))):
+        key = draw(st.one_of(st.sampled_from(MAP_KEYS), st.text(max_size=8)))
+        document[key] = draw(VALUES)
+    width, height = draw(st.integers(0, 40)), draw(st.integers(0, 40))
+    maxval = draw(st.sampled_from([0, 1, 255, 256, 65535, 70000]))
+    header = draw(st.sampled_from([b"P5", b"P2", b"P6", b"\x89PNG\r\n\x1a\n", b""]))
+    body = draw(st.binary(max_size=2000))
+    image = header + f"\n{width} {height}\n{maxval}\n".encode() + body
+    return document, image
+
+
+@SETTINGS
+@given(case=maps())
+def test_any_map_imports_or_fails_with_one_line(tmp_path_factory, case):
+    import yaml
+
+    from testbed.jobs import import_map_job
+
+    document, image = case
+    folder = tmp_path_factory.mktemp("map")
+    (folder / "m.pgm").write_bytes(image)
+    try:
+        text = yaml.safe_dump(document, allow_unicode=True)
+    except yaml.YAMLError:
+        return
+    (folder / "m.yaml").write_text(text, encoding="utf-8")
+    try:
+        import_map_job(folder / "m.yaml", folder / "w.toml")
+    except TestbedError as err:
+        message = str(err)
+        assert message and "\n" not in message, message

@@ -137,6 +137,9 @@ BAD_MAPS = {
     "not YAML": (lambda t: "image: [unclosed\n", "", "is not valid YAML (line 2)"),
     "not a mapping": (lambda t: "- a\n- b\n", "", "not a mapping of keys"),
     "empty": (lambda t: "", "", "the file is empty"),
+    "a control character in the image's name": (
+        lambda t: t.replace("image: map.pgm", 'image: "map\\n.pgm"'), "image",
+        "must be a file name of printable characters"),
 }
 
 

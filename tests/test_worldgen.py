@@ -61,9 +61,9 @@ def test_generate_writes_a_world_and_a_scenario_that_drives_to_the_goal(tmp_path
 
 
 @pytest.mark.parametrize("argv, problem", [
-    (["--kind", "rooms", "--size", "2", "6"], "--size: each side must be from 3 to 60 m, not 2"),
+    (["--kind", "rooms", "--size", "2", "6"], "--size: each side must be from 3 to 30 m, not 2"),
     (["--kind", "maze", "--seed", "-1"], "--seed: must be a non-negative integer"),
-    (["--kind", "maze", "--size", "nan", "6"], "--size: each side must be from 3 to 60 m"),
+    (["--kind", "maze", "--size", "nan", "6"], "--size: each side must be from 3 to 30 m"),
 ])
 def test_bad_generate_arguments_are_one_line(tmp_path, capsys, argv, problem):
     out = tmp_path / "w.toml"
@@ -86,7 +86,7 @@ def test_a_scenario_can_ask_for_a_generated_world(tmp_path):
 
 @pytest.mark.parametrize("world, extra, field, problem", [
     ('{ generate = "castle" }', "", "world.generate", "must be one of rooms, maze, warehouse"),
-    ('{ generate = "rooms", size = [100, 6] }', "", "world.size[0]", "must be from 3 to 60 m"),
+    ('{ generate = "rooms", size = [100, 6] }', "", "world.size[0]", "must be from 3 to 30 m"),
     ('{ generate = "rooms", colour = 1 }', "", "world.colour", "unknown key"),
     ('{ generate = "rooms" }', "start = [1, 1, 0]\n", "goal", "give both start and goal"),
 ])
