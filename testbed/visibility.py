@@ -50,15 +50,24 @@ def shortest_path(footprint: Footprint, clearance: float, start: tuple[float, fl
     """The shortest path [m] for a disc of radius ``clearance`` from ``start`` to ``goal``
     among the footprint's obstacles and inside its bounds, and its polyline (k, 2); inf and
     an empty polyline if there is none (or the start or goal is not free)."""
-    ends = np.array([start, goal], dtype=float)
+    lengths, paths = shortest_route(footprint, clearance, [start, goal])
+    return lengths[0], paths[0]
+
+
+def shortest_route(footprint: Footprint, clearance: float,
+                   stops: list[tuple[float, float]]) -> tuple[list[float], list[Array]]:
+    """The shortest paths from each of ``stops`` to the next (a fixed route's legs), from one
+    visibility graph for them all: each leg's length [m] (inf if there is none, or an end is
+    not free) and polyline."""
+    ends = np.array(stops, dtype=float).reshape(-1, 2)
+    n_stops = len(ends)
     centres, radii = _circles(footprint, clearance)
-    points, owner = [ends], [np.array([-1, -1])]
-    pairs: list[tuple[int, int]] = [(0, 1)]
-    count = 2
-    # tangents from the start and the goal to every circle
-    for e in range(2):
-        touch = _point_tangents(ends[e], centres, radii)
-        for k, (a, b) in enumerate(touch):
+    points, owner = [ends], [np.full(n_stops, -1)]
+    pairs: list[tuple[int, int]] = [(a, b) for a in range(n_stops) for b in range(a + 1, n_stops)]
+    count = n_stops
+    # tangents from every stop to every circle
+    for e in range(n_stops):
+        for k, (a, b) in enumerate(_point_tangents(ends[e], centres, radii)):
             if a is None:
                 continue
             points.append(np.array([a, b]))
@@ -83,9 +92,7 @@ def shortest_path(footprint: Footprint, clearance: float, start: tuple[float, fl
     nodes = np.concatenate(points)
     owners = np.concatenate(owner)
     free = _free_points(footprint, clearance, nodes)
-    if not (free[0] and free[1]):
-        return math.inf, np.zeros((0, 2))
-    edges = np.array(pairs, dtype=int)
+    edges = np.array(pairs, dtype=int).reshape(-1, 2)
     edges = edges[free[edges[:, 0]] & free[edges[:, 1]]]
     keep = _free_segments(footprint, clearance, nodes[edges[:, 0]], nodes[edges[:, 1]])
     edges = edges[keep]
@@ -93,19 +100,30 @@ def shortest_path(footprint: Footprint, clearance: float, start: tuple[float, fl
     rows, cols = list(edges[:, 0]), list(edges[:, 1])
     # a tangent point no free segment reaches is no waypoint: the arcs either side of it
     # join into one, free if both are
-    ends = np.zeros(len(nodes), dtype=bool)
-    ends[edges.ravel()] = True
-    arcs = _arcs(footprint, clearance, nodes, owners, ends, centres, radii)
+    reached = np.zeros(len(nodes), dtype=bool)
+    reached[edges.ravel()] = True
+    arcs = _arcs(footprint, clearance, nodes, owners, reached, centres, radii)
     for (u, v), (k, _, sweep) in arcs.items():
         if u < v:  # each arc once (it is keyed both ways)
             rows.append(u)
             cols.append(v)
             lengths.append(radii[k] * sweep)
     graph = csr_matrix((np.maximum(lengths, 1e-12), (rows, cols)), shape=(len(nodes),) * 2)
-    distance, previous = dijkstra(graph, directed=False, indices=0, return_predecessors=True)
-    if not math.isfinite(distance[1]):
-        return math.inf, np.zeros((0, 2))
-    return float(distance[1]), _polyline(nodes, previous, arcs, centres, radii)
+    legs, polylines = [], []
+    for leg in range(n_stops - 1):
+        if not (free[leg] and free[leg + 1]):
+            legs.append(math.inf)
+            polylines.append(np.zeros((0, 2)))
+            continue
+        distance, previous = dijkstra(graph, directed=False, indices=leg,
+                                      return_predecessors=True)
+        if not math.isfinite(distance[leg + 1]):
+            legs.append(math.inf)
+            polylines.append(np.zeros((0, 2)))
+            continue
+        legs.append(float(distance[leg + 1]))
+        polylines.append(_polyline(nodes, previous, arcs, centres, radii, leg, leg + 1))
+    return legs, polylines
 
 
 def _circles(footprint: Footprint, clearance: float) -> tuple[Array, Array]:
@@ -282,13 +300,13 @@ def _arcs(footprint: Footprint, clearance: float, nodes: Array, owners: NDArray[
 
 def _polyline(nodes: Array, previous: NDArray[np.int32],
               arcs: dict[tuple[int, int], tuple[int, float, float]], centres: Array,
-              radii: Array) -> Array:
-    """The path from node 0 to node 1, arcs drawn as points."""
-    chain = [1]
-    while chain[-1] != 0:
+              radii: Array, source: int, target: int) -> Array:
+    """The path from node ``source`` to node ``target``, arcs drawn as points."""
+    chain = [target]
+    while chain[-1] != source:
         chain.append(int(previous[chain[-1]]))
     chain.reverse()
-    points = [nodes[0]]
+    points = [nodes[source]]
     for u, v in pairwise(chain):
         arc = arcs.get((u, v))
         if arc is not None and math.dist(nodes[u], nodes[v]) > 1e-12:

@@ -6,7 +6,6 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
-from itertools import pairwise
 from typing import Any
 
 import numpy as np
@@ -42,7 +41,7 @@ from testbed.summary import (
     RobotSummary,
     RunSummary,
 )
-from testbed.visibility import shortest_path
+from testbed.visibility import shortest_route
 
 Array = NDArray[np.float64]
 
@@ -215,15 +214,10 @@ def optimal_path(scenario: Scenario, robot_radius: float) -> float | None:
     start to the goal (through the waypoints, if the route is fixed) among the world's
     obstacles and poles: exact, from a visibility graph (:mod:`testbed.visibility`); None if
     there is none. The planner's margin plays no part: this is what no robot could beat."""
-    footprint = world_footprint(scenario.world)
-    stops = [scenario.start[:2], *scenario.waypoints, scenario.goal]
-    total = 0.0
-    for a, b in pairwise(stops):
-        length, _ = shortest_path(footprint, robot_radius, (a[0], a[1]), (b[0], b[1]))
-        if not math.isfinite(length):
-            return None
-        total += length
-    return total
+    stops = [(float(x), float(y)) for x, y in
+             (scenario.start[:2], *scenario.waypoints, scenario.goal)]
+    legs, _ = shortest_route(world_footprint(scenario.world), robot_radius, stops)
+    return float(sum(legs)) if all(math.isfinite(leg) for leg in legs) else None
 
 
 def _consistency(truth: Array, estimate: Array,
