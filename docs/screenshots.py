@@ -6,7 +6,9 @@ It runs ``paper`` and ``faults`` with their recordings and opens each in the vie
 rerun-sdk ships (``rerun FILE.rrd --screenshot-to PNG``) at 1280 x 800, the smallest window
 the layout is made for: ``paper`` with its world tab in front (``docs/paper.png``) and with
 its map tab (``docs/paper_map.png``, the layout sent beside the recording as a blueprint
-file), ``faults`` with its world tab (``docs/faults.png``). The viewer needs a display; on a
+file), ``faults`` with its world tab (``docs/faults.png``), and the README's walkthrough, a
+world imported from ``worlds/maps/rooms.yaml`` and a run across it, on its map tab with the
+occupancy grid under it (``docs/imported_map.png``). The viewer needs a display; on a
 machine without one, ``xvfb-run -a python docs/screenshots.py`` (Xvfb and a software Vulkan
 driver, such as Mesa's lavapipe).
 """
@@ -21,7 +23,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from testbed.jobs import run_job
+from testbed.jobs import import_map_job, run_job
 from testbed.recording import run_blueprint
 
 WINDOW = "1280x800"
@@ -29,7 +31,11 @@ WINDOW = "1280x800"
 # notifications: its log kept to errors, they are not raised
 QUIET_VIEWER = {**os.environ, "RUST_LOG": "error"}
 SHOTS = (("paper", "world", "paper.png"), ("paper", "map", "paper_map.png"),
-         ("faults", "world", "faults.png"))
+         ("faults", "world", "faults.png"), ("rooms_map", "map", "imported_map.png"))
+EXAMPLE_MAP = Path(__file__).resolve().parents[1] / "worlds" / "maps" / "rooms.yaml"
+# the README's walkthrough: a world imported from the example map, a run across it
+EXAMPLE_RUN = ('name = "rooms_map"\nworld = "rooms_map.toml"\nduration_s = 60.0\n'
+               "start = [0.3, 3.6, -90.0]\ngoal = [4.5, 1.0]\n")
 
 
 def viewer() -> str:
@@ -48,10 +54,13 @@ def main() -> int:
     rerun = viewer()
     with tempfile.TemporaryDirectory() as scratch:
         folder = Path(scratch)
+        import_map_job(EXAMPLE_MAP, folder / "rooms_map.toml")
+        (folder / "rooms_map_run.toml").write_text(EXAMPLE_RUN, encoding="utf-8")
+        sources = {"rooms_map": str(folder / "rooms_map_run.toml")}
         results = {}
         for scenario in dict.fromkeys(name for name, _, _ in SHOTS):
             rrd = folder / f"{scenario}.rrd"
-            results[scenario] = run_job(scenario, record=rrd,
+            results[scenario] = run_job(sources.get(scenario, scenario), record=rrd,
                                         json_path=folder / f"{scenario}.json")[0]
         for scenario, tab, png in SHOTS:
             files = [str(folder / f"{scenario}.rrd")]
