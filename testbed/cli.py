@@ -85,7 +85,17 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.record:
         written.append(f"recording {args.record}")
     print("wrote " + ", ".join(written))
-    return 0
+    from testbed.expect import check
+
+    return _judged([f.line() for f in check(result.scenario.expect,
+                                             result.summary.to_json(), "run")])
+
+
+def _judged(failures: list[str]) -> int:
+    """Print each expectation that failed in one line; exit 1 if any did."""
+    for line in failures:
+        print(f"testbed: expectation failed: {line}", file=sys.stderr)
+    return EXIT_FAILED if failures else 0
 
 
 def _viewer(args: argparse.Namespace) -> str | None:
@@ -121,7 +131,43 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         print(f"testbed: no run of the sweep finished ({len(summary.failed)} failed; their "
               f"errors are in {args.out}/summary.json)", file=sys.stderr)
         return EXIT_FAILED
+    from testbed.jobs import sweep_failures
+
+    return _judged(sweep_failures(args.scenario, args.out, summary))
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from testbed.compare import verdict_line
+    from testbed.jobs import compare_job
+
+    verdicts, markdown_path, json_path = compare_job(
+        args.baseline, args.candidate, args.metric, args.alpha, args.margin, args.markdown,
+        args.json)
+    for verdict in verdicts:
+        print(verdict_line(verdict, args.metric))
+    print(f"wrote {markdown_path}, {json_path}")
+    regressed = [v.estimator for v in verdicts if v.regressed]
+    if regressed:
+        print(f"testbed: the candidate regressed: {', '.join(regressed)} ({args.metric} worse "
+              f"by more than {args.margin:.0%}, p < {args.alpha:g})", file=sys.stderr)
+        return EXIT_FAILED
     return 0
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    from testbed.jobs import check_job
+    from testbed.suite import suite_table
+
+    progress = _run_progress()
+    try:
+        cases, junit = check_job(args.paths, args.seeds, args.jobs, args.junit, progress)
+    finally:
+        if progress is not None:
+            _clear_progress()
+    print(suite_table(cases))
+    if junit is not None:
+        print(f"wrote {junit}")
+    return 0 if all(case.passed for case in cases) else EXIT_FAILED
 
 
 def _run_progress() -> Callable[[int, int], None] | None:
@@ -269,6 +315,32 @@ def _parser() -> argparse.ArgumentParser:
                        help="draw this anew per seed too: world, a generated world per seed "
                             "(the scenario's world must be generated)")
     sweep.set_defaults(handler=_cmd_sweep)
+
+    checker = verbs.add_parser("check", help="run scenarios at some seeds and judge each by "
+                                             "its [expect] (for CI: JUnit XML)")
+    checker.add_argument("paths", nargs="+", metavar="PATH",
+                         help="scenario files, folders of them, or shipped names")
+    checker.add_argument("--seeds", type=int, default=1, metavar="N",
+                         help="seeds 0 .. N-1 of each (default 1)")
+    checker.add_argument("--jobs", type=int, metavar="J", help="runs at once (default: cores)")
+    checker.add_argument("--junit", type=Path, metavar="FILE.xml", help="write a JUnit report")
+    checker.set_defaults(handler=_cmd_check)
+
+    comparer = verbs.add_parser("compare", help="a regression gate: is a candidate sweep worse "
+                                                "than a baseline sweep of the same seeds?")
+    comparer.add_argument("baseline", type=Path, metavar="BASELINE_DIR")
+    comparer.add_argument("candidate", type=Path, metavar="CANDIDATE_DIR")
+    comparer.add_argument("--metric", default="rmse_pos",
+                          help="an estimator's results field, lower better (default rmse_pos)")
+    comparer.add_argument("--alpha", type=float, default=0.05,
+                          help="significance level (default 0.05)")
+    comparer.add_argument("--margin", type=float, default=0.05,
+                          help="worse by more than this share fails (default 0.05: 5%%)")
+    comparer.add_argument("--markdown", type=Path, metavar="FILE.md",
+                          help="default: CANDIDATE_DIR/compare.md")
+    comparer.add_argument("--json", type=Path, metavar="FILE.json",
+                          help="default: CANDIDATE_DIR/compare.json")
+    comparer.set_defaults(handler=_cmd_compare)
 
     calibrate = verbs.add_parser(
         "calibrate", help="measure a scenario's robot and lidar against ground truth and write "

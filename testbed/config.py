@@ -548,6 +548,20 @@ FAULT_KINDS = ("lidar_blackout", "spurious_landmarks", "lidar_bias", "encoder_fr
 WHEELS = ("left", "right")
 
 
+COMPARISONS = ("==", "!=", "<=", ">=", "<", ">")
+
+
+@dataclass(frozen=True)
+class Expectation:
+    """One line of a scenario's ``[expect]``: a results field (a dotted path; ``*`` for every
+    estimator) and what it must be."""
+
+    field: str  # "estimators.*.diverged", "goal_rate"
+    op: str  # one of COMPARISONS
+    bound: bool | float
+    scope: tuple[str, ...]  # "run" (each run's results), "sweep" (a sweep's summary), or both
+
+
 @dataclass(frozen=True)
 class Fault:
     """One of a scenario's ``[[faults]]``: what goes wrong from ``from_s`` until ``to_s``
@@ -599,6 +613,7 @@ class Scenario:
     reference: dict[str, dict[str, float]]  # published numbers to print beside ours
     reference_source: str
     faults: tuple[Fault, ...] = ()  # in the file's order
+    expect: tuple[Expectation, ...] = ()  # what its results must show (testbed.expect)
 
     @property
     def route(self) -> tuple[tuple[float, float], ...]:

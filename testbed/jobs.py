@@ -7,7 +7,7 @@ import math
 import os
 from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypeVar
 
 from testbed import resources
 from testbed.config import World
@@ -120,6 +120,95 @@ def sweep_job(scenario: str | None, runs: int, out: Path, jobs: int | None = Non
                      address, vary)
     except OSError as err:
         raise TestbedError(f"{out}: cannot write: {err.strerror or err}") from None
+
+
+def sweep_failures(scenario: str | None, out: Path, summary: SweepSummary) -> list[str]:
+    """The scenario's expectations a sweep did not meet, a line each: those on a run's
+    results checked on each of its runs (``seed N: ...``), those on a sweep's summary on the
+    summary."""
+    import json
+
+    from testbed.expect import check
+    from testbed.sweep import run_files
+
+    expect = load_scenario(find_scenario(scenario)).expect
+    lines = []
+    for seed in summary.seeds:
+        results = json.loads(run_files(out, seed)[0].read_text(encoding="utf-8"))
+        if "error" not in results:
+            lines += [f"seed {seed}: {f.line()}" for f in check(expect, results, "run")]
+    lines += [f"sweep: {f.line()}" for f in check(expect, summary.to_json(), "sweep")]
+    return lines
+
+
+MAX_CHECK_SEEDS = 1000
+
+
+def check_job(paths: list[str], seeds: int, jobs: int | None = None,
+              junit: Path | None = None,
+              progress: Callable[[int, int], None] | None = None) -> tuple[list[Any], Path | None]:
+    """``testbed check``: run the scenarios under ``paths`` at ``seeds`` seeds, judge each
+    by its expectations, and write the JUnit report (``junit``)."""
+    import time
+
+    from testbed.suite import run_suite, write_junit
+
+    if not 1 <= seeds <= MAX_CHECK_SEEDS:
+        raise TestbedError(f"--seeds: must be from 1 to {MAX_CHECK_SEEDS}, not {seeds}")
+    if jobs is not None and jobs < 1:
+        raise TestbedError(f"--jobs: must be at least 1, not {jobs}")
+    if junit is not None:
+        check_writable(junit)
+    began = time.perf_counter()
+    cases = run_suite(paths, seeds, jobs, progress)
+    if junit is not None:
+        _writing(junit, lambda: write_junit(junit, cases, time.perf_counter() - began))
+    return cases, junit
+
+
+def compare_job(baseline: Path, candidate: Path, metric: str = "rmse_pos",
+                alpha: float = 0.05, margin: float = 0.05, markdown_path: Path | None = None,
+                json_path: Path | None = None) -> tuple[list[Any], Path, Path]:
+    """``testbed compare``: the regression gate between two sweep folders; writes its Markdown
+    and JSON (default: ``compare.md`` and ``compare.json`` in the candidate's folder)."""
+    import dataclasses
+
+    from testbed.compare import (
+        LOWER_IS_BETTER,
+        check_comparable,
+        compare_runs,
+        markdown,
+        read_runs,
+    )
+
+    if metric not in LOWER_IS_BETTER:
+        raise TestbedError(f"--metric: must be one of {', '.join(LOWER_IS_BETTER)} (lower is "
+                           f"better), not {metric!r}")
+    if not (math.isfinite(alpha) and 0.0 < alpha < 1.0):
+        raise TestbedError(f"--alpha: must lie between 0 and 1, not {alpha}")
+    if not (math.isfinite(margin) and 0.0 <= margin <= 10.0):
+        raise TestbedError(f"--margin: must be from 0 to 10 (a share: 0.05 is 5%), not {margin}")
+    markdown_path = markdown_path or candidate / "compare.md"
+    json_path = json_path or candidate / "compare.json"
+    for path in (markdown_path, json_path):
+        check_writable(path)
+    base, cand = read_runs(baseline), read_runs(candidate)
+    check_comparable(base, cand, (baseline, candidate))
+    verdicts = compare_runs(base, cand, metric, alpha, margin)
+    text = markdown(verdicts, metric, alpha, margin, (baseline, candidate))
+    document = {"baseline": str(baseline), "candidate": str(candidate), "metric": metric,
+                "alpha": alpha, "margin": margin, "seeds": sorted(base),
+                "regressed": any(v.regressed for v in verdicts),
+                "estimators": {v.estimator: dataclasses.asdict(v) for v in verdicts}}
+    from testbed.export import atomic_text
+
+    def write() -> None:
+        with atomic_text(markdown_path) as handle:
+            handle.write(text)
+        write_json(json_path, document)
+
+    _writing(markdown_path, write)
+    return verdicts, markdown_path, json_path
 
 
 MAX_CALIBRATION_RUNS = 1000

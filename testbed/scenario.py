@@ -45,6 +45,7 @@ from testbed.config import (
     World,
 )
 from testbed.errors import ConfigError
+from testbed.expect import read_expectations
 from testbed.footprint import Footprint, placement_problem, world_footprint
 from testbed.registry import (
     CONTROLLERS,
@@ -508,8 +509,8 @@ def _scenario_data(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
     if base.resolve() in seen or base.resolve() == path.resolve():
         raise ConfigError(path, "extends", f"{parent!r} extends this file again (a cycle)")
     inherited = _scenario_data(base, (*seen, path.resolve()))
-    inherited.pop("name", None)
-    inherited.pop("description", None)
+    for own in ("name", "description", "expect"):  # each scenario says what it is for
+        inherited.pop(own, None)
     return _merge(inherited, data)
 
 
@@ -523,11 +524,11 @@ def load_scenario(path: Path, calibrated: bool = True,
                   world_seed: int | None = None) -> Scenario:
     """Read and validate a scenario file (and the world it names). A scenario may say
     ``extends = "other"`` to start from another scenario's settings and change some; its own
-    name and description are never inherited, and paths (and plug-in modules) are taken
-    relative to this file. With ``calibrated`` false the estimators' calibration file is not
-    read (``testbed calibrate`` makes it). A generated world (``world = { generate = ... }``)
-    is drawn from ``world_seed`` when given (``testbed sweep --vary world``), else from its
-    own ``seed``."""
+    name, description and expectations are never inherited, and paths (and plug-in modules)
+    are taken relative to this file. With ``calibrated`` false the estimators' calibration
+    file is not read (``testbed calibrate`` makes it). A generated world (``world = {
+    generate = ... }``) is drawn from ``world_seed`` when given (``testbed sweep --vary
+    world``), else from its own ``seed``."""
     root = Fields(_scenario_data(path), path)
     here = path.parent
     name = _run_name(root, root.string("name", path.stem))
@@ -568,6 +569,7 @@ def load_scenario(path: Path, calibrated: bool = True,
         estimators=estimators, planner=planner, replan=replan,
         reference=reference, reference_source=reference_source,
         faults=_read_faults(root, duration_s),
+        expect=read_expectations(root.table("expect"), [spec.name for spec in estimators.run]),
     )
     root.finish()
     return scenario

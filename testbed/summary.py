@@ -270,6 +270,10 @@ class SweepSummary:
     path_curvature_mean: float | None = None  # [1/m]
     min_clearance_m: float | None = None  # [m] the least over the runs
 
+    nested: ClassVar[dict[str, tuple[type, bool | str]]] = {
+        "failed": (FailedRun, "list"), "estimators": (SweepEstimatorSummary, True),
+        "comparisons": (Comparison, True)}
+
     def to_json(self) -> dict[str, Any]:
         data: dict[str, Any] = _plain(self)
         return data

@@ -155,14 +155,16 @@ def _death(process: multiprocessing.process.BaseProcess) -> str:
     return f"its worker process ended with exit code {code} before it reported"
 
 
-def _run_local(tasks: list[Task], jobs: int | None, done: Callable[[RunRecord], None]) -> None:
-    """Each run in a worker process of its own, ``jobs`` at a time. A worker that dies (killed,
-    out of memory) is that run's failure, and the sweep goes on with a fresh one; an interrupt
-    ends every worker at once, the runs finished so far kept."""
+def _run_local(tasks: list[Task], jobs: int | None,
+               done: Callable[[Task, RunRecord], None]) -> None:
+    """Each run in a worker process of its own, ``jobs`` at a time; ``done`` gets each task
+    with its record as it finishes. A worker that dies (killed, out of memory) is that run's
+    failure, and the sweep goes on with a fresh one; an interrupt ends every worker at once,
+    the runs finished so far kept."""
     # fork: workers start fast, and none has touched OMPL's RNG (each plan forks again)
     context = multiprocessing.get_context("fork")
     pending = list(tasks)
-    running: dict[Connection, tuple[multiprocessing.process.BaseProcess, int]] = {}
+    running: dict[Connection, tuple[multiprocessing.process.BaseProcess, Task]] = {}
     try:
         while pending or running:
             while pending and len(running) < (jobs or multiprocessing.cpu_count()):
@@ -171,12 +173,13 @@ def _run_local(tasks: list[Task], jobs: int | None, done: Callable[[RunRecord], 
                 process = context.Process(target=_worker, args=(send, task))  # its plans fork
                 process.start()
                 send.close()
-                running[receive] = (process, task[1])
+                running[receive] = (process, task)
             ready = wait([*running, *(process.sentinel for process, _ in running.values())])
             for connection in list(running):
-                process, seed = running[connection]
+                process, task = running[connection]
                 if connection not in ready and process.sentinel not in ready:
                     continue
+                seed = task[1]
                 try:
                     record = connection.recv()
                 except (EOFError, OSError):  # it died before it could report
@@ -185,7 +188,7 @@ def _run_local(tasks: list[Task], jobs: int | None, done: Callable[[RunRecord], 
                 connection.close()
                 process.join()
                 del running[connection]
-                done(record)
+                done(task, record)
     finally:
         for process, _ in running.values():
             process.kill()
@@ -194,7 +197,7 @@ def _run_local(tasks: list[Task], jobs: int | None, done: Callable[[RunRecord], 
 
 
 def _run_on_ray(tasks: list[Task], address: str | None,
-                done: Callable[[RunRecord], None]) -> None:
+                done: Callable[[Task, RunRecord], None]) -> None:
     """Each run a Ray task of one CPU, on the cluster at ``address`` (None: a Ray already
     initialised in this process, else a local one). The scenario's files must be at the same
     paths on every node (a shared file system or the same checkout)."""
@@ -214,16 +217,17 @@ def _run_on_ray(tasks: list[Task], address: str | None,
                                f"{err}") from None
     try:
         remote = ray.remote(num_cpus=1)(run_one)
-        pending = {remote.remote(*task): task[1] for task in tasks}
+        pending = {remote.remote(*task): task for task in tasks}
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1)
-            seed = pending.pop(ready[0])
+            task = pending.pop(ready[0])
+            seed = task[1]
             try:
                 record = ray.get(ready[0])
             except ray.exceptions.RayError as err:  # the worker died (killed, out of memory)
                 record = RunRecord(seed, {"seed": seed, "error": f"{type(err).__name__}: "
                                           f"{str(err).splitlines()[0]}"}, None)
-            done(record)
+            done(task, record)
     finally:
         if started:
             ray.shutdown()
@@ -279,7 +283,7 @@ def sweep(scenario_path: Path, runs: int, out: Path, jobs: int | None = None, se
     if progress is not None:
         progress(finished, len(seeds))
 
-    def done(record: RunRecord) -> None:
+    def done(task: Task, record: RunRecord) -> None:
         nonlocal finished
         write_run(out, RunRecord(record.seed, {**record.results, "fingerprint": made_by},
                                  record.arrays))
