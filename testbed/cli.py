@@ -7,6 +7,7 @@ an interrupt (Ctrl-C) at any moment is one line, ``testbed: interrupted``, and e
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -416,6 +417,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         kept = f"; {interrupt.kept}" if isinstance(interrupt, Interrupted) else ""
         print(f"testbed: interrupted{kept}", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader went away (| head): nothing more to say to it
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_FAILED
 
 
 if __name__ == "__main__":

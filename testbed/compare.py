@@ -42,6 +42,7 @@ class Verdict:
     runs: int
     baseline_mean: float
     candidate_mean: float
+    difference: float  # the mean of the paired differences, candidate - baseline
     change: float  # mean(candidate) / mean(baseline) - 1
     change_low: float  # its bootstrap interval
     change_high: float
@@ -115,7 +116,8 @@ def compare_runs(baseline: dict[int, dict[str, Any]], candidate: dict[int, dict[
         differences = y - x
         tied = bool(np.all(differences == 0))  # Wilcoxon has nothing to rank
         p = 1.0 if tied else float(wilcoxon(y, x, alternative="greater").pvalue)
-        verdicts.append(Verdict(name, len(x), float(np.mean(x)), float(np.mean(y)), change,
+        verdicts.append(Verdict(name, len(x), float(np.mean(x)), float(np.mean(y)),
+                                float(np.mean(differences)), change,
                                 float(low), float(high), float(np.mean(differences > 0)), p,
                                 bool(low > margin and p < alpha)))
     return verdicts
@@ -134,11 +136,13 @@ def markdown(verdicts: list[Verdict], metric: str, alpha: float, margin: float,
             f"{verdicts[0].runs if verdicts else 0} paired seeds, margin {margin:.0%}, "
             f"alpha {alpha:g}: "
             + (f"**regressed** ({', '.join(regressed)})" if regressed else "no regression"))
-    rows = ["| estimator | baseline | candidate | change | interval | worse on | Wilcoxon p "
-            "| verdict |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    rows = ["| estimator | baseline | candidate | paired difference | change | interval | "
+            "worse on | Wilcoxon p | verdict |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for v in verdicts:
         rows.append(f"| {v.estimator} | {v.baseline_mean:.4g} | {v.candidate_mean:.4g} | "
-                    f"{v.change:+.1%} | [{v.change_low:+.1%}, {v.change_high:+.1%}] | "
+                    f"{v.difference:+.3g} | {v.change:+.1%} | "
+                    f"[{v.change_low:+.1%}, {v.change_high:+.1%}] | "
                     f"{v.worse_on:.0%} | {v.p_value:.3g} | "
                     f"{'regressed' if v.regressed else 'ok'} |")
     return "\n".join([head, "", *rows]) + "\n"
@@ -147,6 +151,7 @@ def markdown(verdicts: list[Verdict], metric: str, alpha: float, margin: float,
 def verdict_line(v: Verdict, metric: str) -> str:
     """One line: what changed by how much, and whether that is a regression."""
     return (f"{v.estimator}: {metric} {v.baseline_mean:.4g} -> {v.candidate_mean:.4g} "
-            f"({v.change:+.1%}, interval [{v.change_low:+.1%}, {v.change_high:+.1%}], higher "
-            f"on {v.worse_on:.0%} of {v.runs} seeds, Wilcoxon p = {v.p_value:.3g})"
+            f"({v.difference:+.3g} a seed, {v.change:+.1%}, interval [{v.change_low:+.1%}, "
+            f"{v.change_high:+.1%}], higher on {v.worse_on:.0%} of {v.runs} seeds, Wilcoxon "
+            f"p = {v.p_value:.3g})"
             + (": REGRESSED" if v.regressed else ""))
