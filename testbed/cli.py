@@ -1,7 +1,9 @@
 """The ``testbed`` command: a thin layer over :mod:`testbed.jobs`.
 
-Errors the user can fix are printed as one line, ``testbed: error: ...``, with exit code 2;
-an interrupt (Ctrl-C) at any moment is one line, ``testbed: interrupted``, and exit code 130.
+Exit codes: 0 done; 1 what ran failed (an expectation of the scenario's, a sweep none of
+whose runs finished, a regression ``compare`` found), each failure a line; 2 an error the user
+can fix, one line, ``testbed: error: ...``; 130 an interrupt (Ctrl-C) at any moment, one
+line, ``testbed: interrupted``.
 """
 
 from __future__ import annotations
