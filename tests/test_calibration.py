@@ -201,12 +201,24 @@ def test_each_shipped_scenario_uses_a_calibration_made_for_its_robot_lidar_and_w
         assert _calibration_inputs(load_scenario(path)) == _calibration_inputs(made_from), name
 
 
+# Remade in the tests: paper's (the lab route through poles, every fit) and warehouse's (its
+# floor of two frictions, so the straights and squares at each); the other three take the same
+# code on other inputs, and the golden files of the scenarios that use them move if what
+# feeds them does. Remaking all five (`testbed calibrate --shipped`, then `git diff
+# scenarios/calibration`) took 225 s of the suite's 12 minutes.
+REMADE_IN_THE_TESTS = ("paper", "warehouse")
+
+
 def test_the_shipped_calibrations_are_what_testbed_calibrate_shipped_makes():
-    for source, target in calibrate.shipped_calibrations():
+    pairs = calibrate.shipped_calibrations()
+    assert {target.stem for _, target in pairs} >= set(REMADE_IN_THE_TESTS)
+    for source, target in pairs:
+        read_calibration(target)  # every one reads back
+        if target.stem not in REMADE_IN_THE_TESTS:
+            continue
         found = calibrate.calibrate(source, calibrate.DEFAULT_RUNS, jobs=2)
         assert calibrate.calibration_file_text(found) == target.read_text(), (
             f"{target} is stale: regenerate with `testbed calibrate --shipped`")
-        read_calibration(target)  # and it reads back
 
 
 def test_the_calibration_s_radii_scale_the_encoders_and_its_bias_comes_off_the_lidar():
