@@ -435,14 +435,13 @@ class RunRecorder:
         trace = self.loop.trace
         a, b = self._rows, trace.k
         encoders = trace.readings.get("encoders", [])[a:b]
+        increments = np.array([r.odometry for r in encoders]).reshape(-1, 2)
         self.rec.reset_time()
         log_rows(self.rec, Rows(
             trace.times[a:b], trace.truth[a:b], trace.truth_3d[a:b],
             {n: rows[a:b] for n, rows in trace.estimates.items()},
             {n: rows[a:b] for n, rows in trace.covariances.items()}, trace.targets[a:b],
-            trace.commands[a:b], trace.wheel_speeds[a:b],
-            np.array([r.odometry for r in encoders]).reshape(-1, 2)), self.colours)
-        increments = np.array([r.odometry for r in encoders]).reshape(-1, 2)
+            trace.commands[a:b], trace.wheel_speeds[a:b], increments), self.colours)
         if len(increments):
             angles = self._rolled + np.cumsum(increments, axis=0) / self._wheel_radii
             log_wheel_joints(self.rec, self._joints, trace.times[a:a + len(angles)], angles)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import textwrap
+from collections.abc import Iterable
 
 from testbed.summary import RunSummary, SweepSummary
 
@@ -104,12 +105,9 @@ def summary_table(summary: RunSummary, reference: dict[str, dict[str, float]] | 
         rows.append((name, *(f"{getattr(e, k):.4f}" for k, _ in TABLE_COLUMNS),
                      *(f"{getattr(e, k):.4f}" if k == "final_error_m" else f"{getattr(e, k):.2f}"
                        for k, _ in EXTRA_COLUMNS), str(e.updates), str(e.rejected)))
-    consistency = ["", *_table([("estimator", "rpe 1 m [m]", "rpe 1 m [rad]", "nis/dof",
-                                 "nis in 95%"),
-                                *((name, _maybe(e.rpe_trans_m, ".4f"),
-                                   _maybe(e.rpe_rot_rad, ".4f"), _maybe(e.nis_mean, ".2f"),
-                                   _maybe(e.nis_in_bounds, ".0%"))
-                                  for name, e in summary.estimators.items())])]
+    consistency = ["", *_consistency_table(
+        (name, e.rpe_trans_m, e.rpe_rot_rad, e.nis_mean, e.nis_in_bounds)
+        for name, e in summary.estimators.items())]
     published: list[str] = []
     if reference:  # the paper's numbers in a table of their own, beside ours in layout
         source = reference_source or "published"
@@ -134,6 +132,14 @@ def summary_table(summary: RunSummary, reference: dict[str, dict[str, float]] | 
                      + _wrapped(notes))
 
 
+def _consistency_table(rows: Iterable[tuple[str, float | None, float | None, float | None,
+                                             float | None]]) -> list[str]:
+    """Per estimator: the relative pose error over 1 m, and the NIS ("-": not reported)."""
+    return _table([("estimator", "rpe 1 m [m]", "rpe 1 m [rad]", "nis/dof", "nis in 95%"),
+                   *((name, _maybe(trans, ".4f"), _maybe(rot, ".4f"), _maybe(nis, ".2f"),
+                      _maybe(inside, ".0%")) for name, trans, rot, nis, inside in rows)])
+
+
 def _maybe(value: float | None, form: str) -> str:
     return "-" if value is None else format(value, form)
 
@@ -142,9 +148,10 @@ def navigation_line(driven: float | None, optimal: float | None, spl: float | No
                     time_to_goal: float | None, clearance: float | None, jerk: float | None,
                     curvature: float | None) -> str:
     """How the robot drove, in one line: the path against the shortest possible, SPL, time
-    to the goal, least clearance, smoothness."""
-    parts = [f"driven {_maybe(driven, '.2f')} m against the shortest possible "
-             f"{_maybe(optimal, '.2f')} m (SPL {_maybe(spl, '.3f')})",
+    to the goal, least clearance, smoothness (``driven`` None: a sweep's means)."""
+    path = (f"driven {driven:.2f} m against the shortest possible" if driven is not None
+            else "means over the runs: shortest possible path")
+    parts = [f"{path} {_maybe(optimal, '.2f')} m (SPL {_maybe(spl, '.3f')})",
              f"time to goal {_maybe(time_to_goal, '.1f')} s",
              f"least clearance {_maybe(clearance, '.3f')} m",
              f"jerk {_maybe(jerk, '.4g')} m^2/s^5", f"curvature {_maybe(curvature, '.3f')} /m"]
@@ -162,9 +169,7 @@ def sweep_table(summary: SweepSummary) -> str:
                 f"{summary.collisions} collisions")
     head += _wrapped([navigation_line(None, summary.optimal_path_m, summary.spl_mean,
                                       summary.time_to_goal_mean_s, summary.min_clearance_m,
-                                      summary.path_jerk_mean, summary.path_curvature_mean)
-                      .replace("driven - m against the shortest possible", "means over the "
-                               "runs: shortest possible path")])
+                                      summary.path_jerk_mean, summary.path_curvature_mean)])
     head.append("")
     rows: list[tuple[str, ...]] = [("estimator", "rmse pos", "+/-", "mae x", "mae y", "mae th",
                                     "cpu s", "ANEES", "95% interval", "inside", "consistent")]
@@ -175,11 +180,9 @@ def sweep_table(summary: SweepSummary) -> str:
                      f"[{e.anees_low:.2f}, {e.anees_high:.2f}]",
                      f"{100 * e.anees_in_bounds:.0f}%",
                      "yes" if e.anees_consistent else "no"))
-    lines = head + _table(rows) + [""] + _table(
-        [("estimator", "rpe 1 m [m]", "rpe 1 m [rad]", "nis/dof", "nis in 95%"),
-         *((name, _maybe(e.rpe_trans_m_mean, ".4f"), _maybe(e.rpe_rot_rad_mean, ".4f"),
-            _maybe(e.nis_mean, ".2f"), _maybe(e.nis_in_bounds, ".0%"))
-           for name, e in summary.estimators.items())]) + [""]
+    lines = head + _table(rows) + [""] + _consistency_table(
+        (name, e.rpe_trans_m_mean, e.rpe_rot_rad_mean, e.nis_mean, e.nis_in_bounds)
+        for name, e in summary.estimators.items()) + [""]
     for c in summary.comparisons.values():
         lines.append(f"{c.ours} beats {c.other} on {100 * c.win_rate:.0f}% of seeds "
                      f"(Wilcoxon signed-rank p = {c.p_value:.3g})")
