@@ -186,9 +186,25 @@ def _free_points(footprint: Footprint, clearance: float, points: Array) -> NDArr
     for radius, centres in by_radius.items():
         nearest, _ = cKDTree(np.array(centres, dtype=float)).query(points)
         free &= nearest >= radius + clearance - TOLERANCE
+    # only a point in a rectangle's bounding box grown by the clearance can be nearer to it:
+    # the points in order of x, each rectangle's from a slice of them
+    order = np.argsort(points[:, 0], kind="stable")
+    xs, y = points[order, 0], points[:, 1]
     for rect in footprint.rectangles:
-        free &= rectangle_distance(rect, points) >= clearance - TOLERANCE
+        (x0, y0), (x1, y1) = _reach(rect, clearance)
+        near = order[np.searchsorted(xs, x0, "left"):np.searchsorted(xs, x1, "right")]
+        near = near[free[near] & (y[near] >= y0) & (y[near] <= y1)]
+        free[near] = rectangle_distance(rect, points[near]) >= clearance - TOLERANCE
     return free
+
+
+def _reach(rect: Rectangle, clearance: float) -> tuple[tuple[float, float],
+                                                       tuple[float, float]]:
+    """The axis-aligned box (lowest and highest corner) outside which every point is more
+    than ``clearance`` from the rectangle."""
+    corners = rect.corners()
+    low, high = corners.min(axis=0) - clearance, corners.max(axis=0) + clearance
+    return (float(low[0]), float(low[1])), (float(high[0]), float(high[1]))
 
 
 def _free_segments(footprint: Footprint, clearance: float, a: Array,
@@ -209,15 +225,26 @@ def _free_segments(footprint: Footprint, clearance: float, a: Array,
 def _segments_clear(footprint: Footprint, clearance: float, a: Array,
                     b: Array) -> NDArray[np.bool_]:
     ok = np.ones(len(a), dtype=bool)
+    low, high = np.minimum(a, b), np.maximum(a, b)  # each segment's bounding box
     if footprint.circles:
         centres = np.array([c.center for c in footprint.circles], dtype=float)
         reach = np.array([c.radius for c in footprint.circles]) + clearance - TOLERANCE
-        ok &= np.all(_point_segment_distance(centres[None], a[:, None], b[:, None])
-                     >= reach[None], axis=1)
+        # only a circle whose centre is in a segment's box grown by its reach can come
+        # nearer than that: the exact distance of those pairs alone
+        far = reach.max()
+        segment, circle = np.nonzero(
+            (centres[None, :, 0] >= low[:, None, 0] - far)
+            & (centres[None, :, 0] <= high[:, None, 0] + far)
+            & (centres[None, :, 1] >= low[:, None, 1] - far)
+            & (centres[None, :, 1] <= high[:, None, 1] + far))
+        distance = _point_segment_distance(centres[circle], a[segment], b[segment])
+        ok[segment[distance < reach[circle]]] = False
     for rect in footprint.rectangles:
-        if not ok.any():
-            break
-        ok &= _segment_rectangle_distance(rect, a, b) >= clearance - TOLERANCE
+        # only a segment whose box meets the rectangle's reach can come nearer
+        (x0, y0), (x1, y1) = _reach(rect, clearance)
+        near = np.flatnonzero(ok & (high[:, 0] >= x0) & (low[:, 0] <= x1)
+                              & (high[:, 1] >= y0) & (low[:, 1] <= y1))
+        ok[near] = _segment_rectangle_distance(rect, a[near], b[near]) >= clearance - TOLERANCE
     return ok
 
 

@@ -19,7 +19,14 @@ from testbed.metrics import (
     rpe_pairs,
     rpe_rmse,
 )
-from testbed.visibility import shortest_path
+from testbed.visibility import (
+    TOLERANCE,
+    _free_points,
+    _point_segment_distance,
+    _segment_rectangle_distance,
+    _segments_clear,
+    shortest_path,
+)
 
 
 def _evo_trajectories() -> tuple[np.ndarray, np.ndarray]:
@@ -117,6 +124,35 @@ def test_the_shortest_path_is_free_and_as_long_as_it_says():
                                 for a, b in pairwise(path)])
         assert np.min(world.distance(along)) >= 0.1 - 1e-4
         assert length >= math.dist(start, goal) - 1e-12
+
+
+def test_the_graph_s_pruned_checks_are_the_full_checks():
+    """The visibility graph measures a point or a segment only against the obstacles whose
+    bounding box, grown by the clearance, it meets: that must decide exactly as measuring it
+    against every obstacle."""
+    rng = np.random.default_rng(5)
+    clearance = 0.08
+    for _ in range(10):
+        circles = tuple(Circle((float(rng.uniform(0, 6)), float(rng.uniform(0, 4))),
+                               float(rng.choice([0.02, 0.05, 0.3]))) for _ in range(30))
+        boxes = tuple(Rectangle((float(rng.uniform(0, 6)), float(rng.uniform(0, 4))),
+                                (float(rng.uniform(0.02, 1.5)), float(rng.uniform(0.02, 0.4))),
+                                float(rng.uniform(0, math.pi))) for _ in range(12))
+        world = Footprint((0.0, 0.0), (6.0, 4.0), boxes, circles)
+        points = rng.uniform((-0.2, -0.2), (6.2, 4.2), size=(4000, 2))
+        full = (world.inside_bounds(points, clearance - TOLERANCE)
+                & (world.distance(points) >= clearance - TOLERANCE))
+        assert np.array_equal(_free_points(world, clearance, points), full)
+        assert 0 < full.sum() < len(points)
+        a, b = points[:1000], points[1000:2000] * rng.uniform(0.0, 1.0, size=(1000, 1))
+        reach = np.array([c.radius for c in circles]) + clearance - TOLERANCE
+        centres = np.array([c.center for c in circles])
+        full = np.all(_point_segment_distance(centres[None], a[:, None], b[:, None])
+                      >= reach[None], axis=1)
+        for rect in boxes:
+            full &= _segment_rectangle_distance(rect, a, b) >= clearance - TOLERANCE
+        assert np.array_equal(_segments_clear(world, clearance, a, b), full)
+        assert 0 < full.sum() < len(a)
 
 
 def test_a_run_reports_how_it_drove_against_the_shortest_path(tmp_path):
