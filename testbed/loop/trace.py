@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -12,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from testbed import palette
-from testbed.config import WHEELS, Scenario
+from testbed.config import WHEELS, Scenario, World
 from testbed.cspace import ConfigurationSpace
 from testbed.footprint import world_footprint
 from testbed.geometry import path_length
@@ -214,9 +215,19 @@ def optimal_path(scenario: Scenario, robot_radius: float) -> float | None:
     start to the goal (through the waypoints, if the route is fixed) among the world's
     obstacles and poles: exact, from a visibility graph (:mod:`testbed.visibility`); None if
     there is none. The planner's margin plays no part: this is what no robot could beat."""
-    stops = [(float(x), float(y)) for x, y in
-             (scenario.start[:2], *scenario.waypoints, scenario.goal)]
-    legs, _ = shortest_route(world_footprint(scenario.world), robot_radius, stops)
+    stops = tuple((float(x), float(y)) for x, y in
+                  (scenario.start[:2], *scenario.waypoints, scenario.goal))
+    return _optimal_route(scenario.world, stops, robot_radius)
+
+
+@functools.lru_cache(maxsize=8)
+def _optimal_route(world: World, stops: tuple[tuple[float, float], ...],
+                   robot_radius: float) -> float | None:
+    """:func:`optimal_path` of a route in a world, remembered: the graph takes 0.3 s on
+    ``paper`` and 3 s on ``office``, and every run of a sweep (and every robot of a
+    calibration) drives the same route with the same nominal robot. Worlds are frozen
+    dataclasses, compared by value."""
+    legs, _ = shortest_route(world_footprint(world), robot_radius, list(stops))
     return float(sum(legs)) if all(math.isfinite(leg) for leg in legs) else None
 
 
