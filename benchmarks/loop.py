@@ -15,6 +15,12 @@ time goes: **stepping**, the **other PyBullet calls** the loop needs (the motors
 line each physics step, the encoders, the monitor's contact queries, the lidar's rays), and the
 **Python** around them. ``floor`` is stepping plus the other calls over bare: what the loop
 would cost if all of its Python took no time at all.
+
+Bare stepping drives the robot slowly straight on, and a step costs more while the robot
+launches, turns and brakes. So one more baseline, **moving**: the loop's own motion replayed
+(every call the loop made that sets the physics' state, each before the step it came before)
+with only the steps timed. ``loop/moving`` is the loop against bare physics doing the same
+work; the budget is still judged against bare, as issue 11 has it.
 """
 
 from __future__ import annotations
@@ -35,13 +41,20 @@ from testbed.sim import Simulation
 REPEATS = 5
 
 
+# the calls of the loop that change the physics' state (the others read it)
+SETTERS = frozenset({"setJointMotorControlArray", "setJointMotorControl2", "changeDynamics",
+                     "resetBasePositionAndOrientation", "resetBaseVelocity"})
+
+
 class TimedPyBullet:
     """The pybullet module with every function call timed: seconds in ``stepSimulation`` and
-    in all the others. Constants pass through."""
+    in all the others. Constants pass through. ``script`` keeps the calls that set the
+    physics' state and the steps, in order, for :func:`moving_cost` to replay."""
 
     def __init__(self, module) -> None:
         self._module = module
         self.stepping_s = self.calls_s = 0.0
+        self.script: list[tuple[str, tuple, dict]] = []
 
     def __getattr__(self, name: str):
         value = getattr(self._module, name)
@@ -49,6 +62,8 @@ class TimedPyBullet:
             return value
 
         def timed(*args, **kwargs):
+            if name in SETTERS or name == "stepSimulation":
+                self.script.append((name, args, kwargs))
             began = time.perf_counter()
             try:
                 return value(*args, **kwargs)
@@ -60,9 +75,9 @@ class TimedPyBullet:
         return timed
 
 
-def pybullet_share(scenario) -> tuple[float, float]:
+def pybullet_share(scenario) -> tuple[float, float, list[tuple[str, tuple, dict]]]:
     """Seconds the loop spends stepping and in its other PyBullet calls (set-up and
-    planning excluded, as in :func:`loop_cost`)."""
+    planning excluded, as in :func:`loop_cost`), and its script (:class:`TimedPyBullet`)."""
     module = sys.modules["pybullet"]
     with ClosedLoop(scenario, seed=0) as loop:
         timer = TimedPyBullet(module)
@@ -71,7 +86,26 @@ def pybullet_share(scenario) -> tuple[float, float]:
             loop.run()
         finally:
             sys.modules["pybullet"] = module
-        return timer.stepping_s, timer.calls_s
+        return timer.stepping_s, timer.calls_s, timer.script
+
+
+def moving_cost(scenario, script: list[tuple[str, tuple, dict]]) -> float:
+    """Seconds of the physics steps of ``script`` replayed on the scenario's world and robot
+    (seed 0, as the loop), its calls that set the state made between them untimed: bare
+    physics in the loop's own motion."""
+    p = pybullet()
+    with Simulation(scenario, seed=0) as sim:  # the same bodies as the loop's
+        stepping_s = 0.0
+        for name, args, kwargs in script:
+            call = getattr(p, name)
+            kwargs = {**kwargs, "physicsClientId": sim.client}
+            if name != "stepSimulation":
+                call(*args, **kwargs)
+                continue
+            began = time.perf_counter()
+            call(*args, **kwargs)
+            stepping_s += time.perf_counter() - began
+        return stepping_s
 LOOP_BUDGET, RECORDING_BUDGET = 1.5, 2.0
 
 
@@ -107,33 +141,35 @@ def bare_cost(scenario, steps: int) -> float:
 def main(names: list[str]) -> int:
     print(f"{'scenario':<14} {'steps':>6} {'bare s':>7} {'loop s':>7} {'+rec s':>6} "
           f"{'loop/bare':>9} {'+rec/bare':>9} {'stepping':>8} {'calls':>6} {'Python':>6} "
-          f"{'floor':>5}")
-    worst_loop = worst_recorded = worst_floor = 0.0
+          f"{'floor':>5} {'moving':>6} {'loop/moving':>11}")
+    worst_loop = worst_recorded = worst_floor = worst_moving = 0.0
     with tempfile.TemporaryDirectory() as folder:
         for name in names or resources.shipped_names("scenario"):
             scenario = load_scenario(find_scenario(name))
-            loops, recordings, bares, steppings, calls = [], [], [], [], []
+            loops, recordings, bares, steppings, calls, movings = [], [], [], [], [], []
             for _ in range(REPEATS):
                 loop_s, steps = loop_cost(scenario)
                 loops.append(loop_s)
                 recordings.append(loop_cost(scenario, Path(folder) / "run.rrd")[0])
                 bares.append(bare_cost(scenario, steps))
-                stepping_s, calls_s = pybullet_share(scenario)
+                stepping_s, calls_s, script = pybullet_share(scenario)
                 steppings.append(stepping_s)
                 calls.append(calls_s)
+                movings.append(moving_cost(scenario, script))
             loop_s, recorded_s = statistics.median(loops), statistics.median(recordings)
-            bare_s = statistics.median(bares)
+            bare_s, moving_s = statistics.median(bares), statistics.median(movings)
             stepping_s, calls_s = statistics.median(steppings), statistics.median(calls)
             ratio, recorded = loop_s / bare_s, recorded_s / bare_s
             floor = (stepping_s + calls_s) / bare_s
             worst_loop, worst_recorded = max(worst_loop, ratio), max(worst_recorded, recorded)
-            worst_floor = max(worst_floor, floor)
+            worst_floor, worst_moving = max(worst_floor, floor), max(worst_moving,
+                                                                     loop_s / moving_s)
             shares = [share / loop_s for share in (stepping_s, calls_s,
                                                    loop_s - stepping_s - calls_s)]
             print(f"{name:<14} {steps:>6} {bare_s:>7.3f} {loop_s:>7.3f} {recorded_s:>6.3f} "
                   f"{ratio:>9.2f} {recorded:>9.2f} "
                   + " ".join(f"{share:>{w}.0%}" for share, w in zip(shares, (8, 6, 6), strict=True))
-                  + f" {floor:>5.2f}")
+                  + f" {floor:>5.2f} {moving_s / bare_s:>6.2f} {loop_s / moving_s:>11.2f}")
     verdict = "ok" if worst_loop <= LOOP_BUDGET else "OVER"
     print(f"\nworst loop / bare: {worst_loop:.2f} (budget {LOOP_BUDGET}: {verdict})")
     verdict = "ok" if worst_recorded <= RECORDING_BUDGET else "OVER"
@@ -141,6 +177,7 @@ def main(names: list[str]) -> int:
           f"{verdict})")
     print(f"worst floor (stepping and the other PyBullet calls, no Python) / bare: "
           f"{worst_floor:.2f}")
+    print(f"worst loop / bare physics in the loop's own motion: {worst_moving:.2f}")
     return 0
 
 

@@ -223,10 +223,10 @@ def optimal_path(scenario: Scenario, robot_radius: float) -> float | None:
 @functools.lru_cache(maxsize=8)
 def _optimal_route(world: World, stops: tuple[tuple[float, float], ...],
                    robot_radius: float) -> float | None:
-    """:func:`optimal_path` of a route in a world, remembered: the graph takes 0.3 s on
-    ``paper`` and 3 s on ``office``, and every run of a sweep (and every robot of a
-    calibration) drives the same route with the same nominal robot. Worlds are frozen
-    dataclasses, compared by value."""
+    """:func:`optimal_path` of a route in a world, remembered: the graph takes 0.16 s on
+    ``paper``, 0.8 s on ``office`` and 2 s on a generated 12 x 10 m rooms world, and every
+    run of a sweep (and every robot of a calibration) drives the same route with the same
+    nominal robot. Worlds are frozen dataclasses, compared by value."""
     legs, _ = shortest_route(world_footprint(world), robot_radius, list(stops))
     return float(sum(legs)) if all(math.isfinite(leg) for leg in legs) else None
 
