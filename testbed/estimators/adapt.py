@@ -51,8 +51,13 @@ class FuzzyAdaptation:
         self.dom_kind = dom
         self.r_min = np.asarray(r_min, dtype=float)
         self.r_max = np.asarray(r_max, dtype=float)
-        # per innovation of the window: e_i^2 and S_ii of each component, and e^T S^-1 e
-        self._items: deque[tuple[list[float], list[float], float]] = deque(maxlen=window)
+        self._bounds = (self.r_min.tolist(), self.r_max.tolist())
+        # the window, a series of floats each: e_i^2 and S_ii of each component i, and
+        # e^T S^-1 e of each innovation (summed in the window's order by sum(), in C)
+        dim = len(self.r_min)
+        self._errors: list[deque[float]] = [deque(maxlen=window) for _ in range(dim)]
+        self._variances: list[deque[float]] = [deque(maxlen=window) for _ in range(dim)]
+        self._nis: deque[float] = deque(maxlen=window)
         self.dom = float("nan")  # the last degree of match
         self.alpha = 0.0  # the last tuning factor
         self.doms: Array = np.zeros(0)  # per_axis: the last degree of match of each component
@@ -60,33 +65,41 @@ class FuzzyAdaptation:
 
     def adapt(self, R: Array, innovations: Array, S: Array, P_pred: Array) -> Array:
         # plain floats: a few numbers an update, and numpy's overhead would be most of it
-        squares = [[e * e for e in row] for row in innovations.tolist()]
-        variances = [[block[i][i] for i in range(len(block))] for block in S.tolist()]
-        nis = (mahalanobis2(innovations, S).tolist() if self.dom_kind == "nis"
-               else [0.0] * len(squares))
-        self._items.extend(zip(squares, variances, nis, strict=True))
-        if len(self._items) < self.window:
+        for row, block in zip(innovations.tolist(), S.tolist(), strict=True):
+            for i, (errors, variances) in enumerate(zip(self._errors, self._variances,
+                                                        strict=True)):
+                errors.append(row[i] * row[i])
+                variances.append(block[i][i])
+        if self.dom_kind == "nis":
+            self._nis.extend(mahalanobis2(innovations, S).tolist())
+        if len(self._variances[0]) < self.window:
             return R
-        dim = len(squares[0])
-        # per component, summed item by item in the window's order
-        sums = [sum(col) for col in zip(*[item[0] + item[1] for item in self._items],
-                                        strict=True)]
-        error_sums, variance_sums = sums[:dim], sums[dim:]
+        error_sums = [sum(errors) for errors in self._errors]
+        variance_sums = [sum(variances) for variances in self._variances]
         if self.dom_kind == "per_axis":
             self.doms = np.array(error_sums) / np.array(variance_sums)
             self.alphas = np.array([self.fis(float(d)) for d in self.doms])
             scale = np.sqrt(1.0 + self.alphas**3)
-            return clamp_diagonal(R * np.outer(scale, scale), self.r_min, self.r_max)
+            return self._clamp(R * np.outer(scale, scale))
         if self.dom_kind == "trace":
             self.dom = sum(error_sums) / sum(variance_sums)
         else:
-            self.dom = sum(item[2] for item in self._items) / len(self._items) / dim
+            self.dom = sum(self._nis) / len(self._nis) / len(self._errors)
         self.alpha = self.fis(self.dom)
-        return clamp_diagonal(R * (1.0 + self.alpha**3), self.r_min, self.r_max)
+        return self._clamp(R * (1.0 + self.alpha**3))
+
+    def _clamp(self, R: Array) -> Array:
+        """:func:`clamp_diagonal` of a new R (the usual case, within the bounds, told apart
+        in plain floats)."""
+        if all(lo <= v <= hi for v, lo, hi in zip(R.diagonal().tolist(), *self._bounds,
+                                                   strict=True)):
+            return R
+        return clamp_diagonal(R, self.r_min, self.r_max)
 
     def restart(self) -> None:
         """Forget the window: R is left alone until it has filled again."""
-        self._items.clear()
+        for series in (*self._errors, *self._variances, self._nis):
+            series.clear()
         self.dom = float("nan")
         self.alpha = 0.0
         self.doms, self.alphas = np.zeros(0), np.zeros(0)

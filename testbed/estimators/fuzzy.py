@@ -16,7 +16,7 @@ it against the integral over every sample, 1e-12 on random systems).
 
 from __future__ import annotations
 
-from bisect import bisect_right
+from bisect import bisect_left, bisect_right
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -92,6 +92,13 @@ def _values(xs: list[float], ys: list[float], points: list[float]) -> list[float
     return values
 
 
+def _value_at(xs: list[float], ys: list[float], x: float) -> float:
+    """The outline's value at ``x`` (within its ends), as :func:`_values` finds it."""
+    k = bisect_left(xs, x, 1, len(xs) - 1)
+    x0, x1 = xs[k - 1], xs[k]
+    return ys[k] if x1 == x0 else ys[k - 1] + (ys[k] - ys[k - 1]) * (x - x0) / (x1 - x0)
+
+
 class MamdaniFIS:
     """``fis(value) -> output``: the rules ``input_sets[i] -> output_sets[i]``."""
 
@@ -149,10 +156,13 @@ class MamdaniFIS:
         points = sorted({x for xs, _ in outlines for x in xs})
         each = [_values(xs, ys, points) for xs, ys in outlines]
         if len(outlines) > 1:
-            extra = self._around_switches(points, each)
-            if extra:
-                points = sorted(set(points).union(extra))
-                each = [_values(xs, ys, points) for xs, ys in outlines]
+            for x in sorted(set(self._around_switches(points, each))):
+                k = bisect_left(points, x)
+                if k < len(points) and points[k] == x:
+                    continue
+                points.insert(k, x)
+                for (xs, ys), values in zip(outlines, each, strict=True):
+                    values.insert(k, _value_at(xs, ys, x))
         values = each[0] if len(each) == 1 else [max(v) for v in zip(*each, strict=True)]
         total = moment = 0.0
         for x0, m0, x1, m1 in zip(points, values, points[1:], values[1:], strict=False):
