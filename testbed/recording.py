@@ -55,7 +55,13 @@ PATH_Z = 0.05  # [m] trajectories are drawn at lidar height
 
 
 def _flat(points: np.ndarray, z: float) -> np.ndarray:
-    return np.column_stack([points[:, :2], np.full(len(points), z)])
+    """Points (..., 2) or more, on the plane at height ``z``: (..., 3). A batch of strips
+    (k, n, 2) becomes one array (k, n, 3), which Rerun converts in one go (a list of k
+    arrays it converts one by one: 40 ms for a tree of 4000 edges instead of 1 ms)."""
+    flat = np.empty((*points.shape[:-1], 3))
+    flat[..., :2] = points[..., :2]
+    flat[..., 2] = z
+    return flat
 
 
 def covariance_ellipses(covariances: np.ndarray, sigmas: float = 2.0) -> tuple[np.ndarray,
@@ -327,7 +333,7 @@ def log_plans(rec: rr.RecordingStream, plans: Iterable[PlanRecord]) -> None:
     for record in plans:
         rec.set_time(TIMELINE, duration=record.t)
         rec.log("world/plan/tree", rr.LineStrips3D(
-            [_flat(edge, FLOOR_Z) for edge in record.plan.tree], colors=[palette.TREE_RGBA],
+            _flat(record.plan.tree, FLOOR_Z), colors=[palette.TREE_RGBA],
             radii=0.0006))
         rec.log("world/route", rr.LineStrips3D([_flat(record.plan.path, FLOOR_Z)],
                                                colors=[palette.ROUTE], radii=0.003))
@@ -340,7 +346,7 @@ def log_scans(rec: rr.RecordingStream, scans: Iterable[ScanRecord]) -> None:
         scan = record.scan
         ends = scan.endpoints()
         rec.log("world/lidar/rays", rr.LineStrips3D(
-            [[start, end] for start, end in zip(scan.origins, ends, strict=True)], radii=0.0008,
+            np.stack([scan.origins, ends], axis=1), radii=0.0008,  # one array: (rays, 2, 3)
             colors=[palette.RAY_HIT_RGBA if h else palette.RAY_MISS_RGBA for h in scan.hit]))
         obs = record.observations
         local = np.column_stack([obs.ranges * np.cos(obs.bearings),
