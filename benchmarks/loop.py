@@ -39,6 +39,7 @@ from testbed.scenario import find_scenario, load_scenario
 from testbed.sim import Simulation
 
 REPEATS = 5
+LOOP_BUDGET, RECORDING_BUDGET = 1.5, 2.0
 
 
 # the calls of the loop that change the physics' state (the others read it)
@@ -106,7 +107,6 @@ def moving_cost(scenario, script: list[tuple[str, tuple, dict]]) -> float:
             call(*args, **kwargs)
             stepping_s += time.perf_counter() - began
         return stepping_s
-LOOP_BUDGET, RECORDING_BUDGET = 1.5, 2.0
 
 
 def loop_cost(scenario, record: Path | None = None) -> tuple[float, int]:
