@@ -340,24 +340,35 @@ def log_plans(rec: rr.RecordingStream, plans: Iterable[PlanRecord]) -> None:
 
 
 def log_scans(rec: rr.RecordingStream, scans: Iterable[ScanRecord]) -> None:
-    """Scans at the times they began: the rays, and the observations in the robot's frame."""
-    for record in scans:
-        rec.set_time(TIMELINE, duration=record.t)
-        scan = record.scan
-        ends = scan.endpoints()
-        rec.log("world/lidar/rays", rr.LineStrips3D(
-            np.stack([scan.origins, ends], axis=1), radii=0.0008,  # one array: (rays, 2, 3)
-            colors=[palette.RAY_HIT_RGBA if h else palette.RAY_MISS_RGBA for h in scan.hit]))
+    """Scans at the times they began, as columns (one row a scan): the rays, and the
+    observations in the robot's frame."""
+    records = list(scans)
+    if not records:
+        return
+    index = [rr.TimeColumn(TIMELINE, duration=[record.t for record in records])]
+    rays = np.concatenate([np.stack([r.scan.origins, r.scan.endpoints()], axis=1)
+                           for r in records])  # (all rays, 2, 3)
+    hit = np.concatenate([r.scan.hit for r in records])
+    rec.send_columns("world/lidar/rays", indexes=index, columns=rr.LineStrips3D.columns(
+        strips=rays, radii=np.full(len(rays), 0.0008),
+        colors=np.where(hit[:, None], palette.RAY_HIT_RGBA, palette.RAY_MISS_RGBA),
+    ).partition([len(r.scan.hit) for r in records]))
+    positions, colours, labels = [], [], []
+    for record in records:
         obs = record.observations
-        local = np.column_stack([obs.ranges * np.cos(obs.bearings),
-                                 obs.ranges * np.sin(obs.bearings), np.full(len(obs), 0.03)])
+        positions.append(np.column_stack([obs.ranges * np.cos(obs.bearings),
+                                          obs.ranges * np.sin(obs.bearings),
+                                          np.full(len(obs), 0.03)]).reshape(-1, 3))
         false = (record.spurious if record.spurious is not None
                  else np.zeros(len(obs), dtype=bool))
-        rec.log("world/robot/observations", rr.Points3D(
-            local.reshape(-1, 3), radii=0.012,
-            colors=[palette.FALSE_RETURN if f else palette.OBSERVATION for f in false],
-            labels=[f"L{i} (false)" if f else f"L{i}" for i, f in zip(obs.ids, false,
-                                                                       strict=True)]))
+        colours += [palette.FALSE_RETURN if f else palette.OBSERVATION for f in false]
+        labels += [f"L{i} (false)" if f else f"L{i}" for i, f in zip(obs.ids, false,
+                                                                      strict=True)]
+    local = np.concatenate(positions)
+    rec.send_columns("world/robot/observations", indexes=index, columns=rr.Points3D.columns(
+        positions=local, radii=np.full(len(local), 0.012),
+        colors=np.array(colours, dtype=np.uint8).reshape(-1, 3), labels=labels,
+    ).partition([len(p) for p in positions]))
 
 
 def log_diagnostics(rec: rr.RecordingStream,
