@@ -163,7 +163,7 @@ class MamdaniFIS:
                 points.insert(k, x)
                 for (xs, ys), values in zip(outlines, each, strict=True):
                     values.insert(k, _value_at(xs, ys, x))
-        values = each[0] if len(each) == 1 else [max(v) for v in zip(*each, strict=True)]
+        values = each[0] if len(each) == 1 else list(map(max, *each))
         total = moment = 0.0
         for x0, m0, x1, m1 in zip(points, values, points[1:], values[1:], strict=False):
             dx = x1 - x0
