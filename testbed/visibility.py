@@ -33,7 +33,7 @@ from testbed.footprint import Footprint, Rectangle, rectangle_distance
 Array = NDArray[np.float64]
 TOLERANCE = 1e-7  # [m] a tangent touches its circle: distances are compared this loosely
 ARC_STEP = math.radians(2.0)
-CHUNK = 2048  # segments tested against every obstacle at once
+CHUNK = 2048  # segments tested at once (their boxes against every circle's, in one array)
 SAMPLES = 7  # points on a segment that are tested first
 
 
