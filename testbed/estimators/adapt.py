@@ -12,12 +12,18 @@ from testbed.estimators.fuzzy import MamdaniFIS
 from testbed.linalg import mahalanobis2
 
 
+def diagonal_within(R: Array, low: list[float], high: list[float]) -> bool:
+    """Whether R's diagonal lies within ``low``..``high``: the usual case, told apart in plain
+    floats."""
+    return all(lo <= v <= hi for v, lo, hi in zip(R.diagonal().tolist(), low, high,
+                                                   strict=True))
+
+
 def clamp_diagonal(R: Array, low: Array, high: Array) -> Array:
     """R with its diagonal held within ``low``..``high`` (d,), off-diagonals scaled so that
     the correlations stay as they were."""
-    if all(lo <= v <= hi for v, lo, hi in zip(R.diagonal().tolist(), low.tolist(),
-                                               high.tolist(), strict=True)):
-        return R.copy()  # the usual case, told apart in plain floats
+    if diagonal_within(R, low.tolist(), high.tolist()):
+        return R.copy()
     variances = np.diag(R)
     clamped_variances = np.minimum(np.maximum(variances, low), high)
     d = np.sqrt(variances)
@@ -89,12 +95,10 @@ class FuzzyAdaptation:
         return self._clamp(R * (1.0 + self.alpha**3))
 
     def _clamp(self, R: Array) -> Array:
-        """:func:`clamp_diagonal` of a new R (the usual case, within the bounds, told apart
-        in plain floats)."""
-        if all(lo <= v <= hi for v, lo, hi in zip(R.diagonal().tolist(), *self._bounds,
-                                                   strict=True)):
-            return R
-        return clamp_diagonal(R, self.r_min, self.r_max)
+        """:func:`clamp_diagonal` of a new R, which needs no copy when it is within the
+        bounds (their lists made once)."""
+        return R if diagonal_within(R, *self._bounds) else clamp_diagonal(R, self.r_min,
+                                                                           self.r_max)
 
     def restart(self) -> None:
         """Forget the window: R is left alone until it has filled again."""
