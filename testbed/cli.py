@@ -14,11 +14,11 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NoReturn
 
 from testbed import __version__, resources
 from testbed.errors import Interrupted, TestbedError
-from testbed.network import rerun_viewer_url, unreachable
+from testbed.network import host_and_port, rerun_viewer_url, unreachable
 
 if TYPE_CHECKING:  # the simulation's modules load inside main(), so a Ctrl-C while they load
     from testbed.run import Progress, Status  # is one line like any other
@@ -109,6 +109,9 @@ def _viewer(args: argparse.Namespace) -> str | None:
 
         return spawn_viewer()
     if args.connect is not None:
+        if not args.connect.startswith("rerun") or host_and_port(args.connect) is None:
+            raise TestbedError(f"--connect: {args.connect!r} is not a Rerun viewer's URL, such as "
+                               f"{rerun_viewer_url()}")
         why = unreachable(args.connect)
         if why is not None:
             raise TestbedError(f"--connect: no Rerun viewer answers at {args.connect} ({why}); "
@@ -152,7 +155,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     regressed = [v.estimator for v in verdicts if v.regressed]
     if regressed:
         print(f"testbed: the candidate regressed: {', '.join(regressed)} ({args.metric} worse "
-              f"by more than {args.margin:.0%}, p < {args.alpha:g})", file=sys.stderr)
+              f"by more than {args.margin:.0%}, p < {args.alpha:g}, or missing on a seed)",
+              file=sys.stderr)
         return EXIT_FAILED
     return 0
 
@@ -274,8 +278,15 @@ def _cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser, whose errors are one line like the testbed's own (exit 2)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_USAGE, f"testbed: error: {message} (see `{self.prog} --help`)\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="testbed", description="Mobile-robot localization and navigation testbed.")
     parser.add_argument("--version", action="version", version=f"testbed {__version__}")
     verbs = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")

@@ -28,6 +28,7 @@ import numpy as np
 from scipy.stats import wilcoxon
 
 from testbed.errors import TestbedError
+from testbed.summary import ResultsFormatError, RunSummary
 
 BOOTSTRAP = 10_000
 LOWER_IS_BETTER = ("rmse_pos", "rmse_x", "rmse_y", "rmse_theta", "mae_x", "mae_y", "mae_theta",
@@ -49,6 +50,7 @@ class Verdict:
     worse_on: float  # share of seeds on which the candidate is higher
     p_value: float  # Wilcoxon signed-rank, one-sided (the candidate higher)
     regressed: bool
+    lost: int = 0  # seeds on which the candidate has no value of the metric and the baseline has
 
 
 def read_runs(folder: Path) -> dict[int, dict[str, Any]]:
@@ -64,6 +66,10 @@ def read_runs(folder: Path) -> dict[int, dict[str, Any]]:
         if not isinstance(data, dict) or not isinstance(data.get("seed"), int):
             raise TestbedError(f"{path}: is not a run's results (no seed)")
         if "error" not in data:
+            try:
+                RunSummary.from_json({k: v for k, v in data.items() if k != "fingerprint"})
+            except ResultsFormatError as err:
+                raise TestbedError(f"{path}: is not a run's results ({err})") from None
             runs[data["seed"]] = data
     if not runs:
         raise TestbedError(f"{folder}: holds no finished run (run-seedN.json)")
@@ -77,9 +83,11 @@ def check_comparable(baseline: dict[int, dict[str, Any]], candidate: dict[int, d
     the robot set); otherwise one line saying what differs."""
     a, b = names
     if set(baseline) != set(candidate):
-        only = sorted(set(baseline) ^ set(candidate))[:5]
-        raise TestbedError(f"{b}: not the seeds of {a} (seeds {', '.join(map(str, only))} are "
-                           "in one only): sweep both with the same --runs and --seed0")
+        only = sorted(set(baseline) ^ set(candidate))
+        listed = ", ".join(map(str, only[:5])) + (f" and {len(only) - 5} more"
+                                                  if len(only) > 5 else "")
+        raise TestbedError(f"{b}: not the seeds of {a} (seeds {listed} are in one only): "
+                           "sweep both with the same --runs and --seed0")
     for seed in sorted(baseline):
         x, y = baseline[seed], candidate[seed]
         if x.get("world") != y.get("world"):
@@ -105,8 +113,13 @@ def compare_runs(baseline: dict[int, dict[str, Any]], candidate: dict[int, dict[
         x = np.array([_metric(baseline[s], name, metric) for s in seeds])
         y = np.array([_metric(candidate[s], name, metric) for s in seeds])
         keep = np.isfinite(x) & np.isfinite(y)
+        lost = int(np.sum(np.isfinite(x) & ~np.isfinite(y)))  # a regression in itself
+        baseline_mean = float(np.mean(x[np.isfinite(x)])) if np.isfinite(x).any() else math.nan
         x, y = x[keep], y[keep]
-        if len(x) == 0 or float(np.mean(x)) <= 0.0:
+        if len(x) == 0 or float(np.mean(x)) <= 0.0:  # nothing to measure a change against
+            if lost:
+                verdicts.append(Verdict(name, len(x), baseline_mean, *[math.nan] * 7,
+                                        regressed=True, lost=lost))
             continue
         change = float(np.mean(y) / np.mean(x) - 1.0)
         sample = np.random.default_rng(0).integers(0, len(x), size=(BOOTSTRAP, len(x)))
@@ -119,7 +132,7 @@ def compare_runs(baseline: dict[int, dict[str, Any]], candidate: dict[int, dict[
         verdicts.append(Verdict(name, len(x), float(np.mean(x)), float(np.mean(y)),
                                 float(np.mean(differences)), change,
                                 float(low), float(high), float(np.mean(differences > 0)), p,
-                                bool(low > margin and p < alpha)))
+                                bool(low > margin and p < alpha) or lost > 0, lost))
     return verdicts
 
 
@@ -144,7 +157,7 @@ def markdown(verdicts: list[Verdict], metric: str, alpha: float, margin: float,
                     f"{v.difference:+.3g} | {v.change:+.1%} | "
                     f"[{v.change_low:+.1%}, {v.change_high:+.1%}] | "
                     f"{v.worse_on:.0%} | {v.p_value:.3g} | "
-                    f"{'regressed' if v.regressed else 'ok'} |")
+                    f"{'regressed' if v.regressed else 'ok'}{_lost(v, metric)} |")
     return "\n".join([head, "", *rows]) + "\n"
 
 
@@ -153,5 +166,9 @@ def verdict_line(v: Verdict, metric: str) -> str:
     return (f"{v.estimator}: {metric} {v.baseline_mean:.4g} -> {v.candidate_mean:.4g} "
             f"({v.difference:+.3g} a seed, {v.change:+.1%}, interval [{v.change_low:+.1%}, "
             f"{v.change_high:+.1%}], higher on {v.worse_on:.0%} of {v.runs} seeds, Wilcoxon "
-            f"p = {v.p_value:.3g})"
+            f"p = {v.p_value:.3g}){_lost(v, metric)}"
             + (": REGRESSED" if v.regressed else ""))
+
+
+def _lost(v: Verdict, metric: str) -> str:
+    return f", no {metric} on {v.lost} of the candidate's seeds" if v.lost else ""

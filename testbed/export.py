@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import tempfile
 from collections.abc import Iterator
@@ -22,6 +23,8 @@ from testbed.geometry import quaternion_from_yaw, yaw_from_quaternion
 from testbed.loop.trace import RunResult
 from testbed.models import wrap_angle
 
+TEMPORARY_NAME_EXTRA = 14  # bytes a file's temporary name adds: ".NAME.", 8 random, ".tmp"
+
 
 @contextlib.contextmanager
 def atomic_path(target: Path) -> Iterator[Path]:
@@ -29,7 +32,10 @@ def atomic_path(target: Path) -> Iterator[Path]:
     tmp = temporary_beside(target)
     try:
         yield tmp
-        os.replace(tmp, target)
+        try:
+            os.replace(tmp, target)
+        except OSError as err:
+            raise OSError(err.errno, err.strerror, str(target)) from None
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
@@ -38,8 +44,12 @@ def atomic_path(target: Path) -> Iterator[Path]:
 def temporary_beside(target: Path) -> Path:
     """A new empty file beside ``target`` (its folder made if need be), with the permissions
     an ordinary new file would have, not mkstemp's 0600; renamed onto ``target`` once whole."""
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp",
+                                   dir=target.parent)
+    except OSError as err:  # say which file could not be written, not the temporary's name
+        raise OSError(err.errno, err.strerror, str(target)) from None
     os.close(fd)
     umask = os.umask(0)
     os.umask(umask)
@@ -57,9 +67,22 @@ def atomic_text(target: Path) -> Iterator[IO[str]]:
 
 
 def write_json(target: Path, data: dict[str, Any]) -> None:
+    """``data`` as JSON, a number that is not finite (an estimator's that failed) as null:
+    JSON has no NaN, and a reader takes null for "no value"."""
     with atomic_text(target) as handle:
-        json.dump(data, handle, indent=2, sort_keys=False)
+        json.dump(finite_or_null(data), handle, indent=2, sort_keys=False, allow_nan=False)
         handle.write("\n")
+
+
+def finite_or_null(value: Any) -> Any:
+    """``value`` with every float that is not finite, however deep, replaced by None."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {key: finite_or_null(item) for key, item in value.items()}
+    if isinstance(value, list | tuple):
+        return [finite_or_null(item) for item in value]
+    return value
 
 
 def write_tum(target: Path, times: NDArray[np.float64], poses: NDArray[np.float64]) -> None:

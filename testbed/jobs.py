@@ -12,7 +12,7 @@ from typing import Any, TypeVar
 from testbed import resources
 from testbed.config import World
 from testbed.errors import Interrupted, TestbedError
-from testbed.export import write_json, write_trajectories
+from testbed.export import TEMPORARY_NAME_EXTRA, write_json, write_trajectories
 from testbed.run import ClosedLoop, Progress, RunResult
 from testbed.scenario import find_scenario, load_scenario
 from testbed.summary import SweepSummary
@@ -36,17 +36,54 @@ def check_writable(path: Path, folder: bool = False) -> None:
     """Before anything runs: that ``path`` (a file, or with ``folder`` a directory) could be
     written, so that a run is not lost at its end. A one-line TestbedError if not."""
     path = Path(path)
-    if not folder and path.is_dir():
-        raise TestbedError(f"{path}: cannot write: it is a directory")
-    if folder and path.exists() and not path.is_dir():
-        raise TestbedError(f"{path}: cannot write: it is a file, not a directory")
-    ancestor = path if folder and path.is_dir() else path.parent
-    while not ancestor.exists() and ancestor != ancestor.parent:
-        ancestor = ancestor.parent
-    if not ancestor.is_dir():
-        raise TestbedError(f"{path}: cannot write: {ancestor} is not a directory")
+    too_long = _too_long_part(path, folder)
+    if too_long is not None:
+        raise TestbedError(f"{path}: cannot write: {too_long}")
+    try:
+        if not folder and path.is_dir():
+            raise TestbedError(f"{path}: cannot write: it is a directory")
+        if folder and path.exists() and not path.is_dir():
+            raise TestbedError(f"{path}: cannot write: it is a file, not a directory")
+        ancestor = path if folder and path.is_dir() else path.parent
+        while not ancestor.exists() and ancestor != ancestor.parent:
+            ancestor = ancestor.parent
+        if not ancestor.is_dir():
+            raise TestbedError(f"{path}: cannot write: {ancestor} is not a directory")
+    except OSError as err:  # a name the system refuses to look up
+        raise TestbedError(f"{path}: cannot write: {err.strerror or err}") from None
     if not os.access(ancestor, os.W_OK | os.X_OK):
         raise TestbedError(f"{path}: cannot write: {ancestor} is not writable")
+
+
+def check_distinct(outputs: dict[str, Path | None],
+                   inputs: Iterable[tuple[str, Path | None]] = ()) -> None:
+    """Before anything runs: that no two outputs (by flag) are one file and that no output is
+    one of the ``inputs`` (what each is, and its path), so that no file is lost to another. A
+    one-line TestbedError if one is."""
+    taken = {os.path.realpath(path): what for what, path in inputs if path is not None}
+    for flag, path in outputs.items():
+        if path is None:
+            continue
+        key = os.path.realpath(path)
+        if key in taken:
+            raise TestbedError(f"{flag} {path}: is {taken[key]}; each output needs a file of "
+                               "its own")
+        taken[key] = f"also {flag}'s file"
+
+
+NAME_MAX = 255  # bytes in a file name, on Linux, macOS and Windows file systems alike
+
+
+def _too_long_part(path: Path, folder: bool) -> str | None:
+    """What is wrong if a part of ``path`` is a name too long for the file system, or a file's
+    name leaves no room for the temporary name it is first written under; else None."""
+    for part in path.parts[:-1] if not folder else path.parts:
+        if len(os.fsencode(part)) > NAME_MAX:
+            return f"a folder's name is longer than {NAME_MAX} bytes"
+    room = NAME_MAX - TEMPORARY_NAME_EXTRA  # it is written under a temporary name first
+    if not folder and len(os.fsencode(path.name)) > room:
+        return f"the file's name is longer than the {room} bytes it may have here"
+    return None
 
 
 def default_json_path(scenario_name: str, seed: int) -> Path:
@@ -71,6 +108,10 @@ def run_job(scenario: str | None, seed: int | None = None, record: Path | None =
                          (tum_dir, True)):
         if path is not None:
             check_writable(path, folder)
+    check_distinct({"--json": json_path, "--record": record, "--csv": csv_path,
+                    "--tum": tum_dir},
+                   [("the scenario file", loaded.path), ("the world file", loaded.world.path),
+                    ("the calibration file", loaded.estimators.calibration)])
     with ClosedLoop(loaded, seed, progress=progress) as loop:
         recorder = None
         if record is not None or viewer is not None:
@@ -114,6 +155,8 @@ def sweep_job(scenario: str | None, runs: int, out: Path, jobs: int | None = Non
     if executor == "ray" and jobs is not None:
         raise TestbedError("--jobs: is for --executor local; Ray runs a task on each CPU of "
                            "its cluster")
+    if tum_dir is not None:
+        check_writable(tum_dir, folder=True)
     path = find_scenario(scenario)
     try:
         return sweep(path, runs, out, jobs, seed0, resume, progress, tum_dir, executor,
@@ -192,6 +235,9 @@ def compare_job(baseline: Path, candidate: Path, metric: str = "rmse_pos",
     json_path = json_path or candidate / "compare.json"
     for path in (markdown_path, json_path):
         check_writable(path)
+    check_distinct({"--markdown": markdown_path, "--json": json_path},
+                   [(f"a run's results in {folder}", path) for folder in (baseline, candidate)
+                    if folder.is_dir() for path in folder.glob("run-seed*")])
     base, cand = read_runs(baseline), read_runs(candidate)
     check_comparable(base, cand, (baseline, candidate))
     verdicts = compare_runs(base, cand, metric, alpha, margin)
@@ -285,6 +331,7 @@ def import_map_job(map_yaml: Path, out: Path, landmarks: str = "skeleton",
         raise TestbedError("--landmarks or --unknown: not one of the choices")
     check_writable(out)
     occupancy = read_map(map_yaml)
+    check_distinct({"--out": out}, [("the map", map_yaml), ("the map's image", occupancy.image)])
     try:
         grid = grid_world(occupancy.cells, occupancy.resolution, occupancy.origin, landmarks,
                           spacing, clearance, unknown)
@@ -335,6 +382,7 @@ def generate_world_job(kind: str, seed: int, size: tuple[float, float] | None, o
     for path in (out, scenario_out):
         if path is not None:
             check_writable(path)
+    check_distinct({"--out": out, "--scenario": scenario_out})
     generated = generate(kind, seed, size)
     try:
         text = world_document(generated, out.stem)

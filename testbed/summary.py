@@ -9,6 +9,10 @@ by the terminal report, the recording, the sweep and the tests through its field
 from __future__ import annotations
 
 import dataclasses
+import functools
+import math
+import types
+import typing
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -42,7 +46,9 @@ def _read(kind: type, data: Any, where: str) -> Any:
             raise ResultsFormatError(f"{where}: has no field {f.name!r}")
         value = data[f.name]
         inner = nested.get(f.name)
-        if inner is not None:
+        if inner is None:
+            value = _leaf(value, _hints(kind)[f.name], f"{where}.{f.name}")
+        else:
             reader, table = inner
             if table == "list":
                 if not isinstance(value, list):
@@ -58,6 +64,48 @@ def _read(kind: type, data: Any, where: str) -> Any:
                 value = _read(reader, value, f"{where}.{f.name}")
         values[f.name] = value
     return kind(**values)
+
+
+@functools.cache
+def _hints(kind: type) -> dict[str, Any]:
+    return typing.get_type_hints(kind)
+
+
+def _leaf(value: Any, hint: Any, where: str) -> Any:
+    """A value of a results document checked against its field's type; null in a number's
+    place (what the writer puts for a number that is not finite) reads as NaN."""
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        if value is None:
+            return None
+        hint = next(a for a in typing.get_args(hint) if a is not type(None))
+    origin = typing.get_origin(hint)
+    if hint is float:
+        if value is None:
+            return math.nan
+        ok = isinstance(value, int | float) and not isinstance(value, bool)
+    elif hint is int:
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif hint in (bool, str):
+        ok = isinstance(value, hint)
+    elif origin is list:
+        if isinstance(value, list):
+            return [_leaf(v, typing.get_args(hint)[0], f"{where}[{i}]")
+                    for i, v in enumerate(value)]
+        ok = False
+    elif origin is dict:
+        if isinstance(value, dict):
+            return {k: _leaf(v, typing.get_args(hint)[1], f"{where}.{k}")
+                    for k, v in value.items()}
+        ok = False
+    else:
+        ok = True
+    if not ok:
+        raise ResultsFormatError(f"{where}: must be {_TYPE_NAMES.get(hint, hint)}, not "
+                                 f"{type(value).__name__}")
+    return value
+
+
+_TYPE_NAMES = {float: "a number", int: "an integer", bool: "true or false", str: "a string"}
 
 
 @dataclass(frozen=True)

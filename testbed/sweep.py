@@ -22,6 +22,7 @@ import multiprocessing
 import multiprocessing.process
 import signal
 import traceback
+import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
@@ -43,6 +44,7 @@ from testbed.scenario import load_scenario, scenario_document
 from testbed.summary import (
     Comparison,
     FailedRun,
+    ResultsFormatError,
     RunSummary,
     SweepEstimatorSummary,
     SweepSummary,
@@ -117,7 +119,8 @@ def write_run(out: Path, record: RunRecord) -> None:
 def _done(out: Path, seed: int, made_by: str) -> bool:
     """Whether a resumed sweep has this seed's run already: its file there, readable, of this
     scenario and version (a file of another is a one-line error: nothing is mixed), with its
-    NEES beside it unless it failed. An empty or unreadable file is run again."""
+    NEES beside it unless it failed. An empty or unreadable file, or one that is not a
+    run's results, is run again."""
     json_path, npz_path = run_files(out, seed)
     if not json_path.is_file():
         return False
@@ -131,7 +134,16 @@ def _done(out: Path, seed: int, made_by: str) -> bool:
         raise TestbedError(f"{json_path}: --resume: this run was made by another scenario or "
                            f"testbed version (its fingerprint differs); resume into the folder "
                            f"it came from, or use a fresh --out")
-    return "error" in data or npz_path.is_file()
+    if "error" in data:
+        return True
+    try:
+        RunSummary.from_json({k: v for k, v in data.items() if k != "fingerprint"})
+        with np.load(npz_path) as arrays:
+            for name in arrays.files:
+                arrays[name]
+    except (ResultsFormatError, OSError, ValueError, zipfile.BadZipFile):
+        return False  # half a run, or not one: it runs again
+    return True
 
 
 Task = tuple[str, int, str | None, bool]  # run_one's arguments

@@ -269,3 +269,92 @@ def test_the_command_loads_the_simulation_only_once_it_runs():
                              "if m in sys.modules])"], capture_output=True, text=True,
                             check=True).stdout.strip()
     assert loaded == "[]"
+
+
+@pytest.mark.parametrize("outputs, flag, problem", [
+    (["--json", "{scenario}"], "--json {scenario}", "is the scenario file"),
+    (["--record", "{world}", "--json", "r.json"], "--record {world}", "is the world file"),
+    (["--json", "same", "--csv", "same"], "--csv same", "is also --json's file"),
+    (["--json", "r.json", "--record", "r.json"], "--record r.json", "is also --json's file"),
+])
+def test_an_output_may_not_replace_an_input_or_another_output(write, capsys, monkeypatch,
+                                                              outputs, flag, problem):
+    world = write("world.toml", GOOD_WORLD)
+    scenario = write("scenario.toml", GOOD_SCENARIO)
+    monkeypatch.chdir(scenario.parent)
+    before = {p: p.read_bytes() for p in (world, scenario)}
+    argv = [a.format(scenario=scenario, world=world) for a in outputs]
+    code, out, err = _run(["run", str(scenario), "--quiet", *argv], capsys)
+    assert code == 2 and out == ""
+    assert err.strip() == (f"testbed: error: {flag.format(scenario=scenario, world=world)}: "
+                           f"{problem}; each output needs a file of its own")
+    assert {p: p.read_bytes() for p in before} == before
+    assert sorted(p.name for p in scenario.parent.iterdir()) == ["scenario.toml", "world.toml"]
+
+
+def test_a_name_too_long_to_write_is_one_line(write, capsys, tmp_path):
+    write("world.toml", GOOD_WORLD)
+    scenario = write("scenario.toml", GOOD_SCENARIO)
+    for target, problem in ((tmp_path / ("a" * 245 + ".json"),
+                             "the file's name is longer than the 241 bytes it may have here"),
+                            (tmp_path / ("d" * 256) / "r.json",
+                             "a folder's name is longer than 255 bytes")):
+        code, _, err = _run(["run", str(scenario), "--quiet", "--json", str(target)], capsys)
+        assert code == 2
+        assert err.strip() == f"testbed: error: {target}: cannot write: {problem}"
+
+
+def test_a_file_that_cannot_be_made_names_itself_not_its_temporary(tmp_path):
+    from testbed.export import write_json
+
+    (tmp_path / "plain").write_text("a file, not a folder")
+    target = tmp_path / "plain" / "r.json"
+    with pytest.raises(OSError) as raised:
+        write_json(target, {"a": 1})
+    assert raised.value.filename == str(target)
+
+
+def test_numbers_that_are_not_finite_are_written_as_null(tmp_path):
+    import json
+
+    from testbed.export import write_json
+
+    target = tmp_path / "r.json"
+    write_json(target, {"a": float("nan"), "b": [float("inf"), 1.5, 2], "c": {"d": -1e400}})
+
+    def refuse(token: str) -> None:
+        raise AssertionError(f"{token} is not JSON")
+
+    assert json.loads(target.read_text(), parse_constant=refuse) == {
+        "a": None, "b": [None, 1.5, 2], "c": {"d": None}}
+
+
+@pytest.mark.parametrize("argv, problem", [
+    (["run", "--seed", "abc"], "argument --seed: invalid int value: 'abc' "
+                               "(see `testbed run --help`)"),
+    (["frobnicate"], "argument COMMAND: invalid choice: 'frobnicate'"),
+    (["compare", "a", "b", "--alpha", "x"], "argument --alpha: invalid float value: 'x'"),
+])
+def test_a_command_line_argparse_refuses_is_one_line(capsys, argv, problem):
+    with pytest.raises(SystemExit) as raised:
+        main(argv)
+    assert raised.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"testbed: error: {problem}"), err
+
+
+def test_a_viewer_address_that_is_not_a_url_is_one_line(capsys):
+    code, _, err = _run(["run", "--connect", "garbage://", "--quiet"], capsys)
+    assert code == 2
+    assert err.strip().startswith("testbed: error: --connect: 'garbage://' is not a Rerun "
+                                  "viewer's URL, such as rerun+http://")
+
+
+def test_a_sweep_s_tum_folder_that_is_a_file_is_refused_before_it_runs(tmp_path, capsys):
+    (tmp_path / "F").write_text("a file")
+    code, _, err = _run(["sweep", "paper", "--runs", "1", "--out", str(tmp_path / "o"),
+                         "--tum", str(tmp_path / "F")], capsys)
+    assert code == 2
+    assert err.strip() == f"testbed: error: {tmp_path / 'F'}: cannot write: it is a file, not a "\
+                          "directory"
+    assert not (tmp_path / "o").exists()

@@ -178,3 +178,57 @@ def test_the_gate_refuses_sweeps_of_other_seeds_or_worlds(sweeps, tmp_path, caps
     assert main(["compare", str(sweeps / "base"), str(sweeps / "cand"), "--metric",
                  "goal_reached"]) == 2
     assert "--metric: must be one of rmse_pos" in capsys.readouterr().err
+
+
+def _copy_sweep(source: Path, folder: Path, edit) -> Path:
+    """The run files of ``source`` in ``folder``, each run's results passed through ``edit``."""
+    folder.mkdir()
+    for path in sorted(source.glob("run-seed*.json")):
+        data = json.loads(path.read_text())
+        edit(data)
+        (folder / path.name).write_text(json.dumps(data))
+    return folder
+
+
+def test_a_candidate_that_loses_the_metric_regresses(sweeps, tmp_path, capsys):
+    def lose(data):
+        data["estimators"]["faukf"]["rmse_pos"] = None  # what a non-finite value is written as
+
+    lost = _copy_sweep(sweeps / "base", tmp_path / "lost", lose)
+    assert main(["compare", str(sweeps / "base"), str(lost)]) == 1
+    said = capsys.readouterr()
+    assert said.err.strip().startswith("testbed: the candidate regressed: faukf (")
+    faukf = next(line for line in said.out.splitlines() if line.startswith("faukf: "))
+    assert "no rmse_pos on 8 of the candidate's seeds: REGRESSED" in faukf
+    verdicts = json.loads((lost / "compare.json").read_text())  # valid JSON: no NaN in it
+    assert verdicts["estimators"]["faukf"]["candidate_mean"] is None
+
+
+@pytest.mark.parametrize("edit, problem", [
+    (lambda d: d["estimators"].update(ukf="x"), "results.estimators.ukf: must be a table"),
+    (lambda d: d.update(optimal_path_m="abc"), "results.optimal_path_m: must be a number"),
+    (lambda d: d.pop("estimators"), "results: has no field 'estimators'"),
+])
+def test_a_run_file_that_is_not_a_run_s_results_is_one_line(sweeps, tmp_path, capsys, edit,
+                                                            problem):
+    def spoil_seed_3(data):
+        if data["seed"] == 3:
+            edit(data)
+
+    spoilt = _copy_sweep(sweeps / "base", tmp_path / "spoilt", spoil_seed_3)
+    assert main(["compare", str(sweeps / "base"), str(spoilt)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"testbed: error: {spoilt / 'run-seed3.json'}: is not a run's results "
+                   f"({problem}" + err[0].split(problem, 1)[1]], err
+    assert not (spoilt / "compare.json").exists()
+
+
+def test_the_gate_s_outputs_may_not_replace_a_run_s_results(sweeps, capsys):
+    target = sweeps / "base" / "run-seed0.json"
+    before = target.read_bytes()
+    assert main(["compare", str(sweeps / "base"), str(sweeps / "base"), "--json",
+                 str(target)]) == 2
+    assert capsys.readouterr().err.strip() == (
+        f"testbed: error: --json {target}: is a run's results in {sweeps / 'base'}; each "
+        "output needs a file of its own")
+    assert target.read_bytes() == before

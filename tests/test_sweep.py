@@ -284,6 +284,16 @@ def test_resume_refuses_the_runs_of_another_scenario_and_reruns_an_empty_file(sw
                     progress=lambda done, total: ran.append(done))
     assert ran == [3, 4]  # seed 3 again, and only it
     assert _without_timing(summary) == _without_timing(first)
+    # results with the scenario's fingerprint that are not a run's, and a spoilt NEES file
+    spoilt = json.loads((tmp_path / "run-seed1.json").read_text())
+    spoilt["estimators"] = "x"
+    (tmp_path / "run-seed1.json").write_text(json.dumps(spoilt))
+    (tmp_path / "run-seed2.npz").write_bytes(b"not an npz")
+    ran.clear()
+    summary = sweep(find_scenario("paper_route3"), runs=4, out=tmp_path, jobs=1, resume=True,
+                    progress=lambda done, total: ran.append(done))
+    assert ran == [2, 3, 4]  # seeds 1 and 2 again
+    assert _without_timing(summary) == _without_timing(first)
 
 
 def test_a_sweep_whose_runs_all_fail_exits_1(tmp_path, monkeypatch, capsys):
