@@ -195,7 +195,10 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     from testbed.jobs import calibrate_job, calibrate_shipped_job
 
     runs = DEFAULT_RUNS if args.runs is None else args.runs
-    if args.shipped == (args.scenario is not None):
+    if args.shipped and args.scenario is not None:
+        raise TestbedError("calibrate: --shipped regenerates every shipped calibration; name no "
+                           "scenario with it")
+    if not args.shipped and args.scenario is None:
         raise TestbedError("calibrate: name a scenario (with --out FILE.toml), or --shipped")
     progress = _run_progress()
     try:
@@ -362,14 +365,14 @@ def _parser() -> argparse.ArgumentParser:
     calibrate.add_argument("scenario", nargs="?", help="shipped scenario name or path")
     calibrate.add_argument("--out", type=Path, metavar="FILE.toml", help="calibration to write")
     calibrate.add_argument("--runs", type=int, metavar="N",
-                           help="robots drawn (default 8), seeds of the calibration's own")
+                           help="robots drawn (default 16), seeds of the calibration's own")
     calibrate.add_argument("--jobs", type=int, metavar="J", help="worker processes "
                                                                  "(default: cores)")
     calibrate.add_argument("--shipped", action="store_true",
                            help="regenerate every shipped calibration file")
     calibrate.set_defaults(handler=_cmd_calibrate)
 
-    worlds = verbs.add_parser("worlds", help="check and look at world files")
+    worlds = verbs.add_parser("worlds", help="check, look at, import and generate world files")
     world_verbs = worlds.add_subparsers(dest="worlds_command", required=True, metavar="COMMAND")
     validate = world_verbs.add_parser("validate", help="check world files")
     validate.add_argument("files", nargs="+", metavar="FILE", help="world file or shipped name")

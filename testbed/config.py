@@ -403,20 +403,22 @@ class FuzzyParams:
     defuzzify: str = param("centroid", choices=("centroid", "weighted_average"),
                            doc="the output: the centroid, or the paper's eq. 37 (the output "
                                "sets' peaks weighted by their rules' strengths)")
-    input_range: tuple[float, float] = param((0.0, 4.0), doc="DOM universe")
-    S: Corners = param((0.0, 0.0, 0.3, 0.6))
-    MS: Corners = param((0.3, 0.6, 0.6, 1.0))
-    ZE: Corners = param((0.6, 1.0, 1.0, 1.6))
-    MB: Corners = param((1.0, 1.6, 1.6, 2.5))
-    B: Corners = param((1.6, 2.5, 4.0, 4.0))
-    output_range: tuple[float, float] = param((-0.6, 0.6), doc="alpha universe")
+    input_range: tuple[float, float] = param((0.0, 4.0), minimum=0.0, maximum=1e6,
+                                             doc="DOM universe")
+    S: Corners = param((0.0, 0.0, 0.3, 0.6), minimum=-1e6, maximum=1e6)
+    MS: Corners = param((0.3, 0.6, 0.6, 1.0), minimum=-1e6, maximum=1e6)
+    ZE: Corners = param((0.6, 1.0, 1.0, 1.6), minimum=-1e6, maximum=1e6)
+    MB: Corners = param((1.0, 1.6, 1.6, 2.5), minimum=-1e6, maximum=1e6)
+    B: Corners = param((1.6, 2.5, 4.0, 4.0), minimum=-1e6, maximum=1e6)
+    output_range: tuple[float, float] = param((-0.6, 0.6), minimum=-10.0, maximum=10.0,
+                                              doc="alpha universe (R's factor 1 + alpha^3)")
     output_points: int = param(241, minimum=3, maximum=100_001,
                                doc="samples of the alpha universe")
-    RL: Corners = param((-0.6, -0.6, -0.6, -0.3))
-    R: Corners = param((-0.6, -0.3, -0.3, 0.0))
-    M: Corners = param((-0.3, 0.0, 0.0, 0.3))
-    I: Corners = param((0.0, 0.3, 0.3, 0.6))  # noqa: E741 (the paper's name for the set)
-    IL: Corners = param((0.3, 0.6, 0.6, 0.6))
+    RL: Corners = param((-0.6, -0.6, -0.6, -0.3), minimum=-10.0, maximum=10.0)
+    R: Corners = param((-0.6, -0.3, -0.3, 0.0), minimum=-10.0, maximum=10.0)
+    M: Corners = param((-0.3, 0.0, 0.0, 0.3), minimum=-10.0, maximum=10.0)
+    I: Corners = param((0.0, 0.3, 0.3, 0.6), minimum=-10.0, maximum=10.0)  # noqa: E741 (paper's)
+    IL: Corners = param((0.3, 0.6, 0.6, 0.6), minimum=-10.0, maximum=10.0)
     r_min_factor: float = param(0.01, positive=True, maximum=1e6,
                                 doc="R's diagonal stays at least this multiple of the initial R")
     r_max_factor: float = param(100.0, positive=True, maximum=1e6,
@@ -476,13 +478,15 @@ class PlanningConfig:
 class OmplParams:
     """Our OMPL planners' settings (the rest of ``[planner]``)."""
 
-    iterations: int = param(8000, minimum=1, doc="counting budget (reproducible)")
-    time_s: float = param(0.0, minimum=0.0,
+    iterations: int = param(8000, minimum=1, maximum=1_000_000,
+                            doc="counting budget (reproducible)")
+    time_s: float = param(0.0, minimum=0.0, maximum=600.0,
                           doc="> 0: a wall-clock budget instead (not reproducible)")
     simplify: bool = param(True, doc="OMPL's PathSimplifier.simplifyMax after planning")
     taut: bool = param(True, doc="then pull the path taut in the configuration space "
                                  "(testbed.planning.pull_taut)")
-    range_m: float = param(1.0, minimum=0.0, doc="longest tree edge [m]; 0: OMPL's default")
+    range_m: float = param(1.0, minimum=0.0, maximum=1e3,
+                           doc="longest tree edge [m]; 0: OMPL's default")
     # OMPL's default, a fifth of the space's extent, is 1.9 m in the office, where edges that
     # long mostly hit something and RRT* then missed the doors in a few runs of 4000 iterations
 
@@ -499,34 +503,34 @@ class ReplanConfig:
 class FollowerParams:
     """The route follower's settings (``[controller]``)."""
 
-    speed_m_s: float = param(1.0, positive=True, doc="cruise speed [m/s]")
-    max_turn_rate_deg_s: float = param(79.5, positive=True,
+    speed_m_s: float = param(1.0, positive=True, maximum=10.0, doc="cruise speed [m/s]")
+    max_turn_rate_deg_s: float = param(79.5, positive=True, maximum=3600.0,
                                        doc="the paper's 1.59 degrees per 50 Hz tick")
-    max_accel_m_s2: float = param(3.5, positive=True,
+    max_accel_m_s2: float = param(3.5, positive=True, maximum=100.0,
                                   doc="forward acceleration and braking limit [m/s^2]")
     traction_share: float = param(0.5, positive=True, maximum=1.0,
                                   doc="and at most this share of friction times g, with the "
                                       "floor's friction where the estimate is")
-    max_turn_accel_deg_s2: float = param(720.0, positive=True)
-    heading_gain: float = param(4.0, positive=True,
+    max_turn_accel_deg_s2: float = param(720.0, positive=True, maximum=1e5)
+    heading_gain: float = param(4.0, positive=True, maximum=1e3,
                                 doc="turn rate [rad/s] per radian of heading error")
     turn_in_place_deg: float = param(45.0, positive=True, maximum=180.0,
                                      doc="heading error above which it stops and turns")
     turn_exit_share: float = param(0.25, positive=True, maximum=1.0,
                                    doc="it turns on the spot until the error is this share "
                                        "of turn_in_place_deg")
-    turn_on_spot_speed_m_s: float = param(0.05, minimum=0.0,
+    turn_on_spot_speed_m_s: float = param(0.05, minimum=0.0, maximum=10.0,
                                           doc="below this forward speed a turn on the spot "
                                               "may begin")
-    waypoint_tolerance_m: float = param(0.05, positive=True,
+    waypoint_tolerance_m: float = param(0.05, positive=True, maximum=100.0,
                                         doc="an intermediate waypoint counts as passed this "
                                             "close")
-    pass_radius_factor: float = param(4.0, minimum=1.0,
+    pass_radius_factor: float = param(4.0, minimum=1.0, maximum=1e3,
                                       doc="a waypoint already behind counts as passed within "
                                           "this many waypoint tolerances")
-    lookahead_m: float = param(0.25, positive=True,
+    lookahead_m: float = param(0.25, positive=True, maximum=100.0,
                                doc="it steers for a point this far ahead along the route")
-    corner_swing_m: float = param(0.02, positive=True,
+    corner_swing_m: float = param(0.02, positive=True, maximum=100.0,
                                   doc="how far it may swing wide of the route after a corner")
     arrival_share: float = param(0.5, positive=True, maximum=1.0,
                                  doc="it stops this share of the goal tolerance away: braking "

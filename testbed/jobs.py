@@ -99,8 +99,8 @@ def run_job(scenario: str | None, seed: int | None = None, record: Path | None =
     CSV. The recording (to the file ``record``, to the viewer at the gRPC URL ``viewer``, or
     both) streams while the run runs; a run that fails or is interrupted leaves it valid up
     to that point. Returns the result and where the JSON went."""
-    if seed is not None and seed < 0:
-        raise TestbedError(f"--seed: must be a non-negative integer, not {seed}")
+    if seed is not None and not 0 <= seed < 2**63:
+        raise TestbedError(f"--seed: must be a non-negative integer below 2^63, not {seed}")
     loaded = load_scenario(find_scenario(scenario))
     json_path = json_path or default_json_path(loaded.name,
                                                loaded.seed if seed is None else seed)
@@ -150,8 +150,9 @@ def sweep_job(scenario: str | None, runs: int, out: Path, jobs: int | None = Non
         raise TestbedError(f"--runs: must be from 1 to {MAX_SWEEP_RUNS}, not {runs}")
     if jobs is not None and jobs < 1:
         raise TestbedError(f"--jobs: must be at least 1, not {jobs}")
-    if seed0 < 0:
-        raise TestbedError(f"--seed0: must be a non-negative integer, not {seed0}")
+    if not 0 <= seed0 <= 2**63 - runs:
+        raise TestbedError(f"--seed0: must be a non-negative integer, and --seed0 + --runs at "
+                           f"most 2^63, not {seed0}")
     if executor == "ray" and jobs is not None:
         raise TestbedError("--jobs: is for --executor local; Ray runs a task on each CPU of "
                            "its cluster")

@@ -33,6 +33,7 @@ LANDMARK_RULES = ("skeleton", "grid", "none")
 UNKNOWN_AS = ("occupied", "free")
 MAX_BOXES = 5000  # PyBullet bodies: a world of more loads and casts rays slowly
 MAX_LANDMARKS = 5000
+MAX_GRID_POINTS = 1_000_000  # the grid rule's candidate places, most of them in the free space
 POLE_RADIUS = 0.02  # [m] the shipped worlds' poles
 BOX_HEIGHT = 0.3  # [m]
 
@@ -113,6 +114,10 @@ def place_landmarks(blocked: NDArray[np.bool_], resolution: float, rule: str,
     allowed = ~blocked & (clearance >= clearance_m)
     if rule == "grid":
         step = spacing_m / resolution
+        points = math.ceil(blocked.shape[0] / step) * math.ceil(blocked.shape[1] / step)
+        if points > MAX_GRID_POINTS:
+            raise GridError(f"a grid of {points:.3g} points at that spacing, more than "
+                            f"{MAX_GRID_POINTS}: choose a larger --spacing")
         rows = np.arange(0.5 * step, blocked.shape[0], step).astype(int)
         cols = np.arange(0.5 * step, blocked.shape[1], step).astype(int)
         return [(int(r), int(c)) for r in rows for c in cols if allowed[r, c]]

@@ -256,9 +256,9 @@ def _read_estimators(f: Fields, lidar: LidarConfig, folder: Path,
         base = lidar.landmark_noise[0]
         told = (base.range_sigma or 0.05, base.bearing_sigma or math.radians(0.05))
         bias = (0.0, 0.0)
-    range_sigma = f.number("range_sigma_m", told[0], positive=True, maximum=1e3)
+    range_sigma = f.number("range_sigma_m", told[0], minimum=1e-6, maximum=1e3)
     bearing_sigma = math.radians(f.number("bearing_sigma_deg", math.degrees(told[1]),
-                                          positive=True, maximum=180.0))
+                                          minimum=1e-6, maximum=180.0))
     range_bias = f.number("range_bias_m", bias[0], minimum=-1e3, maximum=1e3)
     bearing_bias = math.radians(f.number("bearing_bias_deg", math.degrees(bias[1]),
                                          minimum=-180.0, maximum=180.0))
@@ -387,7 +387,7 @@ def _read_kinematics(f: Fields, calibration: Calibration | None) -> Kinematics:
     def value(key: str, default: float | None) -> float | None:
         if not f.has(key):
             return default
-        return f.number(key, positive=True, maximum=100.0)
+        return f.number(key, minimum=1e-3, maximum=100.0)  # from a millimetre to 100 m
 
     kinematics = Kinematics(value("wheel_radius_l_m", base.wheel_radius_l),
                             value("wheel_radius_r_m", base.wheel_radius_r),

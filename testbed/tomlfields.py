@@ -245,14 +245,16 @@ def _read_typed(f: Fields, key: str, hint: Any, default: Any, meta: dict[str, An
         return f.string(key, default, choices=meta.get("choices"))
     if typing.get_origin(hint) is tuple:
         items = typing.get_args(hint)
+        bounds = {"positive": bool(checks["positive"]), "minimum": checks["minimum"],
+                  "maximum": checks["maximum"]}
         if items and all(item is float for item in items):
             value = f.vector(key, len(items), default if default is _REQUIRED else list(default))
-            return tuple(value)
+            return tuple(f._check_number(f"{key}[{i}]", v, **bounds) for i, v in enumerate(value))
         if len(items) == 2 and items[0] is float and items[1] is Ellipsis:
             value = f._raw(key, default if default is _REQUIRED else list(default))
             if not isinstance(value, list):
                 raise f.error(key, f"must be an array of numbers, not {_type_name(value)}")
-            return tuple(f._check_number(f"{key}[{i}]", v) for i, v in enumerate(value))
+            return tuple(f._check_number(f"{key}[{i}]", v, **bounds) for i, v in enumerate(value))
         if len(items) == 2 and items[0] is str and items[1] is Ellipsis:
             value = f._raw(key, default if default is _REQUIRED else list(default))
             if not isinstance(value, list) or not all(isinstance(v, str) for v in value):

@@ -19,6 +19,8 @@ from testbed.tomlfields import Fields, load_toml
 DEFAULT_WALL_THICKNESS = 0.05  # [m]
 DEFAULT_HEIGHT = 0.3  # [m] walls, boxes, cylinders and landmark poles
 DEFAULT_LANDMARK_RADIUS = 0.02  # [m]
+MAX_COORDINATE_M = 1e4  # [m] how far from the origin a world's bounds may reach
+MAX_HEIGHT_M = 100.0  # [m]
 
 
 def _read_bounds(root: Fields) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -26,6 +28,11 @@ def _read_bounds(root: Fields) -> tuple[tuple[float, float], tuple[float, float]
     lo = bounds.vector("min", 2)
     hi = bounds.vector("max", 2)
     bounds.finish()
+    for key, corner in (("min", lo), ("max", hi)):
+        for i, v in enumerate(corner):
+            if abs(v) > MAX_COORDINATE_M:
+                raise bounds.error(f"{key}[{i}]", f"must lie within +/-{MAX_COORDINATE_M:g} m, "
+                                   f"not {v:g}")
     if not (hi[0] > lo[0] and hi[1] > lo[1]):
         raise bounds.error("max", f"must be greater than min {list(lo)} on both axes, "
                            f"not {list(hi)}")
@@ -57,11 +64,19 @@ def world_from_document(document: dict[str, Any], path: Path) -> World:
         if not _inside(value, lo, hi, tol):
             raise f.error(key, f"{list(value)} lies outside the bounds {list(lo)}-{list(hi)}")
 
+    span = max(hi[0] - lo[0], hi[1] - lo[1])  # [m] no obstacle is longer than twice this
+
+    def length(f: Fields, key: str, value: float, largest: float = 2.0 * span) -> float:
+        if value > largest:
+            raise f.error(key, f"must be at most {largest:g} m here, not {value:g}")
+        return value
+
     walls = []
     for f in root.tables("walls"):
         start, end = f.vector("from", 2), f.vector("to", 2)
-        thickness = f.number("thickness", DEFAULT_WALL_THICKNESS, positive=True)
-        height = f.number("height", DEFAULT_HEIGHT, positive=True)
+        thickness = length(f, "thickness", f.number("thickness", DEFAULT_WALL_THICKNESS,
+                                                    positive=True))
+        height = f.number("height", DEFAULT_HEIGHT, positive=True, maximum=MAX_HEIGHT_M)
         f.finish()
         where(f, "from", start, thickness)
         where(f, "to", end, thickness)
@@ -75,7 +90,8 @@ def world_from_document(document: dict[str, Any], path: Path) -> World:
         for i, s in enumerate(size):
             if s <= 0:
                 raise f.error(f"size[{i}]", f"must be positive, not {s:g}")
-        height = f.number("height", DEFAULT_HEIGHT, positive=True)
+            length(f, f"size[{i}]", s)
+        height = f.number("height", DEFAULT_HEIGHT, positive=True, maximum=MAX_HEIGHT_M)
         yaw = math.radians(f.number("yaw_deg", 0.0, minimum=-360.0, maximum=360.0))
         f.finish()
         where(f, "center", center)
@@ -84,8 +100,8 @@ def world_from_document(document: dict[str, Any], path: Path) -> World:
     cylinders = []
     for f in root.tables("cylinders"):
         center = f.vector("center", 2)
-        radius = f.number("radius", positive=True)
-        height = f.number("height", DEFAULT_HEIGHT, positive=True)
+        radius = length(f, "radius", f.number("radius", positive=True), span)
+        height = f.number("height", DEFAULT_HEIGHT, positive=True, maximum=MAX_HEIGHT_M)
         f.finish()
         where(f, "center", center)
         cylinders.append(Cylinder((center[0], center[1]), radius, height))
@@ -97,8 +113,9 @@ def world_from_document(document: dict[str, Any], path: Path) -> World:
     for i, f in enumerate(root.tables("landmarks")):
         ident = f.integer("id", minimum=0)
         position = f.vector("position", 2)
-        radius = f.number("radius", DEFAULT_LANDMARK_RADIUS, positive=True)
-        height = f.number("height", DEFAULT_HEIGHT, positive=True)
+        radius = length(f, "radius", f.number("radius", DEFAULT_LANDMARK_RADIUS, positive=True),
+                        span)
+        height = f.number("height", DEFAULT_HEIGHT, positive=True, maximum=MAX_HEIGHT_M)
         f.finish()
         if ident in seen:
             raise f.error("id", f"duplicate landmark id {ident} (also landmarks[{seen[ident]}])")

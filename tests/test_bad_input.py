@@ -65,6 +65,15 @@ WORLD_CASES = {
                               "landmarks[1].id", "duplicate landmark id 1"),
     "landmark inside a wall": (lambda w: w + "[[landmarks]]\nid = 2\nposition = [1.0, 0.5]\n",
                                "landmarks[1].position", "inside or touches a wall"),
+    "bounds beyond ten kilometres": (lambda w: _replace(w, "max = [2.0, 2.0]",
+                                                        "max = [1e308, 2.0]"),
+                                     "bounds.max[0]", "must lie within +/-10000 m, not 1e+308"),
+    "a box larger than the world": (lambda w: _replace(w, "size = [0.2, 0.2]",
+                                                       "size = [1e308, 0.2]"),
+                                    "boxes[0].size[0]", "must be at most 4 m here, not 1e+308"),
+    "a wall thicker than the world": (lambda w: _replace(w, "to = [1.0, 1.0]",
+                                                         "to = [1.0, 1.0]\nthickness = 1e308"),
+                                      "walls[0].thickness", "must be at most 4 m here"),
     "bounds reversed": (lambda w: _replace(w, "max = [2.0, 2.0]", "max = [2.0, -2.0]"),
                         "bounds.max", "must be greater than min"),
 }
@@ -129,7 +138,7 @@ SCENARIO_CASES = {
                                     "estimators.calibration",
                                     "no shipped calibration named 'nope'"),
     "negative wheel base": (lambda s: s + "[estimators.kinematics]\nwheel_base_m = -0.05\n",
-                            "estimators.kinematics.wheel_base_m", "must be positive"),
+                            "estimators.kinematics.wheel_base_m", "must be at least 0.001"),
     "unknown process noise model": (lambda s: s + '[estimators.process_noise]\nmodel = "slip"\n',
                                     "estimators.process_noise.model", "must be one of"),
     "unknown fault": (lambda s: s + '[[faults]]\nkind = "gremlins"\nfrom_s = 1\nto_s = 2\n',
@@ -185,6 +194,20 @@ SCENARIO_CASES = {
                                "duration_s", "rows of trace"),
     "watchdog share above one": (lambda s: s + "[estimators.watchdog]\ngated_share = 2\n",
                                  "estimators.watchdog.gated_share", "at most 1"),
+    "a cruise speed of 1e308": (lambda s: s + "[controller]\nspeed_m_s = 1e308\n",
+                                "controller.speed_m_s", "at most 10"),
+    "a planning time of 1e308": (lambda s: s + "[planner]\ntime_s = 1e308\n", "planner.time_s",
+                                 "at most 600"),
+    "planner iterations by the quintillion": (
+        lambda s: s + "[planner]\niterations = 9223372036854775807\n", "planner.iterations",
+        "at most 1000000"),
+    "a range noise of 1e-300": (lambda s: s + "[estimators]\nrange_sigma_m = 1e-300\n",
+                                "estimators.range_sigma_m", "at least 1e-06"),
+    "a wheel base of 1e-300": (lambda s: s + "[estimators.kinematics]\nwheel_base_m = 1e-300\n",
+                               "estimators.kinematics.wheel_base_m", "at least 0.001"),
+    "an alpha universe to 1e308": (
+        lambda s: s + "[estimators.faukf]\noutput_range = [-1e308, 1e308]\n",
+        "estimators.faukf.output_range[0]", "at least -10"),
     "watchdog unknown key": (lambda s: s + "[estimators.watchdog]\nwindow = 3\n",
                              "estimators.watchdog.window", "did you mean 'window_scans'?"),
 }
@@ -358,3 +381,16 @@ def test_a_sweep_s_tum_folder_that_is_a_file_is_refused_before_it_runs(tmp_path,
     assert err.strip() == f"testbed: error: {tmp_path / 'F'}: cannot write: it is a file, not a "\
                           "directory"
     assert not (tmp_path / "o").exists()
+
+
+def test_a_goal_where_the_robot_starts_is_reached_where_it_stands(write, capsys):
+    import json
+
+    write("world.toml", GOOD_WORLD)
+    scenario = write("scenario.toml", _replace(GOOD_SCENARIO, "goal = [0.5, 0.8]",
+                                               "goal = [0.3, 0.3]"))
+    out = scenario.parent / "r.json"
+    code, _, err = _run(["run", str(scenario), "--quiet", "--json", str(out)], capsys)
+    assert code == 0, err
+    results = json.loads(out.read_text())
+    assert results["goal_reached"] and results["distance_m"] < 0.01

@@ -174,13 +174,22 @@ def test_a_bad_calibration_file_is_one_line_naming_it_and_the_field(tmp_path, ca
 @pytest.mark.parametrize("argv, problem", [
     (["calibrate"], "name a scenario"),
     (["calibrate", "paper"], "--out FILE.toml is required"),
-    (["calibrate", "paper", "--shipped"], "name a scenario"),
+    (["calibrate", "paper", "--shipped"], "--shipped regenerates every shipped calibration; "
+                                          "name no scenario with it"),
     (["calibrate", "paper", "--out", "x.toml", "--runs", "0"], "--runs: must be from 1"),
 ])
 def test_calibrate_s_bad_arguments_are_one_line(capsys, argv, problem):
     assert main(argv) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and problem in lines[0]
+
+
+def test_calibrate_s_help_gives_its_default_number_of_robots(capsys):
+    from testbed.calibrate import DEFAULT_RUNS
+
+    with pytest.raises(SystemExit):
+        main(["calibrate", "--help"])
+    assert f"robots drawn (default {DEFAULT_RUNS})" in " ".join(capsys.readouterr().out.split())
 
 
 def _calibration_inputs(scenario):

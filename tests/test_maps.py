@@ -174,6 +174,21 @@ def test_a_bad_image_is_one_line(tmp_path, capsys, image, problem):
     assert problem in err[0], err[0]
 
 
+def test_an_import_may_neither_replace_its_map_nor_grid_it_by_the_nanometre(tmp_path, capsys):
+    yaml = write_map(tmp_path, np.full((10, 10), 254))
+    before = yaml.read_bytes(), (tmp_path / "map.pgm").read_bytes()
+    for out, problem in ((yaml, f"--out {yaml}: is the map; each output needs a file of its own"),
+                         (tmp_path / "map.pgm", "is the map's image")):
+        assert main(["worlds", "import", str(yaml), "--out", str(out)]) == 2
+        assert problem in capsys.readouterr().err
+    assert (yaml.read_bytes(), (tmp_path / "map.pgm").read_bytes()) == before
+    assert main(["worlds", "import", str(yaml), "--out", str(tmp_path / "w.toml"), "--landmarks",
+                 "grid", "--spacing", "1e-9"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "points at that spacing, more than 1000000: choose a larger " \
+        "--spacing" in err[0], err
+
+
 def test_a_map_without_free_space_makes_no_world(tmp_path, capsys):
     yaml = write_map(tmp_path, np.full((10, 10), 205))  # all unknown
     assert main(["worlds", "import", str(yaml), "--out", str(tmp_path / "w.toml")]) == 2

@@ -230,6 +230,21 @@ class Broken:
 
 def untyped(setup, params):
     return None
+
+
+class NoPlan:
+    def __init__(self, setup):
+        pass
+
+    def plan(self, start, goal, seed):
+        return None
+
+
+class EmptyPlan(NoPlan):
+    def plan(self, start, goal, seed):
+        from testbed.planning import Plan
+
+        return Plan(path=[[0.5, float("nan")]])
 '''
 
 PLUGIN_CASES = {
@@ -273,6 +288,12 @@ PLUGIN_CASES = {
                            "bitstar, prmstar)"),
     "a planner without plan()": ('[planner]\nclass = "filters:NoCovariance"\n', "planner.class",
                                  "does not meet the planner protocol: it has no plan()"),
+    "a planner that returns no plan": ('[planner]\nclass = "filters:NoPlan"\n', "planner",
+                                       "NoPlan's plan() returned NoneType, not a "
+                                       "testbed.planning.Plan"),
+    "a planner whose path is not finite": ('[planner]\nclass = "filters:EmptyPlan"\n',
+                                           "planner", "EmptyPlan's plan() returned a path with a "
+                                           "point that is not finite"),
     "a controller's unknown key": ('[controller]\nlookahed_m = 0.3\n', "controller.lookahed_m",
                                    "did you mean 'lookahead_m'?"),
 }

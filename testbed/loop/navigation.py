@@ -95,6 +95,22 @@ def build_planner(scenario: Scenario, cspace: ConfigurationSpace) -> Any:
                           f"failed: {type(err).__name__}: {err}") from None
 
 
+def plan_problem(plan: Any) -> str | None:
+    """What is wrong with what a planner returned, if it is not a Plan whose path is one or
+    more finite points (n, 2); None if nothing is."""
+    if not isinstance(plan, Plan):
+        return f"{type(plan).__name__}, not a testbed.planning.Plan"
+    try:
+        path = np.asarray(plan.path, dtype=float)
+    except (TypeError, ValueError):
+        return "a path that is not an array of points"
+    if path.ndim != 2 or path.shape[1] != 2 or len(path) == 0:
+        return f"a path of shape {path.shape}, not (n, 2) with n >= 1"
+    if not np.isfinite(path).all():
+        return "a path with a point that is not finite"
+    return None
+
+
 class Navigation:
     """Where the robot goes and how: the route, the replans, the controller."""
 
@@ -128,7 +144,7 @@ class Navigation:
             if first is None:
                 raise ConfigError(scenario.path, "planner", f"{scenario.planner.spec.name} "
                                   "found no path from the start to the goal")
-            route = first.path[1:]
+            route = first.path[1:] if len(first.path) > 1 else first.path  # at the goal
             self.route_length = self.route_m = first.length
         self.controller.follow(route, start)
         self.wheel_base = wheel_base
@@ -143,6 +159,10 @@ class Navigation:
             self.on_plan(t, along, self.route_m)
         began = time.perf_counter()
         plan = self.planner.plan(here, self.scenario.goal, plan_seed(self.seed, len(self.plans)))
+        problem = plan_problem(plan)
+        if problem is not None:
+            raise ConfigError(self.scenario.path, "planner", f"{spec.name}'s plan() returned "
+                              f"{problem}")
         if not plan.exact:
             return None
         self.plans.append(PlanRecord(t, plan, spec.name, time.perf_counter() - began))

@@ -159,23 +159,30 @@ class Relocaliser:
     from tick to tick by the wheel distances through the midpoint model."""
 
     def __init__(self, wheel_base: float, R: Array, gate_probability: float | None,
-                 min_observations: int = 6) -> None:
+                 min_observations: int = 6, max_observations: int = 30) -> None:
         self.wheel_base = wheel_base
         self.min_observations = min_observations
+        # the newest this many: each fix tries leaving out the worst one at a time, so its
+        # cost grows with the square of their number (the shipped runs' fixes use at most 12)
+        self.max_observations = max_observations
         self.R = np.asarray(R, dtype=float)
         self.gate = gate_threshold(0.999 if gate_probability is None else gate_probability)
         self.active = False
         self.began_at = 0.0  # [s]
         self._moved = np.zeros(3)  # where the robot is now, in the frame it began in
-        self._items: list[tuple[Array, Array, Array]] = []  # (pose then, landmark, z)
+        self._items: deque[tuple[Array, Array, Array]] = deque(maxlen=max_observations)
         self._still_since = 0.0  # [s] the robot has not moved since
+        self._added = 0  # observations kept since it began
+        self._failed: tuple[int, bytes] | None = None  # what the last fix found nothing in
 
     def begin(self, t: float) -> None:
         self.active = True
         self.began_at = t
         self._moved = np.zeros(3)
-        self._items = []
+        self._items.clear()
         self._still_since = t
+        self._added = 0
+        self._failed = None
 
     def move(self, u: Array, t: float) -> None:
         """The robot rolled the wheel distances ``u`` (2,) [m] up to sim time ``t`` [s]."""
@@ -194,6 +201,7 @@ class Relocaliser:
         for at, z in zip(measurement.args, measurement.z, strict=True):
             self._items.append((self._moved.copy(), np.asarray(at, dtype=float)[:2],
                                 np.asarray(z, dtype=float)))
+            self._added += 1
 
     def fix(self, R: Array | None = None) -> tuple[Array, Array] | None:
         """The pose now and its covariance, if the observations so far fix it: at least
@@ -208,6 +216,14 @@ class Relocaliser:
         pose now through the motion since, and doubled (the encoders' error over the turn is
         not in it)."""
         noise = self.R if R is None or np.shape(R) != (2, 2) else np.asarray(R, dtype=float)
+        tried = (self._added, noise.tobytes())
+        if tried == self._failed:  # the same observations and noise: the same answer
+            return None
+        found = self._fix(noise)
+        self._failed = tried if found is None else None
+        return found
+
+    def _fix(self, noise: Array) -> tuple[Array, Array] | None:
         weight = np.linalg.inv(noise)
         items = list(self._items)
         while (len(items) >= self.min_observations
