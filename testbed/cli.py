@@ -9,10 +9,13 @@ line, ``testbed: interrupted``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
+import signal
 import sys
+import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
 
@@ -422,20 +425,50 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+INTERRUPTS = (signal.SIGINT, signal.SIGTERM)
+
+
+@contextlib.contextmanager
+def _interrupted_once() -> Iterator[list[int]]:
+    """Ctrl-C (SIGINT) or SIGTERM interrupts the command, once: what it writes is then
+    finished, and a second signal while it is, is ignored (a second Ctrl-C 20 ms after the
+    first lost the recording, or ended in a traceback). Yields the list the signal's number is
+    put in; the handlers before are restored after."""
+    received: list[int] = []
+    if threading.current_thread() is not threading.main_thread():  # signals go to the main one
+        yield received
+        return
+
+    def interrupt(signum: int, frame: object) -> None:
+        received.append(signum)
+        for each in INTERRUPTS:
+            signal.signal(each, signal.SIG_IGN)
+        raise KeyboardInterrupt
+
+    before = {each: signal.signal(each, interrupt) for each in INTERRUPTS}
+    try:
+        yield received
+    finally:
+        for each, handler in before.items():
+            signal.signal(each, handler)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    try:
-        return int(args.handler(args))
-    except TestbedError as err:
-        print(f"testbed: error: {err}", file=sys.stderr)
-        return EXIT_USAGE
-    except KeyboardInterrupt as interrupt:
-        kept = f"; {interrupt.kept}" if isinstance(interrupt, Interrupted) else ""
-        print(f"testbed: interrupted{kept}", file=sys.stderr)
-        return 130
-    except BrokenPipeError:  # the reader went away (| head): nothing more to say to it
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return EXIT_FAILED
+    with _interrupted_once() as received:
+        try:
+            return int(args.handler(args))
+        except TestbedError as err:
+            print(f"testbed: error: {err}", file=sys.stderr)
+            return EXIT_USAGE
+        except KeyboardInterrupt as interrupt:
+            kept = f"; {interrupt.kept}" if isinstance(interrupt, Interrupted) else ""
+            by = " by SIGTERM" if received == [signal.SIGTERM] else ""
+            print(f"testbed: interrupted{by}{kept}", file=sys.stderr)
+            return 128 + (received[0] if received else signal.SIGINT)
+        except BrokenPipeError:  # the reader went away (| head): nothing more to say to it
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return EXIT_FAILED
 
 
 if __name__ == "__main__":

@@ -139,6 +139,30 @@ def _shown(value: Any) -> str:
     return f"a {type(value).__name__}"
 
 
+def _yaml_loader() -> Any:
+    """PyYAML's safe loader as map_server's yaml-cpp reads a map file: YAML 1.2's numbers
+    (``1e-3`` is a number, not the string YAML 1.1 makes of it), and a key given twice is an
+    error rather than the last one winning."""
+    import re
+
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        def construct_mapping(self, node: Any, deep: bool = False) -> Any:
+            seen = set()
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=deep)
+                if key in seen:
+                    raise yaml.constructor.ConstructorError(None, None, f"the key {key!r} is "
+                                                            "given twice", key_node.start_mark)
+                seen.add(key)
+            return super().construct_mapping(node, deep)
+
+    Loader.add_implicit_resolver("tag:yaml.org,2002:float", re.compile(
+        r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"), list("-+0123456789."))
+    return Loader
+
+
 def _yaml_document(path: Path) -> dict[str, Any]:
     import yaml
 
@@ -151,12 +175,15 @@ def _yaml_document(path: Path) -> dict[str, Any]:
     if len(text) > 1_000_000:
         raise ConfigError(path, "", "is not a map_server YAML file: larger than 1 MB")
     try:
-        document = yaml.safe_load(text.decode("utf-8"))
+        document = yaml.load(text.decode("utf-8"), Loader=_yaml_loader())
     except UnicodeDecodeError:
         raise ConfigError(path, "", "is not a map_server YAML file: not UTF-8 text") from None
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f" (line {mark.line + 1})" if mark is not None else ""
+        problem = str(getattr(err, "problem", ""))
+        if problem.endswith("is given twice"):
+            raise ConfigError(path, "", f"{problem}{where}") from None
         raise ConfigError(path, "", f"is not valid YAML{where}") from None
     except RecursionError:
         raise ConfigError(path, "", "is not a map_server YAML file: nested too deeply") from None

@@ -19,8 +19,10 @@ PR_SET_PDEATHSIG = 1  # prctl(2)
 
 def end_with_parent() -> None:
     """In a freshly forked child: die with the parent (Linux), and leave Ctrl-C to it (the
-    parent ends its children itself when interrupted)."""
+    parent ends its children itself when interrupted); SIGTERM ends it at once, whatever the
+    parent made of it (:func:`testbed.cli.main`'s)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     if not sys.platform.startswith("linux"):
         return
     parent = os.getppid()

@@ -225,10 +225,7 @@ def _read_estimators(f: Fields, lidar: LidarConfig, folder: Path,
         if name in SHARED_ESTIMATOR_TABLES:
             raise f.error(f"run[{i}]", f"{name!r} is the table of a setting every estimator "
                           f"shares, not an estimator")
-    in_loop = f.string("in_loop", DEFAULT_IN_LOOP)
-    if in_loop not in names:
-        raise f.error("in_loop", f"{in_loop!r} must be one of the estimators that run "
-                      f"({', '.join(names)})")
+    in_loop = f.string("in_loop", DEFAULT_IN_LOOP)  # one of them: checked once they are known
     sx, sy, sth = f.vector("initial_sigma", 3, [0.01, 0.01, 1.0])
     for i, (v, largest) in enumerate(((sx, 1e3), (sy, 1e3), (sth, 360.0))):
         if not 0 < v <= largest:
@@ -266,6 +263,9 @@ def _read_estimators(f: Fields, lidar: LidarConfig, folder: Path,
     watchdog = _read_watchdog(f.table("watchdog"))
     specs = tuple(_component(ESTIMATORS, f.table(name), name, folder, f.name(f"run[{i}]"))
                   for i, name in enumerate(names))
+    if in_loop not in names:
+        raise f.error("in_loop", f"{in_loop!r} must be one of the estimators that run "
+                      f"({', '.join(names)})")
     for key, value in f.data.items():  # the table of an estimator that does not run this time
         if key in names or key in SHARED_ESTIMATOR_TABLES or not isinstance(value, dict):
             continue

@@ -208,6 +208,8 @@ SCENARIO_CASES = {
     "an alpha universe to 1e308": (
         lambda s: s + "[estimators.faukf]\noutput_range = [-1e308, 1e308]\n",
         "estimators.faukf.output_range[0]", "at least -10"),
+    "an unknown estimator alone": (lambda s: s + '[estimators]\nrun = ["nosuch"]\n',
+                                   "estimators.run[0]", "no estimator named 'nosuch'"),
     "watchdog unknown key": (lambda s: s + "[estimators.watchdog]\nwindow = 3\n",
                              "estimators.watchdog.window", "did you mean 'window_scans'?"),
 }

@@ -235,6 +235,36 @@ def test_an_interrupt_is_one_line_naming_what_it_kept(monkeypatch, capsys):
                                        "cut.rrd\n")
 
 
+@pytest.mark.parametrize("signum, code, said", [
+    (signal.SIGINT, 130, "testbed: interrupted; "),
+    (signal.SIGTERM, 143, "testbed: interrupted by SIGTERM; "),
+])
+def test_a_second_signal_while_the_first_is_handled_is_ignored(monkeypatch, capsys, signum,
+                                                               code, said):
+    import os
+
+    import testbed.jobs
+
+    finished = []
+
+    def run_job(*args, **kwargs):
+        try:
+            os.kill(os.getpid(), signum)
+            time.sleep(5)  # the handler raises in here
+        except KeyboardInterrupt:
+            os.kill(os.getpid(), signum)  # a second one, while the recording is finished
+            time.sleep(0.2)
+            finished.append(True)
+            raise Interrupted("the recording up to then is in cut.rrd") from None
+
+    before = {each: signal.getsignal(each) for each in (signal.SIGINT, signal.SIGTERM)}
+    monkeypatch.setattr(testbed.jobs, "run_job", run_job)
+    assert main(["run", "paper", "--quiet"]) == code
+    assert finished == [True]
+    assert capsys.readouterr().err == said + "the recording up to then is in cut.rrd\n"
+    assert {each: signal.getsignal(each) for each in before} == before  # put back
+
+
 def test_a_run_streams_its_recording_to_a_viewer(tmp_path):
     with socket.socket() as probe:  # a free port for a headless Rerun server
         probe.bind(("127.0.0.1", 0))

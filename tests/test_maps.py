@@ -135,6 +135,11 @@ BAD_MAPS = {
     "negate as text": (lambda t: t.replace("negate: 0", "negate: maybe"), "negate",
                        "must be 0, 1, true or false, not a str"),
     "not YAML": (lambda t: "image: [unclosed\n", "", "is not valid YAML (line 2)"),
+    "a key given twice": (lambda t: t + "resolution: 0.1\n", "",
+                          "the key 'resolution' is given twice (line "),
+    "a resolution in YAML 1.2's exponent form, negative": (
+        lambda t: t.replace("resolution: 0.05", "resolution: -5e-2"), "resolution",
+        "must be positive, not -0.05"),
     "not a mapping": (lambda t: "- a\n- b\n", "", "not a mapping of keys"),
     "empty": (lambda t: "", "", "the file is empty"),
     "a control character in the image's name": (
@@ -187,6 +192,12 @@ def test_an_import_may_neither_replace_its_map_nor_grid_it_by_the_nanometre(tmp_
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "points at that spacing, more than 1000000: choose a larger " \
         "--spacing" in err[0], err
+
+
+def test_numbers_in_yaml_1_2_s_exponent_form_are_numbers(tmp_path):
+    yaml = write_map(tmp_path, np.full((10, 10), 254))
+    yaml.write_text(yaml.read_text().replace("resolution: 0.05", "resolution: 5e-2"))
+    assert read_map(yaml).resolution == 0.05
 
 
 def test_a_map_without_free_space_makes_no_world(tmp_path, capsys):
