@@ -35,6 +35,7 @@ TOLERANCE = 1e-7  # [m] a tangent touches its circle: distances are compared thi
 ARC_STEP = math.radians(2.0)
 CHUNK = 2048  # segments tested at once (their boxes against every circle's, in one array)
 SAMPLES = 7  # points on a segment that are tested first
+PAIRS = 50_000  # pairs of circles whose common tangents are made and tested at once
 
 
 def shortest_path_length(cspace: ConfigurationSpace, start: tuple[float, float],
@@ -74,10 +75,23 @@ def shortest_route(footprint: Footprint, clearance: float,
             owner.append(np.array([k, k]))
             pairs += [(e, count), (e, count + 1)]
             count += 2
-    # the four common tangents of every pair of circles
-    n = len(radii)
-    i, j = np.triu_indices(n, 1)
-    for a, b, ki, kj in _bitangents(centres, radii, i, j):
+    nodes = np.concatenate(points)
+    free = _free_points(footprint, clearance, nodes)
+    edges = np.array(pairs, dtype=int).reshape(-1, 2)
+    edges = edges[free[edges[:, 0]] & free[edges[:, 1]]]
+    edges = [edges[_free_segments(footprint, clearance, nodes[edges[:, 0]], nodes[edges[:, 1]])]]
+    points, owner = [nodes], [np.concatenate(owner)]
+    # the four common tangents of every pair of circles, a batch of pairs at a time, each
+    # kept only if it is free: memory goes with the free tangents, not with the square of the
+    # number of circles (a world of 1000 boxes asked for 10 GB). Their nodes come in the
+    # order a graph of every tangent would number them (the blocked ones left out), so the
+    # graph and its shortest paths are the same
+    count = len(nodes)
+    for a, b, ki, kj in _bitangents(centres, radii):
+        keep = _free_points(footprint, clearance, a) & _free_points(footprint, clearance, b)
+        a, b, ki, kj = a[keep], b[keep], ki[keep], kj[keep]
+        keep = _free_segments(footprint, clearance, a, b)
+        a, b, ki, kj = a[keep], b[keep], ki[keep], kj[keep]
         m = len(a)
         if m == 0:
             continue
@@ -87,15 +101,12 @@ def shortest_route(footprint: Footprint, clearance: float,
         own = np.empty(2 * m, dtype=int)
         own[0::2], own[1::2] = ki, kj
         owner.append(own)
-        pairs += [(count + 2 * q, count + 2 * q + 1) for q in range(m)]
+        edges.append(count + np.arange(2 * m).reshape(m, 2))
         count += 2 * m
     nodes = np.concatenate(points)
     owners = np.concatenate(owner)
-    free = _free_points(footprint, clearance, nodes)
-    edges = np.array(pairs, dtype=int).reshape(-1, 2)
-    edges = edges[free[edges[:, 0]] & free[edges[:, 1]]]
-    keep = _free_segments(footprint, clearance, nodes[edges[:, 0]], nodes[edges[:, 1]])
-    edges = edges[keep]
+    free = np.concatenate([free, np.ones(len(nodes) - len(free), dtype=bool)])
+    edges = np.concatenate(edges)
     lengths = list(np.hypot(*(nodes[edges[:, 1]] - nodes[edges[:, 0]]).T))
     rows, cols = list(edges[:, 0]), list(edges[:, 1])
     # a tangent point no free segment reaches is no waypoint: the arcs either side of it
@@ -155,24 +166,32 @@ def _point_tangents(p: Array, centres: Array, radii: Array) -> list[tuple[Array 
     return found
 
 
-def _bitangents(centres: Array, radii: Array, i: NDArray[np.int64], j: NDArray[np.int64]
+def _bitangents(centres: Array, radii: Array,
                 ) -> Iterator[tuple[Array, Array, NDArray[np.int64], NDArray[np.int64]]]:
-    """For the circle pairs (i, j): the outer and inner common tangents, each as its touching
-    points on the first and the second circle and the two circles' indices; in batches."""
-    c1, c2, r1, r2 = centres[i], centres[j], radii[i], radii[j]
-    delta = c2 - c1
-    d = np.hypot(delta[:, 0], delta[:, 1])
-    phi = np.arctan2(delta[:, 1], delta[:, 0])
+    """For every pair of circles i < j: the outer and inner common tangents, each as its
+    touching points on the first and the second circle and the two circles' indices. In
+    batches of at most :data:`PAIRS` pairs: the outer ones on one side for every pair, then on
+    the other, then the inner ones likewise; the pairs in the order of ``np.triu_indices``."""
+    n = len(radii)
+    rows = max(1, PAIRS // max(n, 1))
     for inner in (False, True):
-        touch = r1 + r2 if inner else r1 - r2
-        ok = d > np.abs(touch) + 1e-12
-        beta = np.arccos(np.clip(touch[ok] / d[ok], -1.0, 1.0))
         for sign in (1.0, -1.0):
-            a1 = phi[ok] + sign * beta
-            a2 = a1 + math.pi if inner else a1
-            a = c1[ok] + r1[ok, None] * np.column_stack([np.cos(a1), np.sin(a1)])
-            b = c2[ok] + r2[ok, None] * np.column_stack([np.cos(a2), np.sin(a2)])
-            yield a, b, i[ok], j[ok]
+            for first in range(0, n, rows):
+                i, j = np.nonzero(np.arange(n)[None, :] > np.arange(first, min(first + rows, n))
+                                  [:, None])
+                i += first
+                c1, c2, r1, r2 = centres[i], centres[j], radii[i], radii[j]
+                delta = c2 - c1
+                d = np.hypot(delta[:, 0], delta[:, 1])
+                phi = np.arctan2(delta[:, 1], delta[:, 0])
+                touch = r1 + r2 if inner else r1 - r2
+                ok = d > np.abs(touch) + 1e-12
+                beta = np.arccos(np.clip(touch[ok] / d[ok], -1.0, 1.0))
+                a1 = phi[ok] + sign * beta
+                a2 = a1 + math.pi if inner else a1
+                a = c1[ok] + r1[ok, None] * np.column_stack([np.cos(a1), np.sin(a1)])
+                b = c2[ok] + r2[ok, None] * np.column_stack([np.cos(a2), np.sin(a2)])
+                yield a, b, i[ok], j[ok]
 
 
 def _free_points(footprint: Footprint, clearance: float, points: Array) -> NDArray[np.bool_]:

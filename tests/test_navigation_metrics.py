@@ -26,6 +26,7 @@ from testbed.visibility import (
     _segment_rectangle_distance,
     _segments_clear,
     shortest_path,
+    shortest_route,
 )
 
 
@@ -153,6 +154,26 @@ def test_the_graph_s_pruned_checks_are_the_full_checks():
             full &= _segment_rectangle_distance(rect, a, b) >= clearance - TOLERANCE
         assert np.array_equal(_segments_clear(world, clearance, a, b), full)
         assert 0 < full.sum() < len(a)
+
+
+def test_the_common_tangents_in_small_batches_make_the_same_graph(monkeypatch):
+    """The common tangents of the circle pairs are made and tested a batch of pairs at a time:
+    however small the batches, the shortest paths are the same, to the bit."""
+    import testbed.visibility as visibility
+
+    rng = np.random.default_rng(7)
+    circles = tuple(Circle((float(rng.uniform(0.5, 5.5)), float(rng.uniform(0.5, 3.5))),
+                           float(rng.choice([0.02, 0.2]))) for _ in range(15))
+    boxes = tuple(Rectangle((float(rng.uniform(0.5, 5.5)), float(rng.uniform(0.5, 3.5))),
+                            (float(rng.uniform(0.05, 0.8)), float(rng.uniform(0.05, 0.3))),
+                            float(rng.uniform(0, math.pi))) for _ in range(8))
+    world = Footprint((0.0, 0.0), (6.0, 4.0), boxes, circles)
+    stops = [(0.2, 0.2), (5.8, 3.8), (0.2, 3.8)]
+    whole = shortest_route(world, 0.08, stops)
+    monkeypatch.setattr(visibility, "PAIRS", 7)
+    batched = shortest_route(world, 0.08, stops)
+    assert batched[0] == whole[0] and all(math.isfinite(length) for length in whole[0])
+    assert all(np.array_equal(a, b) for a, b in zip(batched[1], whole[1], strict=True))
 
 
 def test_a_run_reports_how_it_drove_against_the_shortest_path(tmp_path):
