@@ -10,8 +10,8 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from testbed import resources
-from testbed.config import World
-from testbed.errors import Interrupted, TestbedError
+from testbed.config import Scenario, World
+from testbed.errors import ConfigError, Interrupted, TestbedError
 from testbed.export import TEMPORARY_NAME_EXTRA, write_json, write_trajectories
 from testbed.run import ClosedLoop, Progress, RunResult
 from testbed.scenario import find_scenario, load_scenario
@@ -112,27 +112,71 @@ def run_job(scenario: str | None, seed: int | None = None, record: Path | None =
                     "--tum": tum_dir},
                    [("the scenario file", loaded.path), ("the world file", loaded.world.path),
                     ("the calibration file", loaded.estimators.calibration)])
-    with ClosedLoop(loaded, seed, progress=progress) as loop:
-        recorder = None
-        if record is not None or viewer is not None:
-            from testbed.recording import RunRecorder  # rerun is only loaded when asked
+    try:
+        with ClosedLoop(loaded, seed, progress=progress) as loop:
+            recorder = None
+            if record is not None or viewer is not None:
+                from testbed.recording import RunRecorder  # rerun is only loaded when asked
 
-            recorder = _writing(record, lambda: RunRecorder(loop, record, viewer))
-        try:
-            loop.run(None if recorder is None else recorder.tick)
-            result = loop.result()
-        except BaseException as err:
+                recorder = _writing(record, lambda: RunRecorder(loop, record, viewer))
+            try:
+                loop.run(None if recorder is None else recorder.tick)
+                result = loop.result()
+            except BaseException as err:
+                if recorder is not None:
+                    _writing(record or json_path, lambda error=err: recorder.stop(error))
+                    if isinstance(err, KeyboardInterrupt) and record is not None:
+                        raise Interrupted(f"the recording up to then is in {record}") from None
+                raise
             if recorder is not None:
-                _writing(record or json_path, lambda error=err: recorder.stop(error))
-                if isinstance(err, KeyboardInterrupt) and record is not None:
-                    raise Interrupted(f"the recording up to then is in {record}") from None
+                _writing(record or json_path, lambda: recorder.finish(result))
+    except Exception as err:
+        failure = None if isinstance(err, TestbedError) else plugin_failure(loaded, err)
+        if failure is None:
             raise
-        if recorder is not None:
-            _writing(record or json_path, lambda: recorder.finish(result))
+        raise failure from None
     _writing(json_path, lambda: write_json(json_path, result.summary.to_json()))
     _writing(tum_dir or csv_path or json_path,
              lambda: write_trajectories(result, tum_dir, csv_path))
     return result, json_path
+
+
+def plugin_failure(scenario: Scenario, err: BaseException) -> TestbedError | None:
+    """A one-line error naming the plug-in in whose own code ``err`` was raised (its field,
+    its name, the exception and where), or None if it was raised elsewhere: the testbed's own
+    errors keep their traceback, which is what mending them needs."""
+    import inspect
+
+    specs = [(f"estimators.{spec.name}", spec) for spec in scenario.estimators.run]
+    specs += [("planner", scenario.planner.spec), ("controller", scenario.controller.spec)]
+    by_file: dict[str, list[tuple[str, str, str]]] = {}  # file: (qualname, field, name)
+    for field, spec in specs:
+        if spec.source == "testbed":
+            continue
+        try:
+            source = inspect.getsourcefile(spec.factory)
+        except TypeError:
+            continue
+        if source is not None:
+            by_file.setdefault(os.path.realpath(source), []).append(
+                (getattr(spec.factory, "__qualname__", ""), field, spec.name))
+    frames = []
+    tb = err.__traceback__
+    while tb is not None:
+        frames.append((tb.tb_frame.f_code, tb.tb_lineno))
+        tb = tb.tb_next
+    for code, line in reversed(frames):  # the innermost frame in a plug-in's file
+        candidates = by_file.get(os.path.realpath(code.co_filename))
+        if not candidates:
+            continue
+        qualname = code.co_qualname
+        field, name = next(((f, n) for q, f, n in candidates
+                            if qualname == q or qualname.startswith(f"{q}.")),
+                           candidates[0][1:])
+        return ConfigError(scenario.path, field, f"the plug-in {name} raised "
+                           f"{type(err).__name__}: {err} (in {qualname}, {code.co_filename}:"
+                           f"{line})")
+    return None
 
 
 MAX_SWEEP_RUNS = 1_000_000

@@ -240,6 +240,26 @@ class NoPlan:
         return None
 
 
+class GivesUp:
+    def __init__(self, setup):
+        self.x = setup.x0
+        self.P = setup.P0
+        self.ticks = 0
+
+    def predict(self, u):
+        self.ticks += 1
+        if self.ticks > 20:
+            raise ValueError("the filter gave up")
+
+    def update(self, measurement):
+        pass
+
+
+class Unmapped(NoPlan):
+    def plan(self, start, goal, seed):
+        raise RuntimeError("no map today")
+
+
 class EmptyPlan(NoPlan):
     def plan(self, start, goal, seed):
         from testbed.planning import Plan
@@ -294,6 +314,13 @@ PLUGIN_CASES = {
     "a planner whose path is not finite": ('[planner]\nclass = "filters:EmptyPlan"\n',
                                            "planner", "EmptyPlan's plan() returned a path with a "
                                            "point that is not finite"),
+    "an estimator that raises in the run": (
+        '[estimators]\nrun = ["ekf", "mine"]\nin_loop = "ekf"\n[estimators.mine]\n'
+        'class = "filters:GivesUp"\n', "estimators.mine", "the plug-in mine raised ValueError: "
+        "the filter gave up (in GivesUp.predict, "),
+    "a planner that raises": ('[planner]\nclass = "filters:Unmapped"\n', "planner",
+                              "the plug-in Unmapped raised RuntimeError: no map today (in "
+                              "Unmapped.plan, "),
     "a controller's unknown key": ('[controller]\nlookahed_m = 0.3\n', "controller.lookahed_m",
                                    "did you mean 'lookahead_m'?"),
 }
