@@ -13,6 +13,7 @@ from testbed import resources
 from testbed.config import Scenario, World
 from testbed.errors import ConfigError, Interrupted, TestbedError
 from testbed.export import TEMPORARY_NAME_EXTRA, write_json, write_trajectories
+from testbed.loop.estimation import PluginStateError
 from testbed.run import ClosedLoop, Progress, RunResult
 from testbed.scenario import find_scenario, load_scenario
 from testbed.summary import SweepSummary
@@ -130,6 +131,9 @@ def run_job(scenario: str | None, seed: int | None = None, record: Path | None =
                 raise
             if recorder is not None:
                 _writing(record or json_path, lambda: recorder.finish(result))
+    except PluginStateError as err:
+        raise ConfigError(loaded.path, f"estimators.{err.estimator}", f"the plug-in "
+                          f"{err.estimator}: {err.problem}") from None
     except Exception as err:
         failure = None if isinstance(err, TestbedError) else plugin_failure(loaded, err)
         if failure is None:

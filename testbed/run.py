@@ -81,7 +81,9 @@ class ClosedLoop:
             self.estimation = Estimation(
                 build_estimators(scenario.estimators, x0, wheel_base, dt, self.sensing.noise,
                                  seed, scenario.path, scenario.friction_at),
-                scenario.estimators.in_loop, watchdog, relocaliser)
+                scenario.estimators.in_loop, watchdog, relocaliser,
+                frozenset(spec.name for spec in scenario.estimators.run
+                          if spec.source != "testbed"))
             self.navigation = Navigation(scenario, geometry.radius, geometry.wheel_base, dt, seed,
                                          None if progress is None else self._planning)
             self.actuation = Actuation(sim)

@@ -182,6 +182,20 @@ class CautiousFollower(WaypointFollower):
 '''
 
 
+def test_a_plug_in_beside_the_loop_that_is_lost_to_nan_is_null_in_the_results(write):
+    import json
+
+    write("filters.py", NOT_A_FILTER)
+    scenario = write("scenario.toml", PLAIN.replace("waypoints = [[1.6, 0.4]]\n", "")
+                     + '[estimators]\nrun = ["ekf", "mine"]\nin_loop = "ekf"\n'
+                     '[estimators.mine]\nclass = "filters:Lost"\n')
+    out = scenario.parent / "r.json"
+    assert main(["run", str(scenario), "--quiet", "--json", str(out)]) == 0
+    results = json.loads(out.read_text())
+    assert results["estimators"]["mine"]["rmse_pos"] is None
+    assert results["estimators"]["ekf"]["rmse_pos"] < 0.05
+
+
 def test_a_plug_in_controller_drives_the_robot(write):
     write("cautious.py", SLOW_CONTROLLER)
     fast = run_scenario(load_scenario(write("fast.toml", PLAIN)))
@@ -255,6 +269,35 @@ class GivesUp:
         pass
 
 
+class Reshaped(GivesUp):
+    def predict(self, u):
+        self.ticks += 1
+        if self.ticks > 20:
+            self.x = [0.0] * 5
+
+
+class Lost(GivesUp):
+    def predict(self, u):
+        self.ticks += 1
+        if self.ticks > 20:
+            self.x = self.x * float("nan")
+
+
+class Certain(GivesUp):
+    def predict(self, u):
+        self.ticks += 1
+        if self.ticks > 20:
+            self.P = self.P * 0.0
+
+
+class Talkative(GivesUp):
+    def predict(self, u):
+        pass
+
+    def diagnostics(self):
+        return 5
+
+
 class Unmapped(NoPlan):
     def plan(self, start, goal, seed):
         raise RuntimeError("no map today")
@@ -318,6 +361,22 @@ PLUGIN_CASES = {
         '[estimators]\nrun = ["ekf", "mine"]\nin_loop = "ekf"\n[estimators.mine]\n'
         'class = "filters:GivesUp"\n', "estimators.mine", "the plug-in mine raised ValueError: "
         "the filter gave up (in GivesUp.predict, "),
+    "an estimator whose x changes shape": (
+        '[estimators]\nrun = ["ekf", "mine"]\nin_loop = "ekf"\n[estimators.mine]\n'
+        'class = "filters:Reshaped"\n', "estimators.mine", "the plug-in mine: after predict(), "
+        "its x and P must have shapes (3,) and (3, 3), not (5,) and (3, 3)"),
+    "an estimator in the loop that is lost to NaN": (
+        '[estimators]\nrun = ["ekf", "mine"]\nin_loop = "mine"\n[estimators.mine]\n'
+        'class = "filters:Lost"\n', "estimators.mine", "the plug-in mine: after predict(), "
+        "its estimate is not finite, and the robot drives on it"),
+    "an estimator whose P is no covariance": (
+        '[estimators]\nrun = ["ekf", "mine"]\nin_loop = "ekf"\n[estimators.mine]\n'
+        'class = "filters:Certain"\n', "estimators.mine", "the plug-in mine: after predict(), "
+        "its P is not a covariance (symmetric and positive definite)"),
+    "diagnostics that are not a table": (
+        '[estimators]\nrun = ["ekf", "mine"]\nin_loop = "ekf"\n[estimators.mine]\n'
+        'class = "filters:Talkative"\n', "estimators.mine", "the plug-in mine: its "
+        "diagnostics() must return a table of numbers by name, not 5"),
     "a planner that raises": ('[planner]\nclass = "filters:Unmapped"\n', "planner",
                               "the plug-in Unmapped raised RuntimeError: no map today (in "
                               "Unmapped.plan, "),

@@ -104,11 +104,52 @@ def build_estimators(config: EstimatorsConfig, x0: Array, wheel_base: float, dt:
 
 def diagnostics_of(estimator: Any) -> dict[str, float]:
     """What an estimator reports of itself now (``diagnostics()``, optional for a plug-in),
-    its values that are not finite left out."""
+    its values that are not finite left out; PluginStateError if it is not a table of
+    numbers by name."""
     report = getattr(estimator, "diagnostics", None)
     if report is None:
         return {}
-    return {key: float(value) for key, value in report().items() if math.isfinite(value)}
+    found = report()
+    if not isinstance(found, dict) or not all(
+            isinstance(k, str) and isinstance(v, int | float) and not isinstance(v, bool)
+            for k, v in found.items()):
+        raise PluginStateError("its diagnostics() must return a table of numbers by name, "
+                               f"not {found!r:.60}")
+    return {key: float(value) for key, value in found.items() if math.isfinite(value)}
+
+
+class PluginStateError(Exception):
+    """A plug-in estimator left in a state the run cannot go on from (its x or P of the wrong
+    shape or kind, or, in the loop, not finite); :class:`Estimation` adds whose it is."""
+
+    def __init__(self, problem: str, estimator: str = "") -> None:
+        super().__init__(problem)
+        self.problem = problem
+        self.estimator = estimator
+
+
+def state_problem(estimator: Any, in_loop: bool) -> str | None:
+    """What is wrong with an estimator's x and P after a step, or None: each an array of
+    numbers of shape (3,) and (3, 3), finite if it is the one the robot drives on, and P, where
+    it is finite, a covariance."""
+    try:
+        x = np.asarray(estimator.x, dtype=float)
+        P = np.asarray(estimator.P, dtype=float)
+    except (AttributeError, TypeError, ValueError):
+        return "its x and P must be arrays of numbers"
+    if x.shape != (3,) or P.shape != (3, 3):
+        return f"its x and P must have shapes (3,) and (3, 3), not {x.shape} and {P.shape}"
+    finite = bool(np.isfinite(x).all() and np.isfinite(P).all())
+    if in_loop and not finite:
+        return "its estimate is not finite, and the robot drives on it"
+    if finite:  # its NEES takes P^-1
+        try:
+            np.linalg.cholesky(P)
+        except np.linalg.LinAlgError:
+            return "its P is not a covariance (symmetric and positive definite)"
+        if not np.allclose(P, P.T, rtol=1e-9, atol=0.0):
+            return "its P is not a covariance (symmetric and positive definite)"
+    return None
 
 
 @dataclass
@@ -147,8 +188,12 @@ class Estimation:
 
     def __init__(self, estimators: dict[str, Any], in_loop: str,
                  watchdog: WatchdogConfig | None = None,
-                 relocaliser: Relocaliser | None = None) -> None:
+                 relocaliser: Relocaliser | None = None,
+                 plugins: frozenset[str] = frozenset()) -> None:
+        """``plugins``: the names of the estimators whose state is checked after every step
+        (:func:`state_problem`): a plug-in's, which the testbed does not vouch for."""
         self.estimators = estimators
+        self.plugins = plugins
         self.in_loop = estimators[in_loop]
         self.in_loop_name = in_loop
         self.cpu = {name: 0.0 for name in estimators}  # [s] process time in each
@@ -188,6 +233,8 @@ class Estimation:
                     began = time.process_time()
                     estimator.predict(reading.odometry)
                     self.cpu[name] += time.process_time() - began
+                    if name in self.plugins:
+                        self._check(name, "predict")
                 if self.relocalising:
                     assert self.relocaliser is not None
                     self.relocaliser.move(reading.odometry, reading.t)
@@ -203,8 +250,13 @@ class Estimation:
                 began = time.process_time()
                 estimator.update(measurement)
                 self.cpu[name] += time.process_time() - began
+                if name in self.plugins:
+                    self._check(name, "update")
                 if len(measurement):
-                    self._note_diagnostics(name, estimator, measurement.t)
+                    try:
+                        self._note_diagnostics(name, estimator, measurement.t)
+                    except PluginStateError as err:
+                        raise PluginStateError(err.problem, name) from None
                     gated = int(getattr(estimator, "rejected", 0)) - rejected
                     self.watchdogs[name].observe(measurement.t, estimator, len(measurement),
                                                  gated)
@@ -217,6 +269,11 @@ class Estimation:
                 P = np.asarray(self.in_loop.P)
                 self._settling = not (max(P[0, 0], P[1, 1]) <= self._resume[0]
                                       and P[2, 2] <= self._resume[1])
+
+    def _check(self, name: str, step: str) -> None:
+        problem = state_problem(self.estimators[name], name == self.in_loop_name)
+        if problem is not None:
+            raise PluginStateError(f"after {step}(), {problem}", name)
 
     def _relocalise(self, measurement: Any) -> None:
         assert self.relocaliser is not None

@@ -18,7 +18,13 @@ from testbed.cspace import ConfigurationSpace
 from testbed.footprint import world_footprint
 from testbed.geometry import path_length
 from testbed.loop.actuation import Actuation, Kidnap, TruthSample
-from testbed.loop.estimation import DiagnosticSeries, Estimation, Relocalisation, diagnostics_of
+from testbed.loop.estimation import (
+    DiagnosticSeries,
+    Estimation,
+    PluginStateError,
+    Relocalisation,
+    diagnostics_of,
+)
 from testbed.loop.navigation import Navigation, PlanRecord
 from testbed.metrics import (
     error_summary,
@@ -145,11 +151,15 @@ def estimator_colours(estimation: Estimation) -> dict[str, palette.Colour]:
             for name, e in estimation.estimators.items()}
 
 
-def _diagnostic_summaries(series: dict[str, DiagnosticSeries],
-                          estimator: Any) -> dict[str, DiagnosticSummary]:
+def _diagnostic_summaries(series: dict[str, DiagnosticSeries], estimator: Any,
+                          name: str) -> dict[str, DiagnosticSummary]:
     summaries = {key: DiagnosticSummary(s.values[-1], float(np.mean(s.values)))
                  for key, s in series.items() if s.values}
-    for key, value in diagnostics_of(estimator).items():
+    try:
+        now = diagnostics_of(estimator)
+    except PluginStateError as err:
+        raise PluginStateError(err.problem, name) from None
+    for key, value in now.items():
         if key not in summaries:  # never reported at an update: as it stands now
             summaries[key] = DiagnosticSummary(value, value)
     return summaries
@@ -174,7 +184,7 @@ def summarize(result: RunResult, estimation: Estimation, navigation: Navigation,
             nees3_mean=float(np.mean(nees(truth, estimate, P, 3))),
             updates=int(getattr(estimator, "updates", 0)),
             rejected=int(getattr(estimator, "rejected", 0)),
-            diagnostics=_diagnostic_summaries(result.diagnostics[name], estimator),
+            diagnostics=_diagnostic_summaries(result.diagnostics[name], estimator, name),
             diverged=estimation.watchdogs[name].diverged_at is not None,
             diverged_at_s=estimation.watchdogs[name].diverged_at,
             **_consistency(truth, estimate, estimation.watchdogs[name].innovations))
