@@ -392,7 +392,7 @@ def import_map_job(map_yaml: Path, out: Path, landmarks: str = "skeleton",
                f"{occupancy.resolution:g} m, mode {occupancy.mode}) by `testbed worlds import` "
                f"(testbed {__version__}):\n--landmarks {landmarks} --spacing {spacing:g} "
                f"--clearance {clearance:g} --unknown {unknown} --friction {friction:g}")
-    text = world_text(grid, out.stem, f"imported from the map {map_yaml.name}", comment,
+    text = world_text(grid, _world_name(out), f"imported from the map {map_yaml.name}", comment,
                       friction, source)
 
     def write() -> World:
@@ -402,6 +402,13 @@ def import_map_job(map_yaml: Path, out: Path, landmarks: str = "skeleton",
         return world
 
     return _writing(out, write)
+
+
+def _world_name(out: Path) -> str:
+    """The name a world written to ``out`` takes: its file's, as a world's name may be (at
+    most 128 printable characters)."""
+    name = "".join(c if c.isprintable() else "_" for c in out.stem)[:128]
+    return name or "world"
 
 
 def generate_world_job(kind: str, seed: int, size: tuple[float, float] | None, out: Path,
@@ -434,7 +441,7 @@ def generate_world_job(kind: str, seed: int, size: tuple[float, float] | None, o
     check_distinct({"--out": out, "--scenario": scenario_out})
     generated = generate(kind, seed, size)
     try:
-        text = world_document(generated, out.stem)
+        text = world_document(generated, _world_name(out))
     except GridError as err:
         raise TestbedError(f"--size: {err}") from None
 

@@ -39,6 +39,14 @@ def _read_bounds(root: Fields) -> tuple[tuple[float, float], tuple[float, float]
     return (lo[0], lo[1]), (hi[0], hi[1])
 
 
+def _label(f: Fields, key: str, value: str) -> str:
+    """A name the results, the recording and the terminal show: 1 to 128 printable
+    characters (no NUL, no line breaks, no terminal escapes)."""
+    if not value.isprintable() or not 0 < len(value) <= 128:
+        raise f.error(key, f"{value[:40]!r} must be 1 to 128 printable characters")
+    return value
+
+
 def _inside(point: tuple[float, ...], lo: tuple[float, float], hi: tuple[float, float],
             tol: float = 0.0) -> bool:
     return all(lo[i] - tol <= point[i] <= hi[i] + tol for i in range(2))
@@ -52,7 +60,7 @@ def load_world(path: Path) -> World:
 def world_from_document(document: dict[str, Any], path: Path) -> World:
     """Validate a world's parsed TOML (``path``: the file it came from, or that made it)."""
     root = Fields(document, path)
-    name = root.string("name", path.stem)
+    name = _label(root, "name", root.string("name", path.stem))
     description = root.string("description", "")
     lo, hi = _read_bounds(root)
     floor = root.table("floor")
@@ -127,7 +135,7 @@ def world_from_document(document: dict[str, Any], path: Path) -> World:
 
     zones: list[FrictionZone] = []
     for i, f in enumerate(root.tables("zones")):
-        zone_name = f.string("name", f"zone{i}")
+        zone_name = _label(f, "name", f.string("name", f"zone{i}"))
         zmin, zmax = f.vector("min", 2), f.vector("max", 2)
         friction = f.number("friction", positive=True)
         f.finish()

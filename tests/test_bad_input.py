@@ -74,6 +74,11 @@ WORLD_CASES = {
     "a wall thicker than the world": (lambda w: _replace(w, "to = [1.0, 1.0]",
                                                          "to = [1.0, 1.0]\nthickness = 1e308"),
                                       "walls[0].thickness", "must be at most 4 m here"),
+    "a name with a NUL": (lambda w: 'name = "a\\u0000b"\n' + w, "name",
+                          "must be 1 to 128 printable characters"),
+    "a zone named with a line break": (
+        lambda w: w + '[[zones]]\nname = "wet\\nfloor"\nmin = [0.1, 0.1]\nmax = [0.5, 0.5]\n'
+        'friction = 0.3\n', "zones[0].name", "must be 1 to 128 printable characters"),
     "bounds reversed": (lambda w: _replace(w, "max = [2.0, 2.0]", "max = [2.0, -2.0]"),
                         "bounds.max", "must be greater than min"),
 }

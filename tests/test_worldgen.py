@@ -117,3 +117,11 @@ def test_a_sweep_can_draw_a_world_per_seed(tmp_path, capsys):
     assert "world: a world drawn anew for every seed (--vary world) must be generated" in \
         capsys.readouterr().err
     assert Path(out / "summary.json").is_file()
+
+
+def test_a_world_written_to_a_long_or_odd_file_name_takes_a_name_a_world_may_have(tmp_path):
+    from testbed.world import load_world
+
+    out = tmp_path / ("m" * 150 + "\t.toml")
+    assert main(["worlds", "generate", "--kind", "maze", "--out", str(out)]) == 0
+    assert load_world(out).name == ("m" * 150 + "_")[:128]
