@@ -182,6 +182,18 @@ class CautiousFollower(WaypointFollower):
 '''
 
 
+def test_a_plug_in_s_diagnostics_may_be_numpy_numbers():
+    import numpy as np
+
+    from testbed.loop.estimation import diagnostics_of
+
+    class Reporting:
+        def diagnostics(self):
+            return {"gain": np.float32(0.5), "steps": np.int64(3), "spent": float("nan")}
+
+    assert diagnostics_of(Reporting()) == {"gain": 0.5, "steps": 3.0}
+
+
 def test_a_plug_in_beside_the_loop_that_is_lost_to_nan_is_null_in_the_results(write):
     import json
 

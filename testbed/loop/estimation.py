@@ -6,6 +6,7 @@ from the landmarks."""
 from __future__ import annotations
 
 import math
+import numbers
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -111,8 +112,8 @@ def diagnostics_of(estimator: Any) -> dict[str, float]:
         return {}
     found = report()
     if not isinstance(found, dict) or not all(
-            isinstance(k, str) and isinstance(v, int | float) and not isinstance(v, bool)
-            for k, v in found.items()):
+            isinstance(k, str) and isinstance(v, numbers.Real) and not isinstance(v, bool)
+            for k, v in found.items()):  # numpy's numbers too
         raise PluginStateError("its diagnostics() must return a table of numbers by name, "
                                f"not {found!r:.60}")
     return {key: float(value) for key, value in found.items() if math.isfinite(value)}
