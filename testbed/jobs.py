@@ -15,7 +15,7 @@ from testbed.errors import ConfigError, Interrupted, TestbedError
 from testbed.export import TEMPORARY_NAME_EXTRA, write_json, write_trajectories
 from testbed.loop.estimation import PluginStateError
 from testbed.run import ClosedLoop, Progress, RunResult
-from testbed.scenario import find_scenario, load_scenario
+from testbed.scenario import find_scenario, load_scenario, run_name_problem
 from testbed.summary import SweepSummary
 from testbed.sweep import sweep
 from testbed.world import load_world
@@ -439,6 +439,10 @@ def generate_world_job(kind: str, seed: int, size: tuple[float, float] | None, o
         if path is not None:
             check_writable(path)
     check_distinct({"--out": out, "--scenario": scenario_out})
+    problem = None if scenario_out is None else run_name_problem(scenario_out.stem)
+    if problem is not None:  # the scenario is named after its file: before anything is written
+        raise TestbedError(f"--scenario {scenario_out}: its file's name names the scenario: "
+                           f"{problem}")
     generated = generate(kind, seed, size)
     try:
         text = world_document(generated, _world_name(out))

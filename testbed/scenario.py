@@ -79,15 +79,21 @@ def _check_name(f: Fields, key: str, name: str) -> str:
 _RUN_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]{0,127}$")  # a scenario's: in file names
 
 
+def run_name_problem(name: str) -> str | None:
+    """What is wrong with ``name`` as a scenario's name, which names its results files
+    (``results/NAME-seedN.json``), or None: letters, digits, ``_ . + -``, starting with a
+    letter or digit, at most 128 characters, so that it can never leave the output folder."""
+    if _RUN_NAME.match(name):
+        return None
+    shown = repr(name[:40]) + ("..." if len(name) > 40 else "")
+    return (f"{shown} is not a usable name: letters, digits and _ . + -, starting with a letter "
+            f"or digit, at most 128 characters (it names the results files)")
+
+
 def _run_name(f: Fields, name: str) -> str:
-    """A scenario's name, which names its results files (``results/NAME-seedN.json``):
-    letters, digits, ``_ . + -``, starting with a letter or digit, at most 128 characters, so
-    that it can never leave the output folder."""
-    if not _RUN_NAME.match(name):
-        shown = repr(name[:40]) + ("..." if len(name) > 40 else "")
-        raise f.error("name", f"{shown} is not a usable name: letters, digits and _ . + -, "
-                      f"starting with a letter or digit, at most 128 characters (it names "
-                      f"the results files)")
+    problem = run_name_problem(name)
+    if problem is not None:
+        raise f.error("name", problem)
     return name
 
 

@@ -125,3 +125,15 @@ def test_a_world_written_to_a_long_or_odd_file_name_takes_a_name_a_world_may_hav
     out = tmp_path / ("m" * 150 + "\t.toml")
     assert main(["worlds", "generate", "--kind", "maze", "--out", str(out)]) == 0
     assert load_world(out).name == ("m" * 150 + "_")[:128]
+
+
+def test_a_scenario_file_whose_name_cannot_name_a_scenario_is_refused_before_anything_is_written(
+        tmp_path, capsys):
+    out, scenario = tmp_path / "maze.toml", tmp_path / "my maze.toml"
+    assert main(["worlds", "generate", "--kind", "maze", "--out", str(out), "--scenario",
+                 str(scenario)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"testbed: error: --scenario {scenario}: its file's name names the scenario: "
+                   "'my maze' is not a usable name: letters, digits and _ . + -, starting with a "
+                   "letter or digit, at most 128 characters (it names the results files)"]
+    assert list(tmp_path.iterdir()) == []
