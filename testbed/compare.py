@@ -67,7 +67,7 @@ def read_runs(folder: Path) -> dict[int, dict[str, Any]]:
             raise TestbedError(f"{path}: is not a run's results (no seed)")
         if "error" not in data:
             try:
-                RunSummary.from_json({k: v for k, v in data.items() if k != "fingerprint"})
+                RunSummary.from_json(data)  # a sweep's fingerprint is no field: left alone
             except ResultsFormatError as err:
                 raise TestbedError(f"{path}: is not a run's results ({err})") from None
             runs[data["seed"]] = data

@@ -18,7 +18,8 @@ from testbed.run import ClosedLoop, Progress, RunResult
 from testbed.scenario import find_scenario, load_scenario, run_name_problem
 from testbed.summary import SweepSummary
 from testbed.sweep import sweep
-from testbed.world import load_world
+from testbed.tomlfields import INTEGER_LIMIT
+from testbed.world import MAX_NAME, load_world
 
 T = TypeVar("T")
 
@@ -100,7 +101,7 @@ def run_job(scenario: str | None, seed: int | None = None, record: Path | None =
     CSV. The recording (to the file ``record``, to the viewer at the gRPC URL ``viewer``, or
     both) streams while the run runs; a run that fails or is interrupted leaves it valid up
     to that point. Returns the result and where the JSON went."""
-    if seed is not None and not 0 <= seed < 2**63:
+    if seed is not None and not 0 <= seed < INTEGER_LIMIT:
         raise TestbedError(f"--seed: must be a non-negative integer below 2^63, not {seed}")
     loaded = load_scenario(find_scenario(scenario))
     json_path = json_path or default_json_path(loaded.name,
@@ -198,7 +199,7 @@ def sweep_job(scenario: str | None, runs: int, out: Path, jobs: int | None = Non
         raise TestbedError(f"--runs: must be from 1 to {MAX_SWEEP_RUNS}, not {runs}")
     if jobs is not None and jobs < 1:
         raise TestbedError(f"--jobs: must be at least 1, not {jobs}")
-    if not 0 <= seed0 <= 2**63 - runs:
+    if not 0 <= seed0 <= INTEGER_LIMIT - runs:
         raise TestbedError(f"--seed0: must be a non-negative integer, and --seed0 + --runs at "
                            f"most 2^63, not {seed0}")
     if executor == "ray" and jobs is not None:
@@ -406,8 +407,8 @@ def import_map_job(map_yaml: Path, out: Path, landmarks: str = "skeleton",
 
 def _world_name(out: Path) -> str:
     """The name a world written to ``out`` takes: its file's, as a world's name may be (at
-    most 128 printable characters)."""
-    name = "".join(c if c.isprintable() else "_" for c in out.stem)[:128]
+    most :data:`testbed.world.MAX_NAME` printable characters)."""
+    name = "".join(c if c.isprintable() else "_" for c in out.stem)[:MAX_NAME]
     return name or "world"
 
 
@@ -428,7 +429,7 @@ def generate_world_job(kind: str, seed: int, size: tuple[float, float] | None, o
 
     if kind not in KINDS:
         raise TestbedError(f"--kind: must be one of {', '.join(KINDS)}, not {kind!r}")
-    if seed < 0 or seed >= 2**63:
+    if not 0 <= seed < INTEGER_LIMIT:
         raise TestbedError(f"--seed: must be a non-negative integer below 2^63, not {seed}")
     if size is not None:
         for value in size:

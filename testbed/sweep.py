@@ -137,7 +137,7 @@ def _done(out: Path, seed: int, made_by: str) -> bool:
     if "error" in data:
         return True
     try:
-        RunSummary.from_json({k: v for k, v in data.items() if k != "fingerprint"})
+        RunSummary.from_json(data)  # its fingerprint is no field: left alone
         with np.load(npz_path) as arrays:
             for name in arrays.files:
                 arrays[name]

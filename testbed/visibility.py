@@ -105,7 +105,6 @@ def shortest_route(footprint: Footprint, clearance: float,
         count += 2 * m
     nodes = np.concatenate(points)
     owners = np.concatenate(owner)
-    free = np.concatenate([free, np.ones(len(nodes) - len(free), dtype=bool)])
     edges = np.concatenate(edges)
     lengths = list(np.hypot(*(nodes[edges[:, 1]] - nodes[edges[:, 0]]).T))
     rows, cols = list(edges[:, 0]), list(edges[:, 1])
@@ -122,7 +121,7 @@ def shortest_route(footprint: Footprint, clearance: float,
     graph = csr_matrix((np.maximum(lengths, 1e-12), (rows, cols)), shape=(len(nodes),) * 2)
     legs, polylines = [], []
     for leg in range(n_stops - 1):
-        if not (free[leg] and free[leg + 1]):
+        if not (free[leg] and free[leg + 1]):  # the stops are the first nodes
             legs.append(math.inf)
             polylines.append(np.zeros((0, 2)))
             continue

@@ -21,6 +21,7 @@ DEFAULT_HEIGHT = 0.3  # [m] walls, boxes, cylinders and landmark poles
 DEFAULT_LANDMARK_RADIUS = 0.02  # [m]
 MAX_COORDINATE_M = 1e4  # [m] how far from the origin a world's bounds may reach
 MAX_HEIGHT_M = 100.0  # [m]
+MAX_NAME = 128  # characters of a world's or a zone's name
 
 
 def _read_bounds(root: Fields) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -40,10 +41,10 @@ def _read_bounds(root: Fields) -> tuple[tuple[float, float], tuple[float, float]
 
 
 def _label(f: Fields, key: str, value: str) -> str:
-    """A name the results, the recording and the terminal show: 1 to 128 printable
-    characters (no NUL, no line breaks, no terminal escapes)."""
-    if not value.isprintable() or not 0 < len(value) <= 128:
-        raise f.error(key, f"{value[:40]!r} must be 1 to 128 printable characters")
+    """A name the results, the recording and the terminal show: 1 to :data:`MAX_NAME`
+    printable characters (no NUL, no line breaks, no terminal escapes)."""
+    if not value.isprintable() or not 0 < len(value) <= MAX_NAME:
+        raise f.error(key, f"{value[:40]!r} must be 1 to {MAX_NAME} printable characters")
     return value
 
 

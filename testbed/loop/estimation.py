@@ -103,10 +103,10 @@ def build_estimators(config: EstimatorsConfig, x0: Array, wheel_base: float, dt:
             for spec, setup in zip(config.run, setups, strict=True)}
 
 
-def diagnostics_of(estimator: Any) -> dict[str, float]:
-    """What an estimator reports of itself now (``diagnostics()``, optional for a plug-in),
-    its values that are not finite left out; PluginStateError if it is not a table of
-    numbers by name."""
+def diagnostics_of(estimator: Any, name: str = "") -> dict[str, float]:
+    """What an estimator (called ``name``) reports of itself now (``diagnostics()``, optional
+    for a plug-in), its values that are not finite left out; PluginStateError if it is not a
+    table of numbers by name."""
     report = getattr(estimator, "diagnostics", None)
     if report is None:
         return {}
@@ -115,7 +115,7 @@ def diagnostics_of(estimator: Any) -> dict[str, float]:
             isinstance(k, str) and isinstance(v, numbers.Real) and not isinstance(v, bool)
             for k, v in found.items()):  # numpy's numbers too
         raise PluginStateError("its diagnostics() must return a table of numbers by name, "
-                               f"not {found!r:.60}")
+                               f"not {found!r:.60}", name)
     return {key: float(value) for key, value in found.items() if math.isfinite(value)}
 
 
@@ -254,10 +254,7 @@ class Estimation:
                 if name in self.plugins:
                     self._check(name, "update")
                 if len(measurement):
-                    try:
-                        self._note_diagnostics(name, estimator, measurement.t)
-                    except PluginStateError as err:
-                        raise PluginStateError(err.problem, name) from None
+                    self._note_diagnostics(name, estimator, measurement.t)
                     gated = int(getattr(estimator, "rejected", 0)) - rejected
                     self.watchdogs[name].observe(measurement.t, estimator, len(measurement),
                                                  gated)
@@ -293,7 +290,7 @@ class Estimation:
                                                    (after[0], after[1], after[2])))
 
     def _note_diagnostics(self, name: str, estimator: Any, t: float) -> None:
-        for key, value in diagnostics_of(estimator).items():
+        for key, value in diagnostics_of(estimator, name).items():
             series = self.diagnostics[name].setdefault(key, DiagnosticSeries())
             series.times.append(t)
             series.values.append(value)

@@ -18,13 +18,7 @@ from testbed.cspace import ConfigurationSpace
 from testbed.footprint import world_footprint
 from testbed.geometry import path_length
 from testbed.loop.actuation import Actuation, Kidnap, TruthSample
-from testbed.loop.estimation import (
-    DiagnosticSeries,
-    Estimation,
-    PluginStateError,
-    Relocalisation,
-    diagnostics_of,
-)
+from testbed.loop.estimation import DiagnosticSeries, Estimation, Relocalisation, diagnostics_of
 from testbed.loop.navigation import Navigation, PlanRecord
 from testbed.metrics import (
     error_summary,
@@ -155,11 +149,7 @@ def _diagnostic_summaries(series: dict[str, DiagnosticSeries], estimator: Any,
                           name: str) -> dict[str, DiagnosticSummary]:
     summaries = {key: DiagnosticSummary(s.values[-1], float(np.mean(s.values)))
                  for key, s in series.items() if s.values}
-    try:
-        now = diagnostics_of(estimator)
-    except PluginStateError as err:
-        raise PluginStateError(err.problem, name) from None
-    for key, value in now.items():
+    for key, value in diagnostics_of(estimator, name).items():
         if key not in summaries:  # never reported at an update: as it stands now
             summaries[key] = DiagnosticSummary(value, value)
     return summaries
