@@ -11,7 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from testbed.scenario import Scenario, load_scenario
+from testbed.loop.trace import RunResult
+from testbed.run import run_scenario
+from testbed.scenario import Scenario, find_scenario, load_scenario
 
 DATA = Path(__file__).resolve().parent / "data"
 
@@ -57,6 +59,19 @@ def make_scenario(write):
         return load_scenario(scenario_path)
 
     return _make
+
+
+_SHIPPED_RUNS: dict[tuple[str, int], RunResult] = {}
+
+
+def shipped_run(name: str, seed: int = 0) -> RunResult:
+    """The run of a shipped scenario at ``seed``, simulated once per test session and shared
+    by every test that reads it (the golden comparison, the shipped scenarios' checks, their
+    expectations). A test must not change what it is given."""
+    key = (name, seed)
+    if key not in _SHIPPED_RUNS:
+        _SHIPPED_RUNS[key] = run_scenario(load_scenario(find_scenario(name)), seed=seed)
+    return _SHIPPED_RUNS[key]
 
 
 RERUN = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")

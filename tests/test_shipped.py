@@ -7,13 +7,15 @@ import numpy as np
 import pytest
 
 from testbed import resources
-from testbed.run import run_scenario
+from testbed.expect import check
 from testbed.scenario import find_scenario, load_scenario
 
+from .conftest import shipped_run
 
-@pytest.fixture(scope="module", params=resources.shipped_names("scenario"))
-def shipped_run(request):
-    return run_scenario(load_scenario(find_scenario(request.param)))
+
+@pytest.fixture(params=resources.shipped_names("scenario"))
+def shipped(request):
+    return shipped_run(request.param, 0)
 
 
 def test_every_world_has_a_shipped_scenario():
@@ -23,21 +25,31 @@ def test_every_world_has_a_shipped_scenario():
     assert "paper" in resources.shipped_names("scenario")
 
 
-def test_shipped_scenario_runs_without_collisions(shipped_run):
-    s = shipped_run.summary
+def test_shipped_scenario_runs_without_collisions(shipped):
+    s = shipped.summary
     assert s.collisions == 0
     assert s.goal_distance_m < 0.3
     assert s.max_tilt_deg < 5.0
     assert s.distance_m > 3.0
 
 
-def test_landmarks_are_seen_about_once_a_second(shipped_run):
-    if shipped_run.scenario.faults:
+def test_landmarks_are_seen_about_once_a_second(shipped):
+    if shipped.scenario.faults:
         pytest.skip("its faults blind the lidar and stop the robot on purpose")
-    seen = np.array([record.t for record in shipped_run.scans if len(record.observations)])
-    end = shipped_run.times[-1]
+    seen = np.array([record.t for record in shipped.scans if len(record.observations)])
+    end = shipped.times[-1]
     gaps = np.diff(np.concatenate([[0.0], seen, [end]]))
     assert gaps.max() <= 2.5
     starts = np.arange(0.0, end - 1.0, 0.2)
     covered = [np.any((seen >= a) & (seen < a + 1.0)) for a in starts]
     assert np.mean(covered) >= 0.75  # ray dropouts and noise lose an observation now and then
+
+
+@pytest.mark.parametrize("name, seed", [(name, seed) for name in resources.shipped_names("scenario")
+                                        for seed in (0, 1)])
+def test_shipped_scenario_meets_its_expectations(name, seed):
+    # what `testbed check scenarios/ --seeds 2` judges, on the runs the golden comparison reads
+    result = shipped_run(name, seed)
+    assert result.scenario.expect, f"{name} says nothing of what its runs must show"
+    failures = check(result.scenario.expect, result.summary.to_json(), "run")
+    assert not failures, [failure.line() for failure in failures]
