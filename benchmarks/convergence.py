@@ -30,8 +30,8 @@ import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from testbed import resources
-from testbed.manoeuvres import (
+from testbed.config import resources
+from testbed.experiments.manoeuvres import (
     OdometryError,
     odometry_in_loop,
     route_error,
@@ -39,7 +39,7 @@ from testbed.manoeuvres import (
     with_physics_rate,
     without_friction_zones,
 )
-from testbed.scenario import find_scenario, load_scenario
+from testbed.scenario.loading import find_scenario, load_scenario
 
 DATA = Path(__file__).resolve().parent.parent / "tests" / "data"
 ROUTES = ("straight", "turns", "wet_corner", "short", "umbmark_ccw", "umbmark_cw")

@@ -21,10 +21,10 @@ from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 from testbed import models
 from testbed.estimators.ukf import state_mean
 from testbed.loop.estimation import build_estimators
+from testbed.loop.run import run_scenario
 from testbed.loop.sensing import lidar_noise
 from testbed.models import range_bearing_mean, range_bearing_residual
-from testbed.run import run_scenario
-from testbed.scenario import find_scenario, load_scenario
+from testbed.scenario.loading import find_scenario, load_scenario
 
 REPEATS = 15
 

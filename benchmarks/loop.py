@@ -31,12 +31,12 @@ import tempfile
 import time
 from pathlib import Path
 
-from testbed import resources
-from testbed.physics import pybullet
-from testbed.recording import RunRecorder
-from testbed.run import ClosedLoop
-from testbed.scenario import find_scenario, load_scenario
-from testbed.sim import Simulation
+from testbed.config import resources
+from testbed.loop.run import ClosedLoop
+from testbed.outputs.recording import RunRecorder
+from testbed.scenario.loading import find_scenario, load_scenario
+from testbed.sim.physics import pybullet
+from testbed.sim.simulation import Simulation
 
 REPEATS = 5
 LOOP_BUDGET, RECORDING_BUDGET = 1.5, 2.0
@@ -82,7 +82,7 @@ def pybullet_share(scenario) -> tuple[float, float, list[tuple[str, tuple, dict]
     module = sys.modules["pybullet"]
     with ClosedLoop(scenario, seed=0) as loop:
         timer = TimedPyBullet(module)
-        sys.modules["pybullet"] = timer  # testbed.physics.pybullet() hands out this module
+        sys.modules["pybullet"] = timer  # testbed.sim.physics.pybullet() hands out this module
         try:
             loop.run()
         finally:

@@ -14,8 +14,8 @@ import resource
 import time
 from pathlib import Path
 
-from testbed.run import run_scenario
-from testbed.scenario import load_scenario
+from testbed.loop.run import run_scenario
+from testbed.scenario.loading import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 LAP = [(5.0, 1.0), (5.0, 5.0), (1.0, 5.0), (1.0, 1.0)]  # [m] a 4 m square on the open floor

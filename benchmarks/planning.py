@@ -3,7 +3,7 @@
 Run on demand: ``python benchmarks/planning.py [--runs N] [--budget S | --iterations N]
 [--planners A,B]``. For every shipped route it computes the shortest collision-free path in
 the same inflated footprint with a visibility graph
-(:func:`testbed.visibility.shortest_path_length` says how), then plans each route ``runs``
+(:func:`testbed.planning.visibility.shortest_path_length` says how), then plans each route ``runs``
 times with each planner under a wall-clock budget (default 1 s) or an iteration budget,
 simplified and pulled taut as the planner's settings say, and prints the planned length
 divided by the shortest, and the planning time, per planner: median over runs and routes, and
@@ -20,12 +20,12 @@ import statistics
 import time
 from pathlib import Path
 
-from testbed import registry, resources
+from testbed.config import registry, resources
+from testbed.config.registry import PLANNERS
 from testbed.loop.navigation import configuration_space
-from testbed.planning import PlannerSetup, plan_seed
-from testbed.registry import PLANNERS
-from testbed.scenario import find_scenario, load_scenario
-from testbed.visibility import shortest_path_length
+from testbed.planning.ompl import PlannerSetup, plan_seed
+from testbed.planning.visibility import shortest_path_length
+from testbed.scenario.loading import find_scenario, load_scenario
 
 ROBOT_RADIUS = 0.0427  # [m] diffbot's, as PyBullet reports it
 

@@ -11,11 +11,11 @@ import dataclasses
 import statistics
 import time
 
-from testbed import resources
-from testbed.physics import pybullet
-from testbed.run import run_scenario
-from testbed.scenario import find_scenario, load_scenario
-from testbed.sim import Simulation
+from testbed.config import resources
+from testbed.loop.run import run_scenario
+from testbed.scenario.loading import find_scenario, load_scenario
+from testbed.sim.physics import pybullet
+from testbed.sim.simulation import Simulation
 
 STEPS = 2000
 REPEATS = 5

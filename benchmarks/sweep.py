@@ -20,8 +20,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from testbed.scenario import find_scenario
-from testbed.sweep import sweep
+from testbed.experiments.sweep import sweep
+from testbed.scenario.loading import find_scenario
 
 
 def _timed(run: Callable[[Path], object]) -> tuple[float, float]:

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import tomllib
 
-from testbed import resources
-from testbed.scenario import calibration_named
+from testbed.config import resources
+from testbed.scenario.loading import calibration_named
 
 
 def main() -> None:

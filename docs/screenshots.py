@@ -23,8 +23,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from testbed.jobs import import_map_job, run_job
-from testbed.recording import run_blueprint
+from testbed.cli.jobs import import_map_job, run_job
+from testbed.outputs.recording import run_blueprint
 
 WINDOW = "1280x800"
 # the viewer's warnings (a software rasteriser, a container) would sit over the world view as

@@ -9,7 +9,7 @@
   :func:`pull_taut` (pull it taut in the configuration space);
 - a controller: ``(setup: ControllerSetup[, params])``, with ``follow(route, start)``,
   ``step(pose) -> (v_left, v_right)``, ``arrived``, ``stopped``, ``target`` and
-  ``remaining()`` (:mod:`testbed.control`);
+  ``remaining()`` (:mod:`testbed.control.follower`);
 - ``params``: a frozen dataclass whose fields are declared with :func:`param`; the scenario's
   table for the component fills it, each key checked.
 
@@ -23,13 +23,13 @@ installed package can instead declare entry points in the groups ``testbed.estim
 
 from __future__ import annotations
 
-from testbed.config import param
-from testbed.control import ControllerSetup
-from testbed.cspace import ConfigurationSpace
+from testbed.config.registry import CONTROLLERS, ESTIMATORS, PLANNERS
+from testbed.config.types import param
+from testbed.control.follower import ControllerSetup
 from testbed.estimators.base import Array, Estimator, EstimatorSetup
 from testbed.models import RANGE_BEARING, Measurement, MeasurementModel, wrap_angle
-from testbed.planning import Plan, PlannerSetup, pull_taut, shortcut
-from testbed.registry import CONTROLLERS, ESTIMATORS, PLANNERS
+from testbed.planning.cspace import ConfigurationSpace
+from testbed.planning.ompl import Plan, PlannerSetup, pull_taut, shortcut
 
 __all__ = ["CONTROLLERS", "ESTIMATORS", "PLANNERS", "RANGE_BEARING", "Array",
            "ConfigurationSpace", "ControllerSetup", "Estimator", "EstimatorSetup",

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 
+from testbed.loop.run import run_scenario
 from testbed.loop.trace import RunResult
-from testbed.run import run_scenario
-from testbed.scenario import Scenario, find_scenario, load_scenario
+from testbed.scenario.loading import Scenario, find_scenario, load_scenario
 
 DATA = Path(__file__).resolve().parent / "data"
 

@@ -38,9 +38,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from testbed import resources
-from testbed.run import run_scenario
-from testbed.scenario import find_scenario, load_scenario
+from testbed.config import resources
+from testbed.loop.run import run_scenario
+from testbed.scenario.loading import find_scenario, load_scenario
 
 GOLDEN = Path(__file__).resolve().parent / "data" / "golden"
 SEEDS = (0, 1)

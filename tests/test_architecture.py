@@ -1,6 +1,7 @@
 """The package's shape, read from its source: configuration at the bottom of the import
-graph, no import cycles, each outside library behind its one module, and no shipped
-estimator's name outside the registry."""
+graph, no import cycles between modules, the sub-packages in layers that import only the
+layers below them, each outside library behind its one module, and no shipped estimator's
+name outside the registry."""
 
 from __future__ import annotations
 
@@ -47,10 +48,43 @@ def _all_imports(path: Path) -> set[str]:
 
 GRAPH = {name: _top_level_imports(path) for name, path in MODULES.items()}
 
+# The sub-packages (and the top-level modules) from the bottom up: each may import only those
+# before it, at the top of a module or inside a function alike. docs/development.md draws it.
+LAYERS = ("core", "config", "models", "worlds", "evaluation", "estimators", "planning", "sim",
+          "control", "scenario", "sensors", "loop", "outputs", "experiments", "plugins",
+          "cli", "__main__", "__init__")
+
+
+def _package(module: str) -> str:
+    """The layer a module belongs to: its sub-package, or itself if it is a top-level module
+    (``testbed`` itself, the front door, is ``__init__``)."""
+    parts = module.split(".")
+    return "__init__" if len(parts) == 1 else parts[1]
+
+
+def _package_imports() -> dict[str, set[tuple[str, str]]]:
+    """Layer -> the (layer, importing module) pairs it imports, anywhere in its modules."""
+    found: dict[str, set[tuple[str, str]]] = {}
+    for name, path in MODULES.items():
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            targets = []
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                targets = [node.module] if node.module != "testbed" else [
+                    f"testbed.{a.name}" for a in node.names if f"testbed.{a.name}" in MODULES]
+            for target in targets:
+                if target.startswith("testbed.") and _package(target) != _package(name):
+                    found.setdefault(_package(name), set()).add((_package(target), name))
+    return found
+
+
+PACKAGE_GRAPH = _package_imports()
+
 
 def test_configuration_types_import_nothing_of_the_package():
-    assert GRAPH["testbed.config"] == set()
-    assert not {m for m in _all_imports(MODULES["testbed.config"]) if m == "testbed"}
+    assert GRAPH["testbed.config.types"] == set()
+    assert not {m for m in _all_imports(MODULES["testbed.config.types"]) if m == "testbed"}
 
 
 def test_there_are_no_import_cycles():
@@ -71,16 +105,16 @@ def test_there_are_no_import_cycles():
         visit(module, [])
 
 
-@pytest.mark.parametrize("library, home", [("rerun", {"testbed.recording"}),
-                                           ("ompl", {"testbed.planning"}),
-                                           ("pybullet", {"testbed.physics"})])
+@pytest.mark.parametrize("library, home", [("rerun", {"testbed.outputs.recording"}),
+                                           ("ompl", {"testbed.planning.ompl"}),
+                                           ("pybullet", {"testbed.sim.physics"})])
 def test_each_outside_library_is_behind_its_one_module(library, home):
     users = {name for name, path in MODULES.items() if library in _all_imports(path)}
     assert users == home
 
 
 def test_no_shipped_estimator_is_named_outside_the_registry_and_its_own_package():
-    allowed = {"testbed.registry", "testbed.estimators"}
+    allowed = {"testbed.config.registry", "testbed.estimators"}
     for name, path in MODULES.items():
         if name in allowed:
             continue
@@ -89,11 +123,31 @@ def test_no_shipped_estimator_is_named_outside_the_registry_and_its_own_package(
         assert not literals & SHIPPED_ESTIMATORS, (name, literals & SHIPPED_ESTIMATORS)
 
 
+def test_every_sub_package_has_its_layer():
+    assert {_package(name) for name in MODULES} == set(LAYERS)
+
+
+def test_each_layer_imports_only_the_layers_below_it():
+    upward = sorted(f"{module} ({layer}) imports {target}"
+                    for layer, imports in PACKAGE_GRAPH.items() for target, module in imports
+                    if LAYERS.index(target) >= LAYERS.index(layer))
+    assert not upward
+
+
+def test_the_layer_check_finds_an_import_upwards():
+    PACKAGE_GRAPH.setdefault("worlds", set()).add(("planning", "testbed.worlds.generate"))
+    try:
+        with pytest.raises(AssertionError):
+            test_each_layer_imports_only_the_layers_below_it()
+    finally:
+        PACKAGE_GRAPH["worlds"].discard(("planning", "testbed.worlds.generate"))
+
+
 def test_the_cycle_check_finds_a_cycle():
     # the check above must be able to fail: two modules importing each other
-    GRAPH["testbed.config"].add("testbed.scenario")
+    GRAPH["testbed.config.types"].add("testbed.scenario.loading")
     try:
         with pytest.raises(pytest.fail.Exception, match="import cycle"):
             test_there_are_no_import_cycles()
     finally:
-        GRAPH["testbed.config"].discard("testbed.scenario")
+        GRAPH["testbed.config.types"].discard("testbed.scenario.loading")

@@ -8,7 +8,7 @@ import textwrap
 
 import pytest
 
-from testbed.cli import main
+from testbed.cli.main import main
 
 GOOD_WORLD = """
 [bounds]
@@ -294,8 +294,8 @@ def test_the_command_loads_the_simulation_only_once_it_runs():
     import subprocess
     import sys
 
-    loaded = subprocess.run([sys.executable, "-c", "import sys, testbed.cli; print("
-                             "[m for m in ('numpy', 'pybullet', 'testbed.run') "
+    loaded = subprocess.run([sys.executable, "-c", "import sys, testbed.cli.main; print("
+                             "[m for m in ('numpy', 'pybullet', 'testbed.loop.run') "
                              "if m in sys.modules])"], capture_output=True, text=True,
                             check=True).stdout.strip()
     assert loaded == "[]"
@@ -335,7 +335,7 @@ def test_a_name_too_long_to_write_is_one_line(write, capsys, tmp_path):
 
 
 def test_a_file_that_cannot_be_made_names_itself_not_its_temporary(tmp_path):
-    from testbed.export import write_json
+    from testbed.outputs.export import write_json
 
     (tmp_path / "plain").write_text("a file, not a folder")
     target = tmp_path / "plain" / "r.json"
@@ -347,7 +347,7 @@ def test_a_file_that_cannot_be_made_names_itself_not_its_temporary(tmp_path):
 def test_numbers_that_are_not_finite_are_written_as_null(tmp_path):
     import json
 
-    from testbed.export import write_json
+    from testbed.outputs.export import write_json
 
     target = tmp_path / "r.json"
     write_json(target, {"a": float("nan"), "b": [float("inf"), 1.5, 2], "c": {"d": -1e400}})

@@ -11,12 +11,13 @@ import textwrap
 import numpy as np
 import pytest
 
-from testbed import calibrate, models
-from testbed.calibration_file import read_calibration
-from testbed.cli import main
+from testbed import models
+from testbed.cli.main import main
+from testbed.config.resources import data_dir, shipped_names
 from testbed.estimators.common import WheelNoise
-from testbed.resources import data_dir, shipped_names
-from testbed.scenario import calibration_named, find_scenario, load_scenario
+from testbed.experiments import calibrate
+from testbed.scenario.calibration_file import read_calibration
+from testbed.scenario.loading import calibration_named, find_scenario, load_scenario
 
 NOMINAL_RADIUS, NOMINAL_BASE = 0.015, 0.05
 
@@ -185,7 +186,7 @@ def test_calibrate_s_bad_arguments_are_one_line(capsys, argv, problem):
 
 
 def test_calibrate_s_help_gives_its_default_number_of_robots(capsys):
-    from testbed.calibrate import DEFAULT_RUNS
+    from testbed.experiments.calibrate import DEFAULT_RUNS
 
     with pytest.raises(SystemExit):
         main(["calibrate", "--help"])
@@ -231,8 +232,8 @@ def test_the_shipped_calibrations_are_what_testbed_calibrate_shipped_makes():
 
 
 def test_the_calibration_s_radii_scale_the_encoders_and_its_bias_comes_off_the_lidar():
-    from testbed.config import Kinematics
-    from testbed.run import run_scenario
+    from testbed.config.types import Kinematics
+    from testbed.loop.run import run_scenario
 
     scenario = load_scenario(find_scenario("paper"), calibrated=False)
     scenario = dataclasses.replace(scenario, duration_s=1.0)

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from testbed.cli import main
-from testbed.scenario import load_scenario
+from testbed.cli.main import main
+from testbed.scenario.loading import load_scenario
 
 from .conftest import DATA
 

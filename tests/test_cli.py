@@ -12,11 +12,11 @@ import time
 import numpy as np
 import pytest
 
-from testbed.cli import main, status_line
-from testbed.errors import Interrupted
-from testbed.export import read_tum
-from testbed.metrics import error_summary
-from testbed.run import Status
+from testbed.cli.main import main, status_line
+from testbed.core.errors import Interrupted
+from testbed.evaluation.metrics import error_summary
+from testbed.loop.run import Status
+from testbed.outputs.export import read_tum
 
 from .conftest import DATA, RERUN, recording_entities
 
@@ -175,7 +175,7 @@ def test_list_names_the_shipped_files_and_every_component(capsys):
 
 
 def test_progress_tells_the_planning_then_the_distance_along_the_route(tmp_path):
-    from testbed.jobs import run_job
+    from testbed.cli.jobs import run_job
 
     planned = tmp_path / "planned.toml"  # short.toml, its route planned
     planned.write_text((DATA / "short.toml").read_text().replace("waypoints = [[1.6, 0.4]]\n",
@@ -201,7 +201,7 @@ def test_progress_tells_the_planning_then_the_distance_along_the_route(tmp_path)
 
 
 def test_an_interrupted_run_leaves_a_valid_recording_up_to_then(tmp_path):
-    from testbed.jobs import run_job
+    from testbed.cli.jobs import run_job
 
     def interrupt_at_two_seconds(status: Status) -> None:
         if status.t >= 2.0:
@@ -224,12 +224,12 @@ def test_an_interrupted_run_leaves_a_valid_recording_up_to_then(tmp_path):
 
 
 def test_an_interrupt_is_one_line_naming_what_it_kept(monkeypatch, capsys):
-    import testbed.jobs
+    import testbed.cli.jobs
 
     def interrupted(*args, **kwargs):
         raise Interrupted("the recording up to then is in cut.rrd")
 
-    monkeypatch.setattr(testbed.jobs, "run_job", interrupted)
+    monkeypatch.setattr(testbed.cli.jobs, "run_job", interrupted)
     assert main(["run", "paper", "--quiet"]) == 130
     assert capsys.readouterr().err == ("testbed: interrupted; the recording up to then is in "
                                        "cut.rrd\n")
@@ -243,7 +243,7 @@ def test_a_second_signal_while_the_first_is_handled_is_ignored(monkeypatch, caps
                                                                code, said):
     import os
 
-    import testbed.jobs
+    import testbed.cli.jobs
 
     finished = []
 
@@ -258,7 +258,7 @@ def test_a_second_signal_while_the_first_is_handled_is_ignored(monkeypatch, caps
             raise Interrupted("the recording up to then is in cut.rrd") from None
 
     before = {each: signal.getsignal(each) for each in (signal.SIGINT, signal.SIGTERM)}
-    monkeypatch.setattr(testbed.jobs, "run_job", run_job)
+    monkeypatch.setattr(testbed.cli.jobs, "run_job", run_job)
     assert main(["run", "paper", "--quiet"]) == code
     assert finished == [True]
     assert capsys.readouterr().err == said + "the recording up to then is in cut.rrd\n"

@@ -15,12 +15,12 @@ import numpy as np
 import pytest
 
 from testbed import models
-from testbed.config import ProcessNoiseConfig
+from testbed.config.registry import DEFAULT_ESTIMATORS
+from testbed.config.types import ProcessNoiseConfig
+from testbed.evaluation.metrics import nees
+from testbed.experiments.sweep import anees_test
 from testbed.loop.estimation import build_estimators, initial_estimate, input_noise
-from testbed.metrics import nees
-from testbed.registry import DEFAULT_ESTIMATORS
-from testbed.scenario import find_scenario, load_scenario
-from testbed.sweep import anees_test
+from testbed.scenario.loading import find_scenario, load_scenario
 
 from .test_estimators import DT, L, landmark_measurement
 

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from testbed import models
-from testbed.config import FollowerParams
-from testbed.control import ControllerSetup, WaypointFollower
-from testbed.geometry import distance_to_polyline
+from testbed.config.types import FollowerParams
+from testbed.control.follower import ControllerSetup, WaypointFollower
+from testbed.core.geometry import distance_to_polyline
 
 DT = 0.02  # [s]
 L = 0.05  # [m]

@@ -12,8 +12,8 @@ import math
 import numpy as np
 import pytest
 
-from testbed.cspace import REACH, ConfigurationSpace
-from testbed.footprint import Circle, Footprint, Rectangle
+from testbed.planning.cspace import REACH, ConfigurationSpace
+from testbed.worlds.footprint import Circle, Footprint, Rectangle
 
 # Bounds that are not a whole number of cells, an oriented rectangle, a circle and a 2 mm wall
 # (much thinner than any grid used here).

@@ -11,14 +11,14 @@ import numpy as np
 import pytest
 
 from testbed import models
-from testbed.config import WHEELS, Fault, WatchdogConfig
-from testbed.faults import kidnapped_pose, lidar_bias, spurious_returns, stalled_wheels
+from testbed.config.types import WHEELS, Fault, WatchdogConfig
+from testbed.evaluation.metrics import recovery_time
+from testbed.evaluation.summary import RunSummary
+from testbed.loop.run import run_scenario
 from testbed.loop.watchdog import Relocaliser, Watchdog, best_prior_nis, compose
-from testbed.metrics import recovery_time
 from testbed.models import RANGE_BEARING, Measurement
-from testbed.run import run_scenario
-from testbed.scenario import find_scenario, load_scenario
-from testbed.summary import RunSummary
+from testbed.scenario.loading import find_scenario, load_scenario
+from testbed.sim.faults import kidnapped_pose, lidar_bias, spurious_returns, stalled_wheels
 
 from .conftest import DATA
 

@@ -13,9 +13,9 @@ from typing import Any
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from testbed.errors import TestbedError
-from testbed.scenario import load_scenario
-from testbed.world import load_world
+from testbed.core.errors import TestbedError
+from testbed.scenario.loading import load_scenario
+from testbed.worlds.loading import load_world
 
 from .conftest import DATA
 
@@ -209,7 +209,7 @@ def maps(draw) -> tuple[dict[str, Any], bytes]:
 def test_any_map_imports_or_fails_with_one_line(tmp_path_factory, case):
     import yaml
 
-    from testbed.jobs import import_map_job
+    from testbed.cli.jobs import import_map_job
 
     document, image = case
     folder = tmp_path_factory.mktemp("map")

@@ -11,11 +11,11 @@ import skfuzzy
 from skfuzzy import control
 
 from testbed import models
-from testbed.config import FuzzyParams
+from testbed.config.types import FuzzyParams
 from testbed.estimators import fuzzy_system
 from testbed.estimators.fuzzy import MamdaniFIS, Trapezoid
 from testbed.loop.estimation import build_estimators
-from testbed.scenario import find_scenario, load_scenario
+from testbed.scenario.loading import find_scenario, load_scenario
 
 from .test_estimators import DT, LANDMARKS, L, landmark_measurement
 

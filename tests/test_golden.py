@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from testbed.estimators.ekf import EKF
-from testbed.run import run_scenario
-from testbed.scenario import find_scenario, load_scenario
-from testbed.sweep import sweep
+from testbed.experiments.sweep import sweep
+from testbed.loop.run import run_scenario
+from testbed.scenario.loading import find_scenario, load_scenario
 
 from .conftest import shipped_run
 from .golden import CHAOTIC, RTOL, cases, differences, golden_path, without_timing

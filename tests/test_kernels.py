@@ -13,12 +13,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from testbed.config import DEFAULT_PROCESS_NOISE, ProcessNoiseConfig
+from testbed.config.types import DEFAULT_PROCESS_NOISE, ProcessNoiseConfig
 from testbed.loop.estimation import build_estimators
+from testbed.loop.run import run_scenario
 from testbed.loop.sensing import lidar_noise
 from testbed.models import wrap_angle
-from testbed.run import run_scenario
-from testbed.scenario import load_scenario
+from testbed.scenario.loading import load_scenario
 
 from .conftest import DATA
 

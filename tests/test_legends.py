@@ -1,12 +1,12 @@
-"""A plot's legend covers none of its data: where :mod:`testbed.legends` puts it, and the run's
-recording's plots (:func:`testbed.recording.plot_legends`)."""
+"""A plot's legend covers none of its data: where :mod:`testbed.outputs.legends` puts it, and
+the run's recording's plots (:func:`testbed.outputs.recording.plot_legends`)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from testbed.legends import (
+from testbed.outputs.legends import (
     LEGEND_CHAR_PX,
     LEGEND_MARKER_PX,
     LEGEND_PADDING_PX,
@@ -101,9 +101,9 @@ def test_many_random_plots_never_have_data_under_their_legend():
 
 
 def test_the_run_s_plots_share_one_time_axis_and_no_legend_covers_data():
-    from testbed.recording import plot_legends
-    from testbed.run import run_scenario
-    from testbed.scenario import load_scenario
+    from testbed.loop.run import run_scenario
+    from testbed.outputs.recording import plot_legends
+    from testbed.scenario.loading import load_scenario
 
     from .conftest import DATA
 

@@ -9,15 +9,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from testbed.cli import main
-from testbed.mapworld import (
+from testbed.cli.main import main
+from testbed.worlds.from_map import (
     blocked_cells,
     clearance_map,
     grid_world,
     place_landmarks,
     rectangles,
 )
-from testbed.occupancy import OCCUPIED, UNKNOWN, classify, read_map
+from testbed.worlds.occupancy import OCCUPIED, UNKNOWN, classify, read_map
 
 from .conftest import recording_entities
 

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from testbed import models
-from testbed.footprint import Circle, Footprint, Rectangle, world_footprint
-from testbed.geometry import distance_to_polyline
-from testbed.scenario import find_scenario, load_scenario
+from testbed.core.geometry import distance_to_polyline
+from testbed.scenario.loading import find_scenario, load_scenario
+from testbed.worlds.footprint import Circle, Footprint, Rectangle, world_footprint
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -10,8 +10,7 @@ from itertools import pairwise
 import numpy as np
 import pytest
 
-from testbed.footprint import Circle, Footprint, Rectangle
-from testbed.metrics import (
+from testbed.evaluation.metrics import (
     nis_consistency,
     path_curvature,
     path_jerk,
@@ -19,7 +18,7 @@ from testbed.metrics import (
     rpe_pairs,
     rpe_rmse,
 )
-from testbed.visibility import (
+from testbed.planning.visibility import (
     TOLERANCE,
     _free_points,
     _point_segment_distance,
@@ -28,6 +27,7 @@ from testbed.visibility import (
     shortest_path,
     shortest_route,
 )
+from testbed.worlds.footprint import Circle, Footprint, Rectangle
 
 
 def _evo_trajectories() -> tuple[np.ndarray, np.ndarray]:
@@ -159,7 +159,7 @@ def test_the_graph_s_pruned_checks_are_the_full_checks():
 def test_the_common_tangents_in_small_batches_make_the_same_graph(monkeypatch):
     """The common tangents of the circle pairs are made and tested a batch of pairs at a time:
     however small the batches, the shortest paths are the same, to the bit."""
-    import testbed.visibility as visibility
+    import testbed.planning.visibility as visibility
 
     rng = np.random.default_rng(7)
     circles = tuple(Circle((float(rng.uniform(0.5, 5.5)), float(rng.uniform(0.5, 3.5))),
@@ -179,7 +179,7 @@ def test_the_common_tangents_in_small_batches_make_the_same_graph(monkeypatch):
 def test_a_run_reports_how_it_drove_against_the_shortest_path(tmp_path):
     import json
 
-    from testbed.cli import main
+    from testbed.cli.main import main
 
     from .conftest import DATA
 

@@ -11,12 +11,12 @@ import statistics
 import numpy as np
 import pytest
 
-from testbed.config import DEFAULT_PHYSICS_HZ
-from testbed.manoeuvres import odometry_in_loop, route_error, with_physics_rate
-from testbed.run import run_scenario
-from testbed.scenario import load_scenario
+from testbed.config.types import DEFAULT_PHYSICS_HZ
+from testbed.experiments.manoeuvres import odometry_in_loop, route_error, with_physics_rate
+from testbed.loop.run import run_scenario
+from testbed.scenario.loading import load_scenario
 from testbed.sensors.lidar import Lidar
-from testbed.sim import Simulation
+from testbed.sim.simulation import Simulation
 
 from .conftest import DATA
 from .test_sensors import WALL_AHEAD

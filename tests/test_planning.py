@@ -13,17 +13,17 @@ import sys
 import numpy as np
 import pytest
 
-from testbed import registry, resources
-from testbed.cli import main
-from testbed.cspace import ConfigurationSpace
-from testbed.footprint import Circle, Footprint, Rectangle, world_footprint
-from testbed.geometry import path_length
+from testbed.cli.main import main
+from testbed.config import registry, resources
+from testbed.config.registry import PLANNERS
+from testbed.core.geometry import path_length
 from testbed.loop.navigation import configuration_space
-from testbed.planning import TAUT_SLACK, PlannerSetup, plan_seed, pull_taut
-from testbed.registry import PLANNERS
-from testbed.run import run_scenario
-from testbed.scenario import find_scenario, load_scenario
-from testbed.visibility import shortest_path_length
+from testbed.loop.run import run_scenario
+from testbed.planning.cspace import ConfigurationSpace
+from testbed.planning.ompl import TAUT_SLACK, PlannerSetup, plan_seed, pull_taut
+from testbed.planning.visibility import shortest_path_length
+from testbed.scenario.loading import find_scenario, load_scenario
+from testbed.worlds.footprint import Circle, Footprint, Rectangle, world_footprint
 
 from .test_cli import recording_entities
 

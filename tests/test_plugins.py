@@ -14,11 +14,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from testbed.cli import main
-from testbed.registry import ESTIMATORS
-from testbed.run import run_scenario
-from testbed.scenario import load_scenario
-from testbed.sweep import sweep
+from testbed.cli.main import main
+from testbed.config.registry import ESTIMATORS
+from testbed.experiments.sweep import sweep
+from testbed.loop.run import run_scenario
+from testbed.scenario.loading import load_scenario
 
 from .test_cli import recording_entities
 
@@ -164,8 +164,8 @@ def test_a_script_registers_an_estimator_by_name(write):
 SLOW_CONTROLLER = '''
 from dataclasses import dataclass, replace
 
-from testbed.config import FollowerParams
-from testbed.control import WaypointFollower
+from testbed.config.types import FollowerParams
+from testbed.control.follower import WaypointFollower
 from testbed.plugins import param
 
 
@@ -317,7 +317,7 @@ class Unmapped(NoPlan):
 
 class EmptyPlan(NoPlan):
     def plan(self, start, goal, seed):
-        from testbed.planning import Plan
+        from testbed.planning.ompl import Plan
 
         return Plan(path=[[0.5, float("nan")]])
 '''
@@ -365,7 +365,7 @@ PLUGIN_CASES = {
                                  "does not meet the planner protocol: it has no plan()"),
     "a planner that returns no plan": ('[planner]\nclass = "filters:NoPlan"\n', "planner",
                                        "NoPlan's plan() returned NoneType, not a "
-                                       "testbed.planning.Plan"),
+                                       "testbed.planning.ompl.Plan"),
     "a planner whose path is not finite": ('[planner]\nclass = "filters:EmptyPlan"\n',
                                            "planner", "EmptyPlan's plan() returned a path with a "
                                            "point that is not finite"),

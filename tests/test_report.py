@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from testbed.report import summary_table, sweep_table
-from testbed.summary import (
+from testbed.evaluation.summary import (
     Comparison,
     DiagnosticSummary,
     EstimatorSummary,
@@ -18,6 +17,7 @@ from testbed.summary import (
     SweepEstimatorSummary,
     SweepSummary,
 )
+from testbed.outputs.report import summary_table, sweep_table
 
 
 def estimator(rmse: float, **extra) -> EstimatorSummary:

@@ -8,11 +8,11 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from testbed import resources
-from testbed.config import NOMINAL_ROBOT, RobotDeviation
-from testbed.physics import pybullet
-from testbed.sim import Simulation
-from testbed.variation import varied_urdf
+from testbed.config import resources
+from testbed.config.types import NOMINAL_ROBOT, RobotDeviation
+from testbed.sim.physics import pybullet
+from testbed.sim.simulation import Simulation
+from testbed.sim.variation import varied_urdf
 
 
 def test_wheel_base_measured_from_joint_frames_is_five_centimetres(make_scenario):

@@ -10,7 +10,7 @@ import pytest
 from testbed import models
 from testbed.sensors.encoders import WheelEncoders
 from testbed.sensors.lidar import Lidar
-from testbed.sim import Simulation
+from testbed.sim.simulation import Simulation
 
 LIDAR_X = 0.022  # [m] the lidar sits this far ahead of the axle (see assets/urdf/diffbot.urdf)
 

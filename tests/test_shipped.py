@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from testbed import resources
-from testbed.expect import check
-from testbed.scenario import find_scenario, load_scenario
+from testbed.config import resources
+from testbed.evaluation.expect import check
+from testbed.scenario.loading import find_scenario, load_scenario
 
 from .conftest import shipped_run
 

@@ -9,9 +9,9 @@ import statistics
 import numpy as np
 import pytest
 
-from testbed.manoeuvres import odometry_in_loop, route_error, spin_error
-from testbed.run import run_scenario
-from testbed.scenario import find_scenario, load_scenario
+from testbed.experiments.manoeuvres import odometry_in_loop, route_error, spin_error
+from testbed.loop.run import run_scenario
+from testbed.scenario.loading import find_scenario, load_scenario
 
 from .conftest import DATA
 

@@ -8,11 +8,11 @@ import json
 import numpy as np
 import pytest
 
-from testbed import sweep as sweep_module
-from testbed.cli import main
-from testbed.errors import TestbedError
-from testbed.scenario import find_scenario
-from testbed.sweep import anees_test, sweep
+from testbed.cli.main import main
+from testbed.core.errors import TestbedError
+from testbed.experiments import sweep as sweep_module
+from testbed.experiments.sweep import anees_test, sweep
+from testbed.scenario.loading import find_scenario
 
 from .golden import without_timing
 
@@ -143,8 +143,8 @@ def test_sweep_arguments_are_checked(capsys, tmp_path):
 
 
 def test_the_faukf_r_follows_a_noise_burst_up_and_back_down():
-    from testbed.run import run_scenario
-    from testbed.scenario import load_scenario
+    from testbed.loop.run import run_scenario
+    from testbed.scenario.loading import load_scenario
 
     result = run_scenario(load_scenario(find_scenario("noise_burst")), seed=0)
     trace = result.diagnostics["faukf"]["r_trace"]

@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 from scipy.ndimage import label
 
-from testbed.cli import main
-from testbed.footprint import world_footprint
-from testbed.scenario import load_scenario
-from testbed.visibility import shortest_path
-from testbed.world import world_from_document
-from testbed.worldgen import KINDS, ROBOT_CLEARANCE, endpoints, generate, world_document
+from testbed.cli.main import main
+from testbed.planning.visibility import shortest_path
+from testbed.scenario.loading import load_scenario
+from testbed.worlds.footprint import world_footprint
+from testbed.worlds.generate import KINDS, ROBOT_CLEARANCE, endpoints, generate, world_document
+from testbed.worlds.loading import world_from_document
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -120,7 +120,7 @@ def test_a_sweep_can_draw_a_world_per_seed(tmp_path, capsys):
 
 
 def test_a_world_written_to_a_long_or_odd_file_name_takes_a_name_a_world_may_have(tmp_path):
-    from testbed.world import load_world
+    from testbed.worlds.loading import load_world
 
     out = tmp_path / ("m" * 150 + "\t.toml")
     assert main(["worlds", "generate", "--kind", "maze", "--out", str(out)]) == 0

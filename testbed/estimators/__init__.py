@@ -1,4 +1,4 @@
-"""State estimators, and the factories through which the registry (:mod:`testbed.registry`)
+"""State estimators, and the factories through which the registry (:mod:`testbed.config.registry`)
 builds the shipped ones, exactly as it builds a plug-in's: ``factory(setup)`` or
 ``factory(setup, params)``.
 
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from testbed.config import FuzzyParams, SageHusaParams
+from testbed.config.types import FuzzyParams, SageHusaParams
 from testbed.estimators.adapt import FuzzyAdaptation, SageHusaAdaptation
 from testbed.estimators.base import Estimator, EstimatorSetup
 from testbed.estimators.ekf import EKF

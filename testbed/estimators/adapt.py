@@ -7,9 +7,9 @@ from collections import deque
 
 import numpy as np
 
+from testbed.core.linalg import mahalanobis2
 from testbed.estimators.common import Array
 from testbed.estimators.fuzzy import MamdaniFIS
-from testbed.linalg import mahalanobis2
 
 
 def diagonal_within(R: Array, low: list[float], high: list[float]) -> bool:

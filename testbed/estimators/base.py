@@ -9,7 +9,7 @@ FAUKF: its degree of match, alpha and tr(R)); the recording, the results and the
 every key. ``updates`` and ``rejected`` count the measurement items used and gated out.
 
 The run builds each estimator through its factory, ``factory(setup)`` or
-``factory(setup, params)`` (:mod:`testbed.registry`), with an :class:`EstimatorSetup`.
+``factory(setup, params)`` (:mod:`testbed.config.registry`), with an :class:`EstimatorSetup`.
 """
 
 from __future__ import annotations
@@ -20,7 +20,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from testbed import models
-from testbed.config import SigmaPointsConfig
+from testbed.config.types import SigmaPointsConfig
+from testbed.core.palette import Colour
 from testbed.estimators.common import (
     Array,
     MotionJacobians,
@@ -29,7 +30,6 @@ from testbed.estimators.common import (
     sound_covariance,
 )
 from testbed.models import Measurement
-from testbed.palette import Colour
 
 
 @dataclass(frozen=True)

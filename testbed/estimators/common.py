@@ -11,7 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.stats import chi2
 
-from testbed.linalg import floor_eigenvalues
+from testbed.core.linalg import floor_eigenvalues
 
 Array = NDArray[np.float64]
 MotionModel = Callable[[Array, Array, float], Array]

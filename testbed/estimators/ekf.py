@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from testbed import palette
+from testbed.core import palette
+from testbed.core.linalg import mahalanobis2
 from testbed.estimators.common import (
     Array,
     MotionJacobians,
@@ -17,7 +18,6 @@ from testbed.estimators.common import (
     sound_covariance,
 )
 from testbed.estimators.odometry import Odometry
-from testbed.linalg import mahalanobis2
 from testbed.models import Measurement, wrap
 
 

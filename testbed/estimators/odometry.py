@@ -3,7 +3,7 @@ covariance carried along as an EKF's would be."""
 
 from __future__ import annotations
 
-from testbed import palette
+from testbed.core import palette
 from testbed.estimators import kernels
 from testbed.estimators.base import Estimator
 from testbed.estimators.common import (

@@ -17,7 +17,8 @@ from typing import Protocol
 
 import numpy as np
 
-from testbed import palette
+from testbed.core import palette
+from testbed.core.linalg import mahalanobis2
 from testbed.estimators import kernels
 from testbed.estimators.base import Estimator
 from testbed.estimators.common import (
@@ -30,7 +31,6 @@ from testbed.estimators.common import (
     gate_threshold,
     sound_covariance,
 )
-from testbed.linalg import mahalanobis2
 from testbed.models import RANGE_BEARING, Measurement, circular_mean, wrap_angle
 
 

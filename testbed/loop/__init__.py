@@ -1,4 +1,4 @@
-"""The closed loop, as stages with one job each; :func:`testbed.run.run_scenario` calls them
+"""The closed loop, as stages with one job each; :func:`testbed.loop.run.run_scenario` calls them
 in turn every control tick.
 
 - :mod:`~testbed.loop.sensing`: the sensors, each at its own rate (encoders, lidar, noise);

@@ -1,5 +1,5 @@
 """The actuation and monitoring stage: wheel commands, the physics steps between control
-ticks, the robot's faults (a stalled motor, a kidnap: :mod:`testbed.faults`), and what only
+ticks, the robot's faults (a stalled motor, a kidnap: :mod:`testbed.sim.faults`), and what only
 the simulator knows: the true pose, contacts and tilt."""
 
 from __future__ import annotations
@@ -10,12 +10,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from testbed.errors import ConfigError
-from testbed.faults import kidnapped_pose, stalled_wheels
-from testbed.footprint import world_footprint
-from testbed.geometry import yaw_from_quaternion
-from testbed.robot import tilt_angle
-from testbed.sim import Simulation
+from testbed.core.errors import ConfigError
+from testbed.core.geometry import yaw_from_quaternion
+from testbed.sim.faults import kidnapped_pose, stalled_wheels
+from testbed.sim.robot import tilt_angle
+from testbed.sim.simulation import Simulation
+from testbed.worlds.footprint import world_footprint
 
 Array = NDArray[np.float64]
 

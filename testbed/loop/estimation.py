@@ -16,9 +16,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from testbed import models, registry
-from testbed.config import ComponentSpec, EstimatorsConfig, ProcessNoiseConfig, WatchdogConfig
-from testbed.errors import ConfigError
+from testbed import models
+from testbed.config import registry
+from testbed.config.types import ComponentSpec, EstimatorsConfig, ProcessNoiseConfig, WatchdogConfig
+from testbed.core.errors import ConfigError
+from testbed.core.streams import stream
 from testbed.estimators.base import EstimatorSetup
 from testbed.estimators.common import (
     Friction,
@@ -30,8 +32,7 @@ from testbed.estimators.common import (
     process_covariance,
 )
 from testbed.loop.watchdog import Relocaliser, Watchdog, best_prior_nis
-from testbed.sensors import Reading
-from testbed.streams import stream
+from testbed.sensors.base import Reading
 
 Array = NDArray[np.float64]
 

@@ -21,14 +21,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from testbed import registry
-from testbed.config import Scenario
-from testbed.control import ControllerSetup
-from testbed.cspace import ConfigurationSpace
-from testbed.errors import ConfigError
-from testbed.footprint import Footprint, placement_problem, world_footprint
-from testbed.geometry import distance_to_polyline, path_length
-from testbed.planning import Plan, PlannerSetup, plan_seed
+from testbed.config import registry
+from testbed.config.types import Scenario
+from testbed.control.follower import ControllerSetup
+from testbed.core.errors import ConfigError
+from testbed.core.geometry import distance_to_polyline, path_length
+from testbed.planning.cspace import ConfigurationSpace
+from testbed.planning.ompl import Plan, PlannerSetup, plan_seed
+from testbed.worlds.footprint import Footprint, placement_problem, world_footprint
 
 Array = NDArray[np.float64]
 
@@ -99,7 +99,7 @@ def plan_problem(plan: Any) -> str | None:
     """What is wrong with what a planner returned, if it is not a Plan whose path is one or
     more finite points (n, 2); None if nothing is."""
     if not isinstance(plan, Plan):
-        return f"{type(plan).__name__}, not a testbed.planning.Plan"
+        return f"{type(plan).__name__}, not a testbed.planning.ompl.Plan"
     try:
         path = np.asarray(plan.path, dtype=float)
     except (TypeError, ValueError):

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from testbed.config import Scenario
-from testbed.sensors import Reading, Sensor
+from testbed.config.types import Scenario
+from testbed.core.streams import stream
+from testbed.sensors.base import Reading, Sensor
 from testbed.sensors.encoders import WheelEncoders
 from testbed.sensors.lidar import Lidar, LidarSensor
-from testbed.sim import Simulation
-from testbed.streams import stream
+from testbed.sim.simulation import Simulation
 
 
 def lidar_noise(scenario: Scenario) -> NDArray[np.float64]:
@@ -24,7 +24,7 @@ def sensors_for(scenario: Scenario, sim: Simulation, seed: int) -> list[Sensor]:
     """The sensors of a run, in the order they are read each tick: the wheel encoders every
     tick, the lidar every ``ticks_per_scan`` ticks, its noise from the run's sensor stream. The
     encoders' radii and the lidar's bias correction are the estimators' (a calibration's); the
-    scenario's faults act on both (:mod:`testbed.faults`)."""
+    scenario's faults act on both (:mod:`testbed.sim.faults`)."""
     lidar = Lidar(sim.client, sim.robot, sim.scene, scenario.lidar)
     config = scenario.estimators
     radii = config.kinematics.radii(sim.robot.nominal.wheel_radius)

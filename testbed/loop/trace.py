@@ -1,5 +1,5 @@
 """The trace of a run: each control tick's rows, gathered into the :class:`RunResult`, whose
-:class:`~testbed.summary.RunSummary` is built here and nowhere else."""
+:class:`~testbed.evaluation.summary.RunSummary` is built here and nowhere else."""
 
 from __future__ import annotations
 
@@ -12,15 +12,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from testbed import palette
-from testbed.config import WHEELS, Scenario, World
-from testbed.cspace import ConfigurationSpace
-from testbed.footprint import world_footprint
-from testbed.geometry import path_length
-from testbed.loop.actuation import Actuation, Kidnap, TruthSample
-from testbed.loop.estimation import DiagnosticSeries, Estimation, Relocalisation, diagnostics_of
-from testbed.loop.navigation import Navigation, PlanRecord
-from testbed.metrics import (
+from testbed.config.types import WHEELS, Scenario, World
+from testbed.core import palette
+from testbed.core.geometry import path_length
+from testbed.evaluation.metrics import (
     error_summary,
     nees,
     nis_consistency,
@@ -29,10 +24,7 @@ from testbed.metrics import (
     recovery_time,
     rpe_rmse,
 )
-from testbed.robot import Robot, RobotGeometry
-from testbed.sensors import Reading
-from testbed.sensors.lidar import ScanRecord
-from testbed.summary import (
+from testbed.evaluation.summary import (
     DiagnosticSummary,
     EstimatorSummary,
     FaultSummary,
@@ -42,7 +34,15 @@ from testbed.summary import (
     RobotSummary,
     RunSummary,
 )
-from testbed.visibility import shortest_route
+from testbed.loop.actuation import Actuation, Kidnap, TruthSample
+from testbed.loop.estimation import DiagnosticSeries, Estimation, Relocalisation, diagnostics_of
+from testbed.loop.navigation import Navigation, PlanRecord
+from testbed.planning.cspace import ConfigurationSpace
+from testbed.planning.visibility import shortest_route
+from testbed.sensors.base import Reading
+from testbed.sensors.lidar import ScanRecord
+from testbed.sim.robot import Robot, RobotGeometry
+from testbed.worlds.footprint import world_footprint
 
 Array = NDArray[np.float64]
 
@@ -213,8 +213,8 @@ def summarize(result: RunResult, estimation: Estimation, navigation: Navigation,
 def optimal_path(scenario: Scenario, robot_radius: float) -> float | None:
     """The length [m] of the shortest path a disc of the robot's radius could take from the
     start to the goal (through the waypoints, if the route is fixed) among the world's
-    obstacles and poles: exact, from a visibility graph (:mod:`testbed.visibility`); None if
-    there is none. The planner's margin plays no part: this is what no robot could beat."""
+    obstacles and poles: exact, from a visibility graph (:mod:`testbed.planning.visibility`);
+    None if there is none. The planner's margin plays no part: this is what no robot could beat."""
     stops = tuple((float(x), float(y)) for x, y in
                   (scenario.start[:2], *scenario.waypoints, scenario.goal))
     return _optimal_route(scenario.world, stops, robot_radius)

@@ -41,7 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from testbed import models
-from testbed.config import WatchdogConfig
+from testbed.config.types import WatchdogConfig
 from testbed.estimators.common import gate_threshold
 from testbed.models import Measurement
 

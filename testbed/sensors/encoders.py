@@ -7,7 +7,7 @@ With ``ticks_per_rev`` (by default 358.3: a magnetic encoder of 12 counts per mo
 revolution, both edges of both channels, on a 29.86:1 gearmotor) the angle is first quantised
 to whole encoder ticks, as a real incremental encoder counts them. No noise is added: their
 error against the true motion is the slip of the tyres, the wheels' true radii and the counts'
-quantisation. An ``encoder_freeze`` fault (:mod:`testbed.faults`) stops a wheel's encoder
+quantisation. An ``encoder_freeze`` fault (:mod:`testbed.sim.faults`) stops a wheel's encoder
 counting: it reports no motion of that wheel while the fault lasts.
 """
 
@@ -18,10 +18,10 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from testbed.config import Fault
-from testbed.faults import frozen_wheels
-from testbed.robot import Robot
-from testbed.sensors import Reading
+from testbed.config.types import Fault
+from testbed.sensors.base import Reading
+from testbed.sim.faults import frozen_wheels
+from testbed.sim.robot import Robot
 
 
 class WheelEncoders:

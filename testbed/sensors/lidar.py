@@ -35,14 +35,14 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from testbed import faults as fault_effects
-from testbed.config import Fault, Landmark, LidarConfig
-from testbed.geometry import yaw_from_quaternion
+from testbed.config.types import Fault, Landmark, LidarConfig
+from testbed.core.geometry import yaw_from_quaternion
 from testbed.models import RANGE_BEARING, Measurement, range_bearing_residual, wrap_angle
-from testbed.physics import pybullet
-from testbed.robot import RAYS_SKIP_ROBOT, Robot
-from testbed.scene import SceneBodies
-from testbed.sensors import Reading
+from testbed.sensors.base import Reading
+from testbed.sim import faults as fault_effects
+from testbed.sim.physics import pybullet
+from testbed.sim.robot import RAYS_SKIP_ROBOT, Robot
+from testbed.sim.scene import SceneBodies
 
 
 @dataclass(frozen=True)
@@ -221,7 +221,7 @@ class LidarSensor:
     later, stamped with the time the scan began, as a range-bearing measurement of the
     landmarks they name with the filters' ``R``, less the ``bias`` (range [m], bearing [rad]) a
     calibration measured. The scenario's lidar ``faults`` apply to the scans begun while they
-    are in force (:mod:`testbed.faults`), their false returns drawn from ``fault_rng``."""
+    are in force (:mod:`testbed.sim.faults`), their false returns drawn from ``fault_rng``."""
 
     name = "lidar"
 

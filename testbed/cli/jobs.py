@@ -1,0 +1,507 @@
+"""What the command line does, as library calls: run a scenario and write its outputs,
+validate worlds, record a world. Each command-line verb calls one function here."""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any, TypeVar
+
+from testbed.config import resources
+from testbed.config.fields import INTEGER_LIMIT
+from testbed.config.types import Scenario, World
+from testbed.core.errors import ConfigError, Interrupted, TestbedError
+from testbed.evaluation.summary import SweepSummary
+from testbed.experiments.sweep import sweep
+from testbed.loop.estimation import PluginStateError
+from testbed.loop.run import ClosedLoop, Progress, RunResult
+from testbed.outputs.export import TEMPORARY_NAME_EXTRA, write_json, write_trajectories
+from testbed.scenario.loading import find_scenario, load_scenario, run_name_problem
+from testbed.worlds.loading import MAX_NAME, load_world
+
+T = TypeVar("T")
+
+
+def _writing(path: Path | None, write: Callable[[], T]) -> T:
+    """Run ``write`` and return what it returns, turning an OS error into a one-line
+    TestbedError about the file."""
+    try:
+        return write()
+    except OSError as err:
+        raise TestbedError(f"{err.filename or path}: cannot write: "
+                           f"{err.strerror or err}") from None
+
+
+def check_writable(path: Path, folder: bool = False) -> None:
+    """Before anything runs: that ``path`` (a file, or with ``folder`` a directory) could be
+    written, so that a run is not lost at its end. A one-line TestbedError if not."""
+    path = Path(path)
+    too_long = _too_long_part(path, folder)
+    if too_long is not None:
+        raise TestbedError(f"{path}: cannot write: {too_long}")
+    try:
+        if not folder and path.is_dir():
+            raise TestbedError(f"{path}: cannot write: it is a directory")
+        if folder and path.exists() and not path.is_dir():
+            raise TestbedError(f"{path}: cannot write: it is a file, not a directory")
+        ancestor = path if folder and path.is_dir() else path.parent
+        while not ancestor.exists() and ancestor != ancestor.parent:
+            ancestor = ancestor.parent
+        if not ancestor.is_dir():
+            raise TestbedError(f"{path}: cannot write: {ancestor} is not a directory")
+    except OSError as err:  # a name the system refuses to look up
+        raise TestbedError(f"{path}: cannot write: {err.strerror or err}") from None
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise TestbedError(f"{path}: cannot write: {ancestor} is not writable")
+
+
+def check_distinct(outputs: dict[str, Path | None],
+                   inputs: Iterable[tuple[str, Path | None]] = ()) -> None:
+    """Before anything runs: that no two outputs (by flag) are one file and that no output is
+    one of the ``inputs`` (what each is, and its path), so that no file is lost to another. A
+    one-line TestbedError if one is."""
+    taken = {os.path.realpath(path): what for what, path in inputs if path is not None}
+    for flag, path in outputs.items():
+        if path is None:
+            continue
+        key = os.path.realpath(path)
+        if key in taken:
+            raise TestbedError(f"{flag} {path}: is {taken[key]}; each output needs a file of "
+                               "its own")
+        taken[key] = f"also {flag}'s file"
+
+
+NAME_MAX = 255  # bytes in a file name, on Linux, macOS and Windows file systems alike
+
+
+def _too_long_part(path: Path, folder: bool) -> str | None:
+    """What is wrong if a part of ``path`` is a name too long for the file system, or a file's
+    name leaves no room for the temporary name it is first written under; else None."""
+    for part in path.parts[:-1] if not folder else path.parts:
+        if len(os.fsencode(part)) > NAME_MAX:
+            return f"a folder's name is longer than {NAME_MAX} bytes"
+    room = NAME_MAX - TEMPORARY_NAME_EXTRA  # it is written under a temporary name first
+    if not folder and len(os.fsencode(path.name)) > room:
+        return f"the file's name is longer than the {room} bytes it may have here"
+    return None
+
+
+def default_json_path(scenario_name: str, seed: int) -> Path:
+    return Path("results") / f"{scenario_name}-seed{seed}.json"
+
+
+def run_job(scenario: str | None, seed: int | None = None, record: Path | None = None,
+            json_path: Path | None = None, tum_dir: Path | None = None,
+            progress: Progress | None = None, csv_path: Path | None = None,
+            viewer: str | None = None) -> tuple[RunResult, Path]:
+    """Load a scenario (shipped name or path; None: the default), run it, and write the
+    results JSON (default ``results/NAME-seedN.json``), the TUM trajectories and the per-step
+    CSV. The recording (to the file ``record``, to the viewer at the gRPC URL ``viewer``, or
+    both) streams while the run runs; a run that fails or is interrupted leaves it valid up
+    to that point. Returns the result and where the JSON went."""
+    if seed is not None and not 0 <= seed < INTEGER_LIMIT:
+        raise TestbedError(f"--seed: must be a non-negative integer below 2^63, not {seed}")
+    loaded = load_scenario(find_scenario(scenario))
+    json_path = json_path or default_json_path(loaded.name,
+                                               loaded.seed if seed is None else seed)
+    for path, folder in ((json_path, False), (record, False), (csv_path, False),
+                         (tum_dir, True)):
+        if path is not None:
+            check_writable(path, folder)
+    check_distinct({"--json": json_path, "--record": record, "--csv": csv_path,
+                    "--tum": tum_dir},
+                   [("the scenario file", loaded.path), ("the world file", loaded.world.path),
+                    ("the calibration file", loaded.estimators.calibration)])
+    try:
+        with ClosedLoop(loaded, seed, progress=progress) as loop:
+            recorder = None
+            if record is not None or viewer is not None:
+                from testbed.outputs.recording import RunRecorder  # rerun is only loaded when asked
+
+                recorder = _writing(record, lambda: RunRecorder(loop, record, viewer))
+            try:
+                loop.run(None if recorder is None else recorder.tick)
+                result = loop.result()
+            except BaseException as err:
+                if recorder is not None:
+                    _writing(record or json_path, lambda error=err: recorder.stop(error))
+                    if isinstance(err, KeyboardInterrupt) and record is not None:
+                        raise Interrupted(f"the recording up to then is in {record}") from None
+                raise
+            if recorder is not None:
+                _writing(record or json_path, lambda: recorder.finish(result))
+    except PluginStateError as err:
+        raise ConfigError(loaded.path, f"estimators.{err.estimator}", f"the plug-in "
+                          f"{err.estimator}: {err.problem}") from None
+    except Exception as err:
+        failure = None if isinstance(err, TestbedError) else plugin_failure(loaded, err)
+        if failure is None:
+            raise
+        raise failure from None
+    _writing(json_path, lambda: write_json(json_path, result.summary.to_json()))
+    _writing(tum_dir or csv_path or json_path,
+             lambda: write_trajectories(result, tum_dir, csv_path))
+    return result, json_path
+
+
+def plugin_failure(scenario: Scenario, err: BaseException) -> TestbedError | None:
+    """A one-line error naming the plug-in in whose own code ``err`` was raised (its field,
+    its name, the exception and where), or None if it was raised elsewhere: the testbed's own
+    errors keep their traceback, which is what mending them needs."""
+    import inspect
+
+    specs = [(f"estimators.{spec.name}", spec) for spec in scenario.estimators.run]
+    specs += [("planner", scenario.planner.spec), ("controller", scenario.controller.spec)]
+    by_file: dict[str, list[tuple[str, str, str]]] = {}  # file: (qualname, field, name)
+    for field, spec in specs:
+        if spec.source == "testbed":
+            continue
+        try:
+            source = inspect.getsourcefile(spec.factory)
+        except TypeError:
+            continue
+        if source is not None:
+            by_file.setdefault(os.path.realpath(source), []).append(
+                (getattr(spec.factory, "__qualname__", ""), field, spec.name))
+    frames = []
+    tb = err.__traceback__
+    while tb is not None:
+        frames.append((tb.tb_frame.f_code, tb.tb_lineno))
+        tb = tb.tb_next
+    for code, line in reversed(frames):  # the innermost frame in a plug-in's file
+        candidates = by_file.get(os.path.realpath(code.co_filename))
+        if not candidates:
+            continue
+        qualname = code.co_qualname
+        field, name = next(((f, n) for q, f, n in candidates
+                            if qualname == q or qualname.startswith(f"{q}.")),
+                           candidates[0][1:])
+        return ConfigError(scenario.path, field, f"the plug-in {name} raised "
+                           f"{type(err).__name__}: {err} (in {qualname}, {code.co_filename}:"
+                           f"{line})")
+    return None
+
+
+MAX_SWEEP_RUNS = 1_000_000
+
+
+def sweep_job(scenario: str | None, runs: int, out: Path, jobs: int | None = None,
+              seed0: int = 0, resume: bool = False,
+              progress: Callable[[int, int], None] | None = None,
+              tum_dir: Path | None = None, executor: str = "local",
+              address: str | None = None, vary: tuple[str, ...] = ()) -> SweepSummary:
+    """Run a Monte Carlo sweep of a scenario (shipped name or path) into ``out``, in local
+    worker processes or as Ray tasks (``executor = "ray"``, on the cluster at ``address``);
+    ``vary = ("world",)`` draws a generated world per seed."""
+    if not 1 <= runs <= MAX_SWEEP_RUNS:
+        raise TestbedError(f"--runs: must be from 1 to {MAX_SWEEP_RUNS}, not {runs}")
+    if jobs is not None and jobs < 1:
+        raise TestbedError(f"--jobs: must be at least 1, not {jobs}")
+    if not 0 <= seed0 <= INTEGER_LIMIT - runs:
+        raise TestbedError(f"--seed0: must be a non-negative integer, and --seed0 + --runs at "
+                           f"most 2^63, not {seed0}")
+    if executor == "ray" and jobs is not None:
+        raise TestbedError("--jobs: is for --executor local; Ray runs a task on each CPU of "
+                           "its cluster")
+    if tum_dir is not None:
+        check_writable(tum_dir, folder=True)
+    path = find_scenario(scenario)
+    try:
+        return sweep(path, runs, out, jobs, seed0, resume, progress, tum_dir, executor,
+                     address, vary)
+    except OSError as err:
+        raise TestbedError(f"{out}: cannot write: {err.strerror or err}") from None
+
+
+def sweep_failures(scenario: str | None, out: Path, summary: SweepSummary) -> list[str]:
+    """The scenario's expectations a sweep did not meet, a line each: those on a run's
+    results checked on each of its runs (``seed N: ...``), those on a sweep's summary on the
+    summary."""
+    import json
+
+    from testbed.evaluation.expect import check
+    from testbed.experiments.sweep import run_files
+
+    expect = load_scenario(find_scenario(scenario)).expect
+    lines = []
+    for seed in summary.seeds:
+        results = json.loads(run_files(out, seed)[0].read_text(encoding="utf-8"))
+        if "error" not in results:
+            lines += [f"seed {seed}: {f.line()}" for f in check(expect, results, "run")]
+    lines += [f"sweep: {f.line()}" for f in check(expect, summary.to_json(), "sweep")]
+    return lines
+
+
+MAX_CHECK_SEEDS = 1000
+
+
+def check_job(paths: list[str], seeds: int, jobs: int | None = None,
+              junit: Path | None = None,
+              progress: Callable[[int, int], None] | None = None) -> tuple[list[Any], Path | None]:
+    """``testbed check``: run the scenarios under ``paths`` at ``seeds`` seeds, judge each
+    by its expectations, and write the JUnit report (``junit``)."""
+    import time
+
+    from testbed.experiments.suite import run_suite, write_junit
+
+    if not 1 <= seeds <= MAX_CHECK_SEEDS:
+        raise TestbedError(f"--seeds: must be from 1 to {MAX_CHECK_SEEDS}, not {seeds}")
+    if jobs is not None and jobs < 1:
+        raise TestbedError(f"--jobs: must be at least 1, not {jobs}")
+    if junit is not None:
+        check_writable(junit)
+    began = time.perf_counter()
+    cases = run_suite(paths, seeds, jobs, progress)
+    if junit is not None:
+        _writing(junit, lambda: write_junit(junit, cases, time.perf_counter() - began))
+    return cases, junit
+
+
+def compare_job(baseline: Path, candidate: Path, metric: str = "rmse_pos",
+                alpha: float = 0.05, margin: float = 0.05, markdown_path: Path | None = None,
+                json_path: Path | None = None) -> tuple[list[Any], Path, Path]:
+    """``testbed compare``: the regression gate between two sweep folders; writes its Markdown
+    and JSON (default: ``compare.md`` and ``compare.json`` in the candidate's folder)."""
+    import dataclasses
+
+    from testbed.evaluation.compare import (
+        LOWER_IS_BETTER,
+        check_comparable,
+        compare_runs,
+        markdown,
+        read_runs,
+    )
+
+    if metric not in LOWER_IS_BETTER:
+        raise TestbedError(f"--metric: must be one of {', '.join(LOWER_IS_BETTER)} (lower is "
+                           f"better), not {metric!r}")
+    if not (math.isfinite(alpha) and 0.0 < alpha < 1.0):
+        raise TestbedError(f"--alpha: must lie between 0 and 1, not {alpha}")
+    if not (math.isfinite(margin) and 0.0 <= margin <= 10.0):
+        raise TestbedError(f"--margin: must be from 0 to 10 (a share: 0.05 is 5%), not {margin}")
+    markdown_path = markdown_path or candidate / "compare.md"
+    json_path = json_path or candidate / "compare.json"
+    for path in (markdown_path, json_path):
+        check_writable(path)
+    check_distinct({"--markdown": markdown_path, "--json": json_path},
+                   [(f"a run's results in {folder}", path) for folder in (baseline, candidate)
+                    if folder.is_dir() for path in folder.glob("run-seed*")])
+    base, cand = read_runs(baseline), read_runs(candidate)
+    check_comparable(base, cand, (baseline, candidate))
+    verdicts = compare_runs(base, cand, metric, alpha, margin)
+    text = markdown(verdicts, metric, alpha, margin, (baseline, candidate))
+    document = {"baseline": str(baseline), "candidate": str(candidate), "metric": metric,
+                "alpha": alpha, "margin": margin, "seeds": sorted(base),
+                "regressed": any(v.regressed for v in verdicts),
+                "estimators": {v.estimator: dataclasses.asdict(v) for v in verdicts}}
+    from testbed.outputs.export import atomic_text
+
+    def write() -> None:
+        with atomic_text(markdown_path) as handle:
+            handle.write(text)
+        write_json(json_path, document)
+
+    _writing(markdown_path, write)
+    return verdicts, markdown_path, json_path
+
+
+MAX_CALIBRATION_RUNS = 1000
+
+
+def _check_calibration_counts(runs: int, jobs: int | None) -> None:
+    if not 1 <= runs <= MAX_CALIBRATION_RUNS:
+        raise TestbedError(f"--runs: must be from 1 to {MAX_CALIBRATION_RUNS}, not {runs}")
+    if jobs is not None and jobs < 1:
+        raise TestbedError(f"--jobs: must be at least 1, not {jobs}")
+
+
+def calibrate_job(scenario: str | None, out: Path, runs: int, jobs: int | None = None,
+                  progress: Callable[[int, int], None] | None = None) -> Path:
+    """Calibrate a scenario's robot and lidar (``testbed calibrate``) into the file ``out``."""
+    from testbed.experiments.calibrate import calibrate, write_calibration
+
+    _check_calibration_counts(runs, jobs)
+    if out.is_dir():
+        raise TestbedError(f"--out: {out} is a folder; name the calibration file to write")
+    found = calibrate(find_scenario(scenario), runs, jobs, progress)
+    _writing(out, lambda: write_calibration(found, out))
+    return out
+
+
+def calibrate_shipped_job(runs: int, jobs: int | None = None,
+                          progress: Callable[[int, int], None] | None = None) -> list[Path]:
+    """Regenerate every shipped calibration file from the shipped scenario of its name."""
+    from testbed.experiments.calibrate import calibrate, shipped_calibrations, write_calibration
+
+    _check_calibration_counts(runs, jobs)
+    written: list[Path] = []
+    try:
+        for source, target in shipped_calibrations():
+            found = calibrate(source, runs, jobs, progress)
+            _writing(target, lambda found=found, target=target: write_calibration(found, target))
+            written.append(target)
+    except KeyboardInterrupt:
+        if not written:
+            raise
+        raise Interrupted(f"{', '.join(map(str, written))} written before it") from None
+    return written
+
+
+def validate_worlds(files: Iterable[str]) -> list[tuple[str, World | TestbedError]]:
+    """Load each world file (path or shipped name); returns each one's world or its error."""
+    checked: list[tuple[str, World | TestbedError]] = []
+    for name in files:
+        try:
+            checked.append((name, load_world(resources.resolve("world", name, Path.cwd()))))
+        except TestbedError as err:
+            checked.append((name, err))
+    return checked
+
+
+def import_map_job(map_yaml: Path, out: Path, landmarks: str = "skeleton",
+                   spacing: float = 0.5, unknown: str = "occupied", clearance: float = 0.35,
+                   friction: float = 0.8) -> World:
+    """Make the world file ``out`` from a ROS map_server map (``testbed worlds import``):
+    checked by loading it before it replaces anything at ``out``."""
+    from testbed import __version__
+    from testbed.outputs.export import atomic_path
+    from testbed.worlds.from_map import (
+        LANDMARK_RULES,
+        UNKNOWN_AS,
+        GridError,
+        grid_world,
+        world_text,
+    )
+    from testbed.worlds.occupancy import read_map
+
+    for flag, value, zero_allowed, high in (("--spacing", spacing, False, 100.0),
+                                            ("--clearance", clearance, True, 100.0),
+                                            ("--friction", friction, False, 10.0)):
+        low_ok = value >= 0.0 if zero_allowed else value > 0.0
+        if not (math.isfinite(value) and low_ok and value <= high):
+            raise TestbedError(f"{flag}: must be {'at least 0' if zero_allowed else 'positive'}"
+                               f" and at most {high:g}, not {value}")
+    if landmarks not in LANDMARK_RULES or unknown not in UNKNOWN_AS:
+        raise TestbedError("--landmarks or --unknown: not one of the choices")
+    check_writable(out)
+    occupancy = read_map(map_yaml)
+    check_distinct({"--out": out}, [("the map", map_yaml), ("the map's image", occupancy.image)])
+    try:
+        grid = grid_world(occupancy.cells, occupancy.resolution, occupancy.origin, landmarks,
+                          spacing, clearance, unknown)
+    except GridError as err:
+        raise TestbedError(f"{map_yaml}: {err}") from None
+    source = Path(os.path.relpath(map_yaml.resolve(), out.resolve().parent))
+    rows, cols = occupancy.cells.shape
+    comment = (f"Imported from {map_yaml.name} ({cols} x {rows} cells of "
+               f"{occupancy.resolution:g} m, mode {occupancy.mode}) by `testbed worlds import` "
+               f"(testbed {__version__}):\n--landmarks {landmarks} --spacing {spacing:g} "
+               f"--clearance {clearance:g} --unknown {unknown} --friction {friction:g}")
+    text = world_text(grid, _world_name(out), f"imported from the map {map_yaml.name}", comment,
+                      friction, source)
+
+    def write() -> World:
+        with atomic_path(out) as tmp:
+            tmp.write_text(text, encoding="utf-8")
+            world = load_world(tmp)  # a world it makes is a world the testbed loads
+        return world
+
+    return _writing(out, write)
+
+
+def _world_name(out: Path) -> str:
+    """The name a world written to ``out`` takes: its file's, as a world's name may be (at
+    most :data:`testbed.worlds.loading.MAX_NAME` printable characters)."""
+    name = "".join(c if c.isprintable() else "_" for c in out.stem)[:MAX_NAME]
+    return name or "world"
+
+
+def generate_world_job(kind: str, seed: int, size: tuple[float, float] | None, out: Path,
+                       scenario_out: Path | None = None) -> tuple[World, Path | None]:
+    """Write a generated world (``testbed worlds generate``), and with ``scenario_out`` a
+    scenario across it; each loaded and checked before it replaces anything."""
+    from testbed.outputs.export import atomic_path
+    from testbed.scenario.generated import generated_scenario_text
+    from testbed.worlds.from_map import GridError
+    from testbed.worlds.generate import (
+        KINDS,
+        MAX_SIZE,
+        MIN_SIZE,
+        generate,
+        world_document,
+    )
+
+    if kind not in KINDS:
+        raise TestbedError(f"--kind: must be one of {', '.join(KINDS)}, not {kind!r}")
+    if not 0 <= seed < INTEGER_LIMIT:
+        raise TestbedError(f"--seed: must be a non-negative integer below 2^63, not {seed}")
+    if size is not None:
+        for value in size:
+            if not (math.isfinite(value) and MIN_SIZE <= value <= MAX_SIZE):
+                raise TestbedError(f"--size: each side must be from {MIN_SIZE:g} to "
+                                   f"{MAX_SIZE:g} m, not {value:g}")
+    for path in (out, scenario_out):
+        if path is not None:
+            check_writable(path)
+    check_distinct({"--out": out, "--scenario": scenario_out})
+    problem = None if scenario_out is None else run_name_problem(scenario_out.stem)
+    if problem is not None:  # the scenario is named after its file: before anything is written
+        raise TestbedError(f"--scenario {scenario_out}: its file's name names the scenario: "
+                           f"{problem}")
+    generated = generate(kind, seed, size)
+    try:
+        text = world_document(generated, _world_name(out))
+    except GridError as err:
+        raise TestbedError(f"--size: {err}") from None
+
+    def write() -> tuple[World, Path | None]:
+        with atomic_path(out) as tmp:
+            tmp.write_text(text, encoding="utf-8")
+            world = load_world(tmp)
+            if scenario_out is not None:
+                reference = os.path.relpath(out.resolve(), scenario_out.resolve().parent)
+                scenario_text = generated_scenario_text(generated, world, scenario_out.stem,
+                                                        Path(reference).as_posix())
+                with atomic_path(scenario_out) as scenario_tmp:
+                    scenario_tmp.write_text(scenario_text, encoding="utf-8")
+        if scenario_out is not None:
+            load_scenario(scenario_out)  # both in place: the scenario names the world's path
+        return world, scenario_out
+
+    return _writing(out, write)
+
+
+def show_world(file: str, record: Path) -> World:
+    """Write a recording of one world's geometry (path or shipped name)."""
+    world = load_world(resources.resolve("world", file, Path.cwd()))
+    from testbed.outputs.recording import write_world_recording
+
+    _writing(record, lambda: write_world_recording(record, world))
+    return world
+
+
+def view_recording(path: Path) -> None:
+    """Open a recording in the Rerun viewer that ships with rerun-sdk, for a person at a desk;
+    returns when the viewer is closed. Never for CI: it needs a display."""
+    import shutil
+    import subprocess
+    import sys
+
+    if not path.is_file():
+        raise TestbedError(f"{path}: no such recording")
+    viewer = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
+    if not Path(viewer).exists():
+        raise TestbedError("the Rerun viewer (the 'rerun' command of rerun-sdk) is not installed")
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
+                                                 or os.environ.get("WAYLAND_DISPLAY")):
+        raise TestbedError(f"{path}: the viewer needs a display, and there is none here "
+                           f"(neither DISPLAY nor WAYLAND_DISPLAY is set): open the file on a "
+                           f"desktop, or stream a run to a viewer there with --connect")
+    done = subprocess.run([viewer, str(path)], check=False, stdout=subprocess.DEVNULL,
+                          stderr=subprocess.PIPE, text=True, errors="replace")
+    if done.returncode != 0:  # the viewer's own log lines stay out of the way, but the last
+        said = (done.stderr.strip().splitlines() or ["no message"])[-1][:200]
+        raise TestbedError(f"{path}: the viewer stopped with exit code {done.returncode} "
+                           f"({said})")

@@ -1,0 +1,268 @@
+"""Registries: estimators, planners and controllers by name.
+
+A scenario names each component it uses. A name resolves, in this order, to
+1. a component registered in this process with :meth:`Registry.register` (scripts, notebooks);
+2. one the testbed ships (``SHIPPED`` below: the one place our own components are listed);
+3. one an installed package declares as an entry point in the group ``testbed.estimators``,
+   ``testbed.planners`` or ``testbed.controllers``;
+and a scenario can instead give an import path, ``module:Class`` (or ``module:function``),
+whose module is looked for first in the scenario's own folder and then on ``sys.path``.
+
+Whatever the source, a component is a *factory*: a class or function called with one
+argument, ``setup`` (what the run gives every component of its kind), or two, ``(setup,
+params)``; the type annotation of ``params`` names a frozen dataclass whose fields (declared
+with :func:`testbed.config.types.param`) the scenario's table fills. Our components go through
+exactly this path.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import hashlib
+import importlib
+import importlib.metadata
+import importlib.util
+import inspect
+import re
+import sys
+import typing
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+Factory = Callable[..., Any]
+
+_REFERENCE = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*(\.[A-Za-z_]\w*)*$")
+
+
+class ComponentError(Exception):
+    """A component that cannot be found or does not fit its protocol; the scenario loader
+    turns it into a one-line error naming the file and the field."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Found:
+    factory: Factory
+    source: str  # "testbed", "entry point NAME = VALUE", "module X (path)", "registered"
+    params: type | None = None  # the parameter dataclass it takes (once resolved)
+
+
+class Registry:
+    """Names to factories for one kind of component."""
+
+    def __init__(self, kind: str, group: str, shipped: dict[str, str],
+                 required: tuple[str, ...]) -> None:
+        self.kind = kind  # "estimator", "planner" or "controller"
+        self.group = group  # the entry-point group
+        self.shipped = dict(shipped)  # name -> "module:attribute", imported when first used
+        self.required = required  # methods a class must have
+        self._registered: dict[str, Factory] = {}
+
+    def register(self, name: str, factory: Factory) -> None:
+        """Make ``factory`` available under ``name`` in this process (a script's or a
+        notebook's own component); it takes precedence over a shipped one of that name."""
+        check_factory(factory, self.required, self.kind)
+        self._registered[name] = factory
+
+    def unregister(self, name: str) -> None:
+        self._registered.pop(name, None)
+
+    def _entry_points(self) -> dict[str, importlib.metadata.EntryPoint]:
+        return {ep.name: ep for ep in importlib.metadata.entry_points(group=self.group)}
+
+    def names(self) -> list[str]:
+        """Every name this registry resolves: registered, shipped, installed."""
+        return list(dict.fromkeys([*self._registered, *self.shipped, *self._entry_points()]))
+
+    def find(self, name: str) -> Found | None:
+        """The factory registered, shipped or installed under ``name``, or None."""
+        if name in self._registered:
+            return Found(self._registered[name], "registered")
+        if name in self.shipped:
+            return Found(import_object(self.shipped[name], None), "testbed")
+        entry = self._entry_points().get(name)
+        if entry is None:
+            return None
+        try:
+            factory = entry.load()
+        except Exception as err:  # a broken plug-in package: say which, in one line
+            raise ComponentError(f"the entry point {name} = {entry.value} (group {self.group}) "
+                                 f"cannot be loaded: {type(err).__name__}: {err}") from None
+        return Found(factory, f"entry point {name} = {entry.value}")
+
+    def resolve(self, name: str, reference: str | None, folder: Path) -> Found:
+        """The factory of component ``name``: by its import path ``reference`` if given (the
+        module looked for in ``folder`` first), else by name. Raises ComponentError."""
+        if reference is not None:
+            found = Found(import_object(reference, folder), reference)
+        else:
+            known = self.find(name)
+            if known is None:
+                raise ComponentError(f"no {self.kind} named {name!r} (known: "
+                                     f"{', '.join(self.names())})")
+            found = known
+        kind = check_factory(found.factory, self.required, self.kind)
+        return dataclasses.replace(found, params=kind)
+
+
+def import_object(reference: str, folder: Path | None) -> Any:
+    """The object a ``module:attribute`` reference names. With ``folder``, a module file there
+    (``module.py``, or a package ``module/``) is imported in preference to one on sys.path;
+    a single file under a name of its own, so that different folders' same-named plug-ins
+    never meet."""
+    if not _REFERENCE.match(reference):
+        raise ComponentError(f"{reference!r} is not an import path of the form 'module:Class'")
+    module_name, attribute = reference.split(":")
+    module = _import_module(module_name, folder)
+    target: Any = module
+    for part in attribute.split("."):
+        if not hasattr(target, part):
+            raise ComponentError(f"module {module_name} ({_origin(module)}) has no attribute "
+                                 f"{attribute!r}")
+        target = getattr(target, part)
+    return target
+
+
+def _local_module(folder: Path, module_name: str) -> Path | None:
+    base = folder.joinpath(*module_name.split("."))
+    for candidate in (base.with_suffix(".py"), base / "__init__.py"):
+        if candidate.is_file():
+            return candidate.resolve()
+    return None
+
+
+def _origin(module: Any) -> str:
+    return str(getattr(module, "__file__", None) or "built in")
+
+
+@contextlib.contextmanager
+def _on_path(folder: Path) -> Iterator[None]:
+    """``folder`` first on sys.path for the duration, so a plug-in's own imports of modules
+    beside it resolve."""
+    entry = str(folder)
+    sys.path.insert(0, entry)
+    try:
+        yield
+    finally:
+        sys.path.remove(entry)
+
+
+def _load_file(module_name: str, file: Path) -> Any:
+    """The module in ``file``, imported under a name of its own (derived from the file's
+    path), so that two scenarios' folders may each hold a ``filters.py``."""
+    digest = hashlib.sha1(str(file).encode("utf-8")).hexdigest()[:12]
+    private = f"_testbed_plugin_{digest}_{module_name}"
+    if private in sys.modules:
+        return sys.modules[private]
+    spec = importlib.util.spec_from_file_location(private, file)
+    if spec is None or spec.loader is None:
+        raise ComponentError(f"{file} cannot be imported")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[private] = module
+    try:
+        with _on_path(file.parent):
+            spec.loader.exec_module(module)
+    except BaseException:
+        del sys.modules[private]
+        raise
+    return module
+
+
+def _import_module(module_name: str, folder: Path | None) -> Any:
+    local = _local_module(folder, module_name) if folder is not None else None
+    try:
+        if local is not None and "." not in module_name and local.name != "__init__.py":
+            return _load_file(module_name, local)
+        if local is not None and folder is not None:
+            with _on_path(folder):
+                return importlib.import_module(module_name)
+        return importlib.import_module(module_name)
+    except ModuleNotFoundError as err:
+        if err.name is not None and (module_name == err.name
+                                     or module_name.startswith(err.name + ".")):
+            where = f"in {folder} or " if folder is not None else ""
+            raise ComponentError(f"no module named {module_name!r} {where}on sys.path") from None
+        raise ComponentError(f"importing {module_name} failed: {err}") from None
+    except ComponentError:
+        raise
+    except Exception as err:
+        raise ComponentError(f"importing {module_name} failed: {type(err).__name__}: "
+                             f"{err}") from None
+
+
+def params_type(factory: Factory) -> type | None:
+    """The parameter dataclass a factory takes as its second argument, or None if it takes
+    only ``setup``. Raises ComponentError if the factory takes neither."""
+    name = getattr(factory, "__qualname__", repr(factory))
+    try:
+        signature = inspect.signature(factory)
+    except (TypeError, ValueError):
+        raise ComponentError(f"{name} is not a class or function") from None
+    arguments = [p for p in signature.parameters.values()
+                 if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)
+                 and p.default is p.empty]
+    if len(arguments) == 1:
+        return None
+    if len(arguments) != 2:
+        raise ComponentError(f"{name} must take (setup) or (setup, params), not "
+                             f"({', '.join(p.name for p in arguments)})")
+    target = factory.__init__ if isinstance(factory, type) else factory
+    try:
+        hints = typing.get_type_hints(target)
+    except Exception as err:
+        raise ComponentError(f"the type hints of {name} cannot be read: {err}") from None
+    kind = hints.get(arguments[1].name)
+    if not (isinstance(kind, type) and dataclasses.is_dataclass(kind)):
+        raise ComponentError(f"{name}: its parameter {arguments[1].name!r} needs a dataclass "
+                             f"type annotation (the scenario fills its fields)")
+    return kind
+
+
+def check_factory(factory: Any, required: tuple[str, ...], kind: str) -> type | None:
+    """That ``factory`` can build a component of this kind: callable, with ``(setup)`` or
+    ``(setup, params)``, and, for a class, the methods of the protocol. Returns the parameter
+    dataclass it takes, if any."""
+    if not callable(factory):
+        raise ComponentError(f"{factory!r} is not a class or function, so it cannot build "
+                             f"{kind}s")
+    if isinstance(factory, type):
+        missing = [m for m in required if not callable(getattr(factory, m, None))]
+        if missing:
+            raise ComponentError(f"class {factory.__qualname__} does not meet the {kind} "
+                                 f"protocol: it has no {', '.join(m + '()' for m in missing)}")
+    return params_type(factory)
+
+
+def build(factory: Factory, setup: Any, params: Any) -> Any:
+    """Call a factory with what it takes: ``params`` is None for one that takes none."""
+    return factory(setup) if params is None else factory(setup, params)
+
+
+ESTIMATORS = Registry("estimator", "testbed.estimators", {
+    "odometry": "testbed.estimators:odometry",
+    "ekf": "testbed.estimators:ekf",
+    "ukf": "testbed.estimators:ukf",
+    "faukf": "testbed.estimators:faukf",
+    "aukf": "testbed.estimators:aukf",
+}, required=("predict", "update"))
+
+PLANNERS = Registry("planner", "testbed.planners", {
+    "rrtstar": "testbed.planning.ompl:RRTstar",
+    "informed_rrtstar": "testbed.planning.ompl:InformedRRTstar",
+    "bitstar": "testbed.planning.ompl:BITstar",
+    "prmstar": "testbed.planning.ompl:PRMstar",
+}, required=("plan",))
+
+CONTROLLERS = Registry("controller", "testbed.controllers", {
+    "follower": "testbed.control.follower:WaypointFollower",
+}, required=("follow", "step"))
+
+# What a scenario runs when it does not say: every shipped estimator, the FAUKF in the loop
+# (the paper's), RRT* and the route follower.
+DEFAULT_ESTIMATORS = tuple(ESTIMATORS.shipped)
+DEFAULT_IN_LOOP = "faukf"
+DEAD_RECKONING = "odometry"  # the shipped estimator that is the motion model alone
+REFERENCE_FILTER = "ekf"  # the shipped filter ``testbed calibrate`` tunes the process noise on
+DEFAULT_PLANNER = "rrtstar"
+DEFAULT_CONTROLLER = "follower"

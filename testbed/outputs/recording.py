@@ -1,0 +1,663 @@
+"""Rerun recordings of runs and worlds: the one module that imports rerun.
+
+Entity paths follow the frame tree: ``world/map/...`` holds the static geometry,
+``world/robot`` carries the true pose over the ``sim_time`` timeline (the robot's model and
+its landmark observations are its children), ``world/<estimator>/...`` each estimate, and
+``world/lidar/rays`` each scan; ``diagnostics/<estimator>/<key>`` holds whatever each
+estimator reports of itself. A scenario's faults are on the timeline (``faults/log``: a line
+where each begins and ends, and ``faults/active/<fault>``: 1 while it lasts) and in the world
+(``world/faults/<fault>``: where it struck and the true path while it lasted; a kidnap's
+jump; a false return of the lidar in white), with each relocalisation of the in-loop
+estimator (``world/relocalised``). Whole paths are logged as static lines as well, so a
+recording reads well at a glance once the run is over.
+
+A run's recording streams while the run runs (:class:`RunRecorder`): every ``CHUNK_TICKS``
+completed ticks go out as columns (``send_columns``: under 1 us a row, against 100-270 us for
+a ``log`` call, ``../shared/MEASURED.md``), with the scans, plans and diagnostics made
+meanwhile, to a file, to a viewer, or both. The file is written beside its name and renamed
+onto it when the recording stops, so it is always whole: a run that fails or is interrupted
+leaves the recording of what happened until then.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from testbed.config.types import WHEELS, Fault, Scenario, World
+from testbed.core import palette
+from testbed.core.geometry import quaternion_from_yaw
+from testbed.core.network import RERUN_VIEWER_PORT, rerun_viewer_url
+from testbed.evaluation.metrics import nees, pose_errors
+from testbed.evaluation.summary import RunSummary
+from testbed.loop.estimation import DiagnosticSeries
+from testbed.loop.navigation import PlanRecord
+from testbed.loop.run import ClosedLoop
+from testbed.loop.trace import RunResult, estimator_colours
+from testbed.outputs.export import atomic_path, temporary_beside
+from testbed.outputs.legends import LegendPlace, place_legends
+from testbed.outputs.report import robot_line, watchdog_lines
+from testbed.planning.cspace import ConfigurationSpace, inflated_outlines
+from testbed.sensors.lidar import ScanRecord
+from testbed.worlds.footprint import rectangle_of
+
+TIMELINE = "sim_time"
+FLOOR_Z = 0.001  # [m] flat things sit just above the floor so that they stay visible
+PATH_Z = 0.05  # [m] trajectories are drawn at lidar height
+
+
+def _flat(points: np.ndarray, z: float) -> np.ndarray:
+    """Points (..., 2) or more, on the plane at height ``z``: (..., 3). A batch of strips
+    (k, n, 2) becomes one array (k, n, 3), which Rerun converts in one go (a list of k
+    arrays it converts one by one: 40 ms for a tree of 4000 edges instead of 1 ms)."""
+    flat = np.empty((*points.shape[:-1], 3))
+    flat[..., :2] = points[..., :2]
+    flat[..., 2] = z
+    return flat
+
+
+def covariance_ellipses(covariances: np.ndarray, sigmas: float = 2.0) -> tuple[np.ndarray,
+                                                                              np.ndarray]:
+    """Half sizes (k, 3) and quaternions (k, 4) of the ``sigmas``-sigma ellipses of the
+    position covariances in (k, 3, 3), flat ellipsoids for the 3-D view."""
+    values, vectors = np.linalg.eigh(covariances[:, :2, :2])
+    half = sigmas * np.sqrt(np.clip(values, 0.0, None))
+    yaw = np.arctan2(vectors[:, 1, 1], vectors[:, 0, 1])  # direction of the major axis
+    half_sizes = np.column_stack([half[:, 1], half[:, 0], np.full(len(half), 1e-4)])
+    return half_sizes, quaternion_from_yaw(yaw)
+
+
+def log_world(rec: rr.RecordingStream, world: World) -> None:
+    """The world's static geometry under ``world/map``."""
+    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    (x0, y0), (x1, y1) = world.bounds_min, world.bounds_max
+    rec.log("world/map/bounds", rr.LineStrips3D(
+        [[[x0, y0, 0], [x1, y0, 0], [x1, y1, 0], [x0, y1, 0], [x0, y0, 0]]],
+        colors=[palette.BOUNDS], radii=0.005), static=True)
+    for key, items, colour in (("walls", world.walls, palette.WALL),
+                               ("boxes", world.boxes, palette.OBSTACLE)):
+        if not items:
+            continue
+        rects = [rectangle_of(item) for item in items]
+        heights = np.array([item.height for item in items])
+        rec.log(f"world/map/{key}", rr.Boxes3D(
+            centers=[(*r.center, h / 2) for r, h in zip(rects, heights, strict=True)],
+            half_sizes=[(*r.half_extents, h / 2) for r, h in zip(rects, heights, strict=True)],
+            quaternions=quaternion_from_yaw(np.array([r.yaw for r in rects])),
+            colors=[colour], fill_mode="solid"), static=True)
+    if world.cylinders:
+        rec.log("world/map/cylinders", rr.Cylinders3D(
+            lengths=[c.height for c in world.cylinders], radii=[c.radius for c in world.cylinders],
+            centers=[(*c.center, c.height / 2) for c in world.cylinders],
+            colors=[palette.OBSTACLE], fill_mode="solid"), static=True)
+    if world.landmarks:
+        rec.log("world/map/landmarks", rr.Cylinders3D(
+            lengths=[m.height for m in world.landmarks], radii=[m.radius for m in world.landmarks],
+            centers=[(*m.position, m.height / 2) for m in world.landmarks],
+            labels=[f"L{m.id}" for m in world.landmarks], show_labels=False,
+            colors=[palette.LANDMARK], fill_mode="solid"), static=True)
+    if world.source_map is not None:
+        log_occupancy(rec, world.source_map)
+    if world.zones:
+        rec.log("world/map/zones", rr.Boxes3D(
+            mins=[(*z.min, 0.0) for z in world.zones],
+            sizes=[(z.max[0] - z.min[0], z.max[1] - z.min[1], FLOOR_Z) for z in world.zones],
+            labels=[f"{z.name} (friction {z.friction:g})" for z in world.zones],
+            colors=[palette.ZONE_RGBA], fill_mode="solid"), static=True)
+
+
+def log_occupancy(rec: rr.RecordingStream, map_yaml: Path) -> None:
+    """The map a world was imported from, as an occupancy grid on the floor under its
+    geometry (``world/map/occupancy``), in RViz's map colours: free white, occupied black,
+    unknown grey-green."""
+    from testbed.worlds.occupancy import read_map
+
+    grid = read_map(map_yaml)
+    rows, cols = grid.cells.shape
+    rec.log("world/map/occupancy", rr.GridMap(
+        data=np.ascontiguousarray(grid.cells[::-1]).view(np.uint8).tobytes(),  # top row first
+        format=rr.components.ImageFormat(width=cols, height=rows, color_model="L",
+                                         channel_datatype="U8"),
+        cell_size=grid.resolution, translation=[grid.origin[0], grid.origin[1], FLOOR_Z / 2],
+        colormap=rr.components.Colormap.RvizMap), static=True)
+
+
+WHEEL_JOINTS = ("left_wheel_joint", "right_wheel_joint")
+
+
+def log_robot_urdf(rec: rr.RecordingStream, urdf: Path) -> Any:
+    """The robot drawn from its URDF by Rerun's URDF loader (``world/robot/urdf``), its base
+    link mounted on ``world/robot``, whose transform is the true base pose at each tick;
+    returns the URDF's wheel joints, whose turning :func:`log_wheel_joints` logs."""
+    rec.log_file_from_path(urdf, entity_path_prefix="world/robot/urdf", static=True)
+    rec.log("world/robot/urdf_mount", rr.Transform3D(parent_frame="tf#/world/robot",
+                                                     child_frame="base_link"), static=True)
+    tree = rr.urdf.UrdfTree.from_file_path(urdf)
+    return [tree.get_joint_by_name(name) for name in WHEEL_JOINTS]
+
+
+def log_wheel_joints(rec: rr.RecordingStream, joints: Any, times: np.ndarray,
+                     angles: np.ndarray) -> None:
+    """Each wheel joint's angle [rad] (k, 2) at ``times``, as columns."""
+    for joint, column in zip(joints, angles.T, strict=True):
+        if joint is None:
+            continue
+        rec.send_columns(f"world/robot/joints/{joint.name}",
+                         indexes=[rr.TimeColumn(TIMELINE, duration=times)],
+                         columns=joint.compute_transform_columns(column.tolist(), clamp=False))
+
+
+def _scalars(rec: rr.RecordingStream, path: str, times: np.ndarray, values: np.ndarray) -> None:
+    rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=times)],
+                     columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=float)))
+
+
+@dataclass(frozen=True)
+class Rows:
+    """Consecutive control ticks of a run, as the recording logs them: those a run under way
+    has completed since its recording's last chunk."""
+
+    times: np.ndarray  # (k,) [s]
+    truth: np.ndarray  # (k, 3)
+    truth_3d: np.ndarray  # (k, 7)
+    estimates: dict[str, np.ndarray]  # name -> (k, 3)
+    covariances: dict[str, np.ndarray]  # name -> (k, 3, 3)
+    targets: np.ndarray  # (k, 2)
+    commands: np.ndarray  # (k, 2)
+    speeds: np.ndarray  # (k, 2)
+    encoders: np.ndarray  # (k, 2)
+
+
+def log_start(rec: rr.RecordingStream, scenario: Scenario, cspace: ConfigurationSpace | None,
+              colours: dict[str, palette.Colour]) -> Any:
+    """What is known before the first tick: the world, the robot's model, the goal, the
+    planner's footprint, a fixed route, and each estimator's series style; returns the
+    robot's wheel joints (:func:`log_robot_urdf`)."""
+    log_world(rec, scenario.world)
+    joints = log_robot_urdf(rec, scenario.robot.urdf)
+    rec.log("world/goal", rr.Points3D(np.array([[*scenario.goal, FLOOR_Z]]),
+                                      radii=scenario.controller.goal_tolerance,
+                                      colors=[palette.ROUTE], labels=["goal"]), static=True)
+    if cspace is not None:
+        rec.log("world/plan/footprint", rr.LineStrips3D(
+            [_flat(o, FLOOR_Z) for o in inflated_outlines(cspace)],
+            colors=[palette.FOOTPRINT_RGBA], radii=0.0015), static=True)
+    else:
+        rec.log("world/route", rr.LineStrips3D(
+            [_flat(np.array([scenario.start[:2], *scenario.route]), FLOOR_Z)],
+            colors=[palette.ROUTE], radii=0.003), static=True)
+    log_fault_schedule(rec, scenario)
+    for path, colour, name in SIGNAL_STYLES:
+        rec.log(path, rr.SeriesLines(colors=[colour], names=[name]), static=True)
+    for name, colour in colours.items():
+        for series in ("errors/position", "errors/heading", "nees"):
+            rec.log(f"{series}/{name}", rr.SeriesLines(colors=[colour], names=[name]),
+                    static=True)
+    return joints
+
+
+SIGNAL_STYLES = (  # each wheel a hue, commanded light and measured dark; ds_l, ds_r apart
+    ("wheels/left/commanded", palette.LEFT_LIGHT, "left commanded"),
+    ("wheels/left/measured", palette.LEFT, "left measured"),
+    ("wheels/right/commanded", palette.RIGHT_LIGHT, "right commanded"),
+    ("wheels/right/measured", palette.RIGHT, "right measured"),
+    ("encoders/ds_l", palette.LEFT, "ds_l (left)"),
+    ("encoders/ds_r", palette.RIGHT, "ds_r (right)"),
+)
+
+
+def fault_entity(index: int, fault: Fault) -> str:
+    """The entity name of the scenario's fault ``index``: ``3_encoder_freeze_left``."""
+    return f"{index}_{fault.kind}" + (f"_{WHEELS[fault.wheel]}" if fault.wheel >= 0 else "")
+
+
+def log_fault_schedule(rec: rr.RecordingStream, scenario: Scenario) -> None:
+    """The scenario's faults on the timeline: a log line where each begins and ends, and a
+    step series that is 1 while it lasts."""
+    for index, fault in enumerate(scenario.faults):
+        name = fault_entity(index, fault)
+        path = f"faults/active/{name}"
+        rec.log(path, rr.SeriesLines(colors=[palette.FAULT], names=[fault.label]), static=True)
+        if fault.kind == "kidnap":
+            events = [(fault.from_s, f"{fault.label}: the robot is lifted and set down "
+                       f"{math.hypot(fault.offset[0], fault.offset[1]):.3f} m and "
+                       f"{math.degrees(fault.offset[2]):.0f} deg away")]
+        else:
+            events = [(fault.from_s, f"{fault.label} begins"), (fault.to_s, f"{fault.label} ends")]
+        for t, text in events:
+            rec.set_time(TIMELINE, duration=t)
+            rec.log("faults/log", rr.TextLog(text, level=rr.TextLogLevel.WARN))
+        _scalars(rec, path, *fault_steps(fault))
+    rec.reset_time()
+
+
+def fault_steps(fault: Fault) -> tuple[np.ndarray, np.ndarray]:
+    """The fault's step series, times [s] and values: 1 while it lasts (a kidnap: for 0.1 s
+    at its moment), 0 just before and after."""
+    before = max(fault.from_s - 1e-3, 0.0)
+    if fault.kind == "kidnap":
+        return np.array([before, fault.from_s, fault.from_s + 0.1]), np.array([0.0, 1.0, 0.0])
+    return (np.array([before, fault.from_s, fault.to_s, fault.to_s + 1e-3]),
+            np.array([0.0, 1.0, 1.0, 0.0]))
+
+
+def log_faults(rec: rr.RecordingStream, result: RunResult) -> None:
+    """The faults in the world, once the run is whole (static, like the paths): where each
+    struck (a labelled point at the true pose) and the true path while it lasted; each
+    kidnap's jump; each relocalisation of the in-loop estimate, with a log line on the
+    timeline when it was judged lost and when it was set again."""
+    times, truth = result.times, result.truth
+    for index, fault in enumerate(result.scenario.faults):
+        if fault.from_s > times[-1]:
+            continue
+        name = fault_entity(index, fault)
+        at = int(np.searchsorted(times, fault.from_s))
+        during = truth[(times >= fault.from_s) & (times <= fault.to_s)]
+        rec.log(f"world/faults/{name}/where", rr.Points3D(
+            _flat(truth[min(at, len(truth) - 1)][None, :2], PATH_Z), radii=0.015,
+            colors=[palette.FAULT], labels=[fault.label]), static=True)
+        if len(during) > 1:
+            rec.log(f"world/faults/{name}/path", rr.LineStrips3D(
+                [_flat(during, PATH_Z)], colors=[palette.FAULT], radii=0.007), static=True)
+    for kidnap in result.kidnaps:
+        start = np.array([kidnap.before[0], kidnap.before[1], PATH_Z])
+        rec.log("world/faults/kidnap_jump", rr.Arrows3D(
+            origins=[start], vectors=[[kidnap.after[0] - kidnap.before[0],
+                                       kidnap.after[1] - kidnap.before[1], 0.0]],
+            colors=[palette.FAULT], radii=0.004, labels=["kidnapped"]), static=True)
+    in_loop = result.summary.estimator_in_loop
+    arrows = []
+    for relocalisation in result.relocalisations:
+        rec.set_time(TIMELINE, duration=relocalisation.lost_at)
+        rec.log("faults/log", rr.TextLog(f"{in_loop} judged lost: the robot turns on the spot",
+                                         level=rr.TextLogLevel.ERROR))
+        rec.set_time(TIMELINE, duration=relocalisation.t)
+        rec.log("faults/log", rr.TextLog(f"{in_loop} set again from the landmarks",
+                                         level=rr.TextLogLevel.INFO))
+        before, after = relocalisation.before, relocalisation.after
+        arrows.append(([before[0], before[1], PATH_Z],
+                       [after[0] - before[0], after[1] - before[1], 0.0]))
+    rec.reset_time()
+    if arrows:
+        rec.log("world/relocalised", rr.Arrows3D(
+            origins=[a[0] for a in arrows], vectors=[a[1] for a in arrows],
+            colors=[palette.RELOCALISED], radii=0.003,
+            labels=[f"relocalised at {r.t:.1f} s" for r in result.relocalisations]),
+            static=True)
+
+
+def log_rows(rec: rr.RecordingStream, rows: Rows, colours: dict[str, palette.Colour]) -> None:
+    """The ticks of ``rows``, sent as columns: the true pose, each estimate with its
+    covariance ellipse, errors and NEES, the controller's target, the wheels and encoders."""
+    t = rows.times
+    if len(t) == 0:
+        return
+    index = [rr.TimeColumn(TIMELINE, duration=t)]
+    rec.send_columns("world/robot", indexes=index, columns=rr.Transform3D.columns(
+        translation=rows.truth_3d[:, :3], quaternion=rows.truth_3d[:, 3:]))
+    rec.send_columns("world/controller/target", indexes=index, columns=rr.Points3D.columns(
+        positions=_flat(rows.targets, PATH_Z), colors=np.tile(palette.TARGET, (len(t), 1)),
+        radii=np.full(len(t), 0.008)))
+    for name, estimate in rows.estimates.items():
+        colour = colours[name]
+        rec.send_columns(f"world/{name}/pose", indexes=index, columns=rr.Points3D.columns(
+            positions=_flat(estimate, PATH_Z), colors=np.tile(colour, (len(t), 1)),
+            radii=np.full(len(t), 0.01)))
+        half_sizes, quaternions = covariance_ellipses(rows.covariances[name])
+        rec.send_columns(f"world/{name}/covariance", indexes=index,
+                         columns=rr.Ellipsoids3D.columns(
+                             centers=_flat(estimate, PATH_Z), half_sizes=half_sizes,
+                             quaternions=quaternions, colors=np.tile(colour, (len(t), 1)),
+                             line_radii=np.full(len(t), 0.001)))
+        errors = pose_errors(rows.truth, estimate)
+        _scalars(rec, f"errors/position/{name}", t, np.hypot(errors[:, 0], errors[:, 1]))
+        _scalars(rec, f"errors/heading/{name}", t, errors[:, 2])
+        _scalars(rec, f"nees/{name}", t, nees(rows.truth, estimate, rows.covariances[name], 2))
+    _scalars(rec, "encoders/ds_l", t, rows.encoders[:, 0])
+    _scalars(rec, "encoders/ds_r", t, rows.encoders[:, 1])
+    for i, side in enumerate(("left", "right")):
+        _scalars(rec, f"wheels/{side}/commanded", t, rows.commands[:, i])
+        _scalars(rec, f"wheels/{side}/measured", t, rows.speeds[:, i])
+
+
+def log_plans(rec: rr.RecordingStream, plans: Iterable[PlanRecord]) -> None:
+    """Plans at the times they were made: the planner's tree and the route."""
+    for record in plans:
+        rec.set_time(TIMELINE, duration=record.t)
+        rec.log("world/plan/tree", rr.LineStrips3D(
+            _flat(record.plan.tree, FLOOR_Z), colors=[palette.TREE_RGBA],
+            radii=0.0006))
+        rec.log("world/route", rr.LineStrips3D([_flat(record.plan.path, FLOOR_Z)],
+                                               colors=[palette.ROUTE], radii=0.003))
+
+
+def log_scans(rec: rr.RecordingStream, scans: Iterable[ScanRecord]) -> None:
+    """Scans at the times they began, as columns (one row a scan): the rays, and the
+    observations in the robot's frame."""
+    records = list(scans)
+    if not records:
+        return
+    index = [rr.TimeColumn(TIMELINE, duration=[record.t for record in records])]
+    rays = np.concatenate([np.stack([r.scan.origins, r.scan.endpoints()], axis=1)
+                           for r in records])  # (all rays, 2, 3)
+    hit = np.concatenate([r.scan.hit for r in records])
+    rec.send_columns("world/lidar/rays", indexes=index, columns=rr.LineStrips3D.columns(
+        strips=rays, radii=np.full(len(rays), 0.0008),
+        colors=np.where(hit[:, None], palette.RAY_HIT_RGBA, palette.RAY_MISS_RGBA),
+    ).partition([len(r.scan.hit) for r in records]))
+    positions, colours, labels = [], [], []
+    for record in records:
+        obs = record.observations
+        positions.append(np.column_stack([obs.ranges * np.cos(obs.bearings),
+                                          obs.ranges * np.sin(obs.bearings),
+                                          np.full(len(obs), 0.03)]).reshape(-1, 3))
+        false = (record.spurious if record.spurious is not None
+                 else np.zeros(len(obs), dtype=bool))
+        colours += [palette.FALSE_RETURN if f else palette.OBSERVATION for f in false]
+        labels += [f"L{i} (false)" if f else f"L{i}" for i, f in zip(obs.ids, false,
+                                                                      strict=True)]
+    local = np.concatenate(positions)
+    rec.send_columns("world/robot/observations", indexes=index, columns=rr.Points3D.columns(
+        positions=local, radii=np.full(len(local), 0.012),
+        colors=np.array(colours, dtype=np.uint8).reshape(-1, 3), labels=labels,
+    ).partition([len(p) for p in positions]))
+
+
+def log_diagnostics(rec: rr.RecordingStream,
+                    diagnostics: dict[str, dict[str, DiagnosticSeries]],
+                    colours: dict[str, palette.Colour], sent: dict[tuple[str, str], int]) -> None:
+    """Each estimator's diagnostics reported since ``sent`` (series -> values already sent;
+    updated): a new series gets its style first."""
+    for name, reported in diagnostics.items():
+        for key, series in reported.items():
+            path = f"diagnostics/{name}/{key}"
+            done = sent.get((name, key))
+            if done is None:
+                rec.log(path, rr.SeriesLines(colors=[colours[name]], names=[name]), static=True)
+                done = 0
+            if len(series.values) > done:
+                _scalars(rec, path, np.asarray(series.times[done:]), series.values[done:])
+                sent[(name, key)] = len(series.values)
+
+
+def log_end(rec: rr.RecordingStream, result: RunResult) -> None:
+    """What only the whole run gives: the paths as static lines, and the summary."""
+    rec.log("world/truth/path", rr.LineStrips3D([_flat(result.truth, PATH_Z)],
+                                                colors=[palette.TRUTH], radii=0.004),
+            static=True)
+    for name, estimate in result.estimates.items():
+        rec.log(f"world/{name}/path", rr.LineStrips3D([_flat(estimate, PATH_Z)],
+                                                       colors=[result.colours[name]],
+                                                       radii=0.003), static=True)
+    log_faults(rec, result)
+    rec.log("summary", rr.TextDocument(summary_markdown(result.summary),
+                                       media_type=rr.MediaType.MARKDOWN), static=True)
+
+
+CHUNK_TICKS = 250  # ticks a streaming recording sends together (5 s of sim time at 50 Hz): each
+# chunk costs some 30 send_columns calls, whatever its length
+FLUSH_TIMEOUT_S = 30.0  # [s] a viewer that went away does not hold the run's end for longer
+
+
+def spawn_viewer(port: int = RERUN_VIEWER_PORT) -> str:
+    """Start a Rerun viewer (the ``rerun`` command of rerun-sdk, for a person at a desk: it
+    needs a display) and return the gRPC URL that streams to it."""
+    rr.spawn(port=port, connect=False)
+    return rerun_viewer_url(port)
+
+
+class RunRecorder:
+    """The recording of a run under way, streamed: every ``CHUNK_TICKS`` completed ticks are
+    sent as columns, and the scans, plans and diagnostics made meanwhile, to a file (written
+    beside ``target`` and renamed onto it when the recording stops) and to a viewer at
+    ``viewer`` (a gRPC URL), either or both. A run that stops on an error or an interrupt
+    leaves a valid recording of what happened up to then (:meth:`stop`)."""
+
+    def __init__(self, loop: ClosedLoop, target: Path | None = None,
+                 viewer: str | None = None) -> None:
+        self.loop = loop
+        scenario = loop.scenario
+        self.colours = estimator_colours(loop.estimation)
+        self.target = target
+        self.rec = rr.RecordingStream("testbed", recording_id=f"{scenario.name}-seed{loop.seed}")
+        self._tmp = temporary_beside(target) if target is not None else None
+        sinks: list[Any] = []
+        if self._tmp is not None:
+            sinks.append(rr.FileSink(self._tmp))
+        if viewer is not None:
+            sinks.append(rr.GrpcSink(viewer))
+        # the layout until the run has shown which diagnostics its estimators report
+        self.rec.set_sinks(*sinks, default_blueprint=blueprint(
+            scenario.world, {}, bool(scenario.faults), robot=urdf_name(scenario.robot.urdf)))
+        self._rows = self._plans = self._scans = 0  # sent so far
+        self._diagnostics: dict[tuple[str, str], int] = {}
+        self._joints = log_start(self.rec, scenario, loop.navigation.cspace, self.colours)
+        self._wheel_radii = np.array(loop.sim.robot.nominal.wheel_radii)
+        self._rolled = np.zeros(2)  # [rad] each wheel's angle, as its encoder counted it
+
+    def tick(self) -> None:
+        """A tick's row is complete: send a chunk once there are ``CHUNK_TICKS`` of them."""
+        if self.loop.trace.k - self._rows >= CHUNK_TICKS:
+            self._send()
+
+    def _send(self) -> None:
+        trace = self.loop.trace
+        a, b = self._rows, trace.k
+        encoders = trace.readings.get("encoders", [])[a:b]
+        increments = np.array([r.odometry for r in encoders]).reshape(-1, 2)
+        self.rec.reset_time()
+        log_rows(self.rec, Rows(
+            trace.times[a:b], trace.truth[a:b], trace.truth_3d[a:b],
+            {n: rows[a:b] for n, rows in trace.estimates.items()},
+            {n: rows[a:b] for n, rows in trace.covariances.items()}, trace.targets[a:b],
+            trace.commands[a:b], trace.wheel_speeds[a:b], increments), self.colours)
+        if len(increments):
+            angles = self._rolled + np.cumsum(increments, axis=0) / self._wheel_radii
+            log_wheel_joints(self.rec, self._joints, trace.times[a:a + len(angles)], angles)
+            self._rolled = angles[-1]
+        self._rows = b
+        plans = self.loop.navigation.plans
+        log_plans(self.rec, plans[self._plans:])
+        self._plans = len(plans)
+        scans = trace.readings.get("lidar", [])
+        log_scans(self.rec, (reading.raw for reading in scans[self._scans:]))
+        self._scans = len(scans)
+        log_diagnostics(self.rec, self.loop.estimation.diagnostics, self.colours,
+                        self._diagnostics)
+
+    def finish(self, result: RunResult) -> None:
+        """The run is over: the last chunk, the paths, the summary, the full layout."""
+        try:
+            self._send()
+            log_end(self.rec, result)
+            self.rec.send_blueprint(run_blueprint(result))
+        finally:
+            self._close()
+
+    def stop(self, error: BaseException) -> None:
+        """The run stopped on ``error``: what was recorded up to now, and why it ended."""
+        try:
+            self._send()
+        finally:
+            self._note_stop(error)
+
+    def _note_stop(self, error: BaseException) -> None:
+        why = "interrupted" if isinstance(error, KeyboardInterrupt) else (
+            f"stopped by an error: {type(error).__name__}: {error}")
+        t = float(self.loop.trace.times[max(self.loop.trace.k - 1, 0)])
+        self.rec.log("summary", rr.TextDocument(
+            f"# {self.loop.scenario.name} (seed {self.loop.seed})\n\nThe run was {why}, "
+            f"at t = {t:.2f} s; the recording holds what happened until then.",
+            media_type=rr.MediaType.MARKDOWN), static=True)
+        self._close()
+
+    def _close(self) -> None:
+        self.rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+        self.rec.disconnect()
+        if self._tmp is not None and self.target is not None:
+            os.replace(self._tmp, self.target)
+            self._tmp = None
+
+
+def summary_markdown(summary: RunSummary) -> str:
+    """The run's summary as a Markdown table, for the recording's text panel."""
+    lines = [f"# {summary.scenario} (world {summary.world}, seed {summary.seed})", "",
+             f"{summary.sim_s:.2f} s simulated, {summary.distance_m:.2f} m driven, "
+             f"goal reached: {summary.goal_reached}, collisions: {summary.collisions}, "
+             f"in the loop: {summary.estimator_in_loop}, calibration: {summary.calibration}",
+             "",
+             robot_line(summary), "",
+             "| estimator | rmse x [m] | rmse y [m] | rmse theta [rad] | rmse pos [m] "
+             "| final error [m] | NEES | diagnostics (mean) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for name, e in summary.estimators.items():
+        reported = ", ".join(f"{key} {d.mean:.4g}" for key, d in e.diagnostics.items())
+        lines.append(f"| {name} | {e.rmse_x:.4f} | {e.rmse_y:.4f} | {e.rmse_theta:.4f} | "
+                     f"{e.rmse_pos:.4f} | {e.final_error_m:.4f} | {e.nees_mean:.2f} | "
+                     f"{reported or '-'} |")
+    lines += ["", *(f"- {line}" for line in watchdog_lines(summary))]
+    return "\n".join(lines)
+
+
+def diagnostic_keys(result: RunResult) -> dict[str, list[str]]:
+    """Each diagnostic key the run's estimators reported, with the estimators that did."""
+    keys: dict[str, list[str]] = {}
+    for name, reported in result.diagnostics.items():
+        for key in reported:
+            keys.setdefault(key, []).append(name)
+    return keys
+
+
+def plot_legends(result: RunResult) -> dict[str, LegendPlace]:
+    """Where each time-series plot's legend goes, and the ranges it needs, so that it covers
+    none of the run's data, the plots sharing one time axis (:mod:`testbed.outputs.legends`); keyed
+    by the plot's origin, a diagnostic's plot by ``diagnostics/<key>``."""
+    t = result.times
+    series: dict[str, list[tuple[Any, Any]]] = {"errors/position": [], "wheels": [],
+                                                "encoders": [], "faults/active": []}
+    labels: dict[str, list[str]] = {key: [] for key in series}
+    for name, estimate in result.estimates.items():
+        errors = pose_errors(result.truth, estimate)
+        series["errors/position"].append((t, np.hypot(errors[:, 0], errors[:, 1])))
+        labels["errors/position"].append(name)
+    commands, speeds, encoders = result.wheel_commands, result.wheel_speeds, result.encoders
+    signals = (commands[:, 0], speeds[:, 0], commands[:, 1], speeds[:, 1], encoders[:, 0],
+               encoders[:, 1])  # in the order of SIGNAL_STYLES
+    for (path, _, label), values in zip(SIGNAL_STYLES, signals, strict=True):
+        plot = path.split("/")[0]
+        series[plot].append((t[:len(values)], values))
+        labels[plot].append(label)
+    for fault in result.scenario.faults:
+        series["faults/active"].append(fault_steps(fault))
+        labels["faults/active"].append(fault.label)
+    for key, names in diagnostic_keys(result).items():
+        plot = f"diagnostics/{key}"
+        series[plot] = [(result.diagnostics[name][key].times,
+                         result.diagnostics[name][key].values) for name in names]
+        labels[plot] = names
+    span = (float(t[0]), float(t[-1])) if len(t) else (0.0, 0.0)
+    return place_legends({plot: (series[plot], labels[plot]) for plot in series}, span)
+
+
+VIEW_TABS = ("world", "map", "results")  # the right-hand tabs, as ``tab`` names them
+
+
+def run_blueprint(result: RunResult, tab: str = "world") -> rrb.Blueprint:
+    """The layout of a whole run's recording, ``tab`` in front (:func:`blueprint`), each
+    plot's legend where it covers no data (:func:`plot_legends`)."""
+    return blueprint(result.scenario.world, diagnostic_keys(result),
+                     bool(result.scenario.faults), tab, plot_legends(result),
+                     urdf_name(result.scenario.robot.urdf))
+
+
+def urdf_name(urdf: Path) -> str:
+    """The robot's name in its URDF (under which Rerun's loader logs its links)."""
+    return str(rr.urdf.UrdfTree.from_file_path(urdf).name)
+
+
+def _plot(origin: str, name: str, legends: dict[str, LegendPlace] | None, key: str = "",
+          contents: list[str] | None = None) -> rrb.TimeSeriesView:
+    """A time-series view, its legend in the corner ``legends`` gives for ``key`` (default:
+    the origin) with the y range it needs; without ``legends``, top left."""
+    place = (legends or {}).get(key or origin, LegendPlace("LeftTop"))
+    axis_y = None if place.y_range is None else rrb.ScalarAxis(range=place.y_range)
+    axis_x = None if place.t_range is None else rrb.TimeAxis(view_range=rrb.TimeRange(
+        start=rrb.TimeRangeBoundary.absolute(seconds=place.t_range[0]),
+        end=rrb.TimeRangeBoundary.absolute(seconds=place.t_range[1])))
+    return rrb.TimeSeriesView(origin=origin, name=name, axis_x=axis_x, axis_y=axis_y,
+                              contents=contents if contents is not None else "$origin/**",
+                              plot_legend=rrb.PlotLegend(
+                                  corner=getattr(rrb.Corner2D, place.corner), visible=True))
+
+
+def blueprint(world: World, diagnostics: dict[str, list[str]] | None = None,
+              faults: bool = False, tab: str = "world",
+              legends: dict[str, LegendPlace] | None = None,
+              robot: str | None = None) -> rrb.Blueprint:
+    """The layout a recording opens with. On the left the time series, each legend listing
+    every series, in the corner and with the y range ``legends`` gives (top left and the
+    data's own range without it; :func:`plot_legends` finds them from a whole run):
+    the position errors; a tab for each diagnostic the estimators report; the wheels' speeds,
+    the encoders' increments and (with ``faults``) the faults' log and times as tabs. On the
+    right the world, looked at from behind its lower edge, without the planner's tree and the
+    inflated outlines; a second tab, "map (from above)", looking straight down on it with
+    them; and the results, whole, in a third. ``tab`` (one of :data:`VIEW_TABS`) is the one
+    in front; ``robot``, the robot's name in its URDF, whose collision shapes the 3-D views
+    leave out (they draw its visual shapes). Without ``diagnostics`` (None), the world
+    alone."""
+    (x0, y0), (x1, y1) = world.bounds_min, world.bounds_max
+    centre = ((x0 + x1) / 2, (y0 + y1) / 2, 0.0)
+    span = max(x1 - x0, y1 - y0)
+    hidden = [] if robot is None else [f"- $origin/robot/urdf/{robot}/collision_geometries/**"]
+    world_view = rrb.Spatial3DView(
+        origin="world", name="world", contents=["+ $origin/**", "- $origin/plan/**", *hidden],
+        eye_controls=rrb.EyeControls3D(position=(centre[0], centre[1] - 0.55 * span, 0.95 * span),
+                                       look_target=centre, eye_up=(0, 0, 1)))
+    map_view = rrb.Spatial3DView(
+        origin="world", name="map (from above)", contents=["+ $origin/**", *hidden],
+        eye_controls=rrb.EyeControls3D(position=(centre[0], centre[1], 1.25 * span),
+                                       look_target=centre, eye_up=(0, 1, 0)))
+    front = VIEW_TABS.index(tab)
+    if diagnostics is None:
+        return rrb.Blueprint(rrb.Tabs(world_view, map_view, active_tab=min(front, 1)),
+                             collapse_panels=True)
+    panels = [_plot("diagnostics", f"{key} ({', '.join(names)})", legends, f"diagnostics/{key}",
+                    [f"+ $origin/{name}/{key}" for name in names])
+              for key, names in diagnostics.items()]
+    rows: list[Any] = [_plot("errors/position", "position error [m]", legends)]
+    if panels:
+        rows.append(rrb.Tabs(*panels))  # one tab per diagnostic, in one row
+    signals: list[Any] = [_plot("wheels", "wheel rim speeds [m/s]", legends),
+                          _plot("encoders", "encoder increments [m]", legends)]
+    if faults:
+        signals += [rrb.TextLogView(origin="faults/log", name="faults"),
+                    _plot("faults/active", "faults in force", legends)]
+    rows.append(rrb.Tabs(*signals))
+    side = rrb.Vertical(*rows)
+    summary = rrb.TextDocumentView(origin="summary", name="results")
+    return rrb.Blueprint(rrb.Horizontal(side, rrb.Tabs(world_view, map_view, summary,
+                                                       active_tab=front),
+                                        column_shares=[1, 2]), collapse_panels=True)
+
+
+def _write(target: Path, recording_id: str, layout: rrb.Blueprint, fill: Any) -> None:
+    with atomic_path(target) as tmp:
+        rec = rr.RecordingStream("testbed", recording_id=recording_id)
+        rec.save(tmp, default_blueprint=layout)
+        fill(rec)
+        rec.flush()
+        rec.disconnect()
+
+
+def write_world_recording(target: Path, world: World) -> None:
+    """Write a recording of a world's geometry alone."""
+    _write(target, f"world-{world.name}", blueprint(world),
+           lambda rec: log_world(rec, world))
