@@ -52,7 +52,7 @@ GRAPH = {name: _top_level_imports(path) for name, path in MODULES.items()}
 # before it, at the top of a module or inside a function alike. docs/development.md draws it.
 LAYERS = ("core", "config", "models", "worlds", "evaluation", "estimators", "planning", "sim",
           "control", "scenario", "sensors", "loop", "outputs", "experiments", "plugins",
-          "cli", "__main__", "__init__")
+          "api", "cli", "__main__", "__init__")
 
 
 def _package(module: str) -> str:
