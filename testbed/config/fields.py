@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import math
 import tomllib
+import types
 import typing
 from pathlib import Path
 from typing import Any
@@ -194,42 +196,114 @@ class Fields:
                 raise self.error(key, f"unknown key{hint}; known keys here: {known}")
 
 
-def read_params(f: Fields, kind: type | None, skip: tuple[str, ...] = ()) -> Any:
-    """Fill the parameter dataclass ``kind`` (fields declared with
-    :func:`testbed.config.types.param`) from the table ``f``; the keys in ``skip`` belong to the
-    caller. Unknown keys, wrong types and values out of range are one-line ConfigErrors, and
-    so is a ``ValueError("key: problem")`` raised by the dataclass's own checks. With ``kind``
-    None (a component without parameters) the table may hold only the ``skip`` keys."""
+def read_params(f: Fields, kind: type | None, skip: tuple[str, ...] = (),
+                finish: bool = True) -> Any:
+    """Fill the dataclass ``kind`` (fields declared with :func:`testbed.config.types.param`)
+    from the table ``f``; the keys in ``skip`` belong to the caller. Unknown keys, wrong types
+    and values out of range are one-line ConfigErrors, and so is a ``ValueError("key:
+    problem")`` raised by the dataclass's own checks. With ``kind`` None (a component without
+    parameters) the table may hold only the ``skip`` keys. With ``finish`` false the table's
+    other keys are left for the caller to read (and finish)."""
     if kind is None:
         f._taken.update(skip)
         f.finish()
         return None
-    try:
-        hints = typing.get_type_hints(kind)
-    except Exception as err:
-        raise f.error("", f"the type hints of {kind.__qualname__} cannot be read: "
-                      f"{err}") from None
     values: dict[str, Any] = {}
-    for spec in dataclasses.fields(kind):
-        if not spec.init:
-            continue
+    for spec, hint in table_fields(kind, f):
         default = _REQUIRED if spec.default is dataclasses.MISSING else spec.default
-        values[spec.name] = _read_typed(f, spec.name, hints[spec.name], default,
-                                        dict(spec.metadata), kind)
+        values[spec.name] = _read_typed(f, file_key(spec), hint, default, dict(spec.metadata),
+                                        kind)
     for key in skip:
         f._taken.add(key)
-    f.finish()
+    if finish:
+        f.finish()
     try:
         return kind(**values)
     except ValueError as err:
         key, sep, problem = str(err).partition(": ")
-        if sep and key in values:
+        keys = {file_key(spec): spec.name for spec, _ in table_fields(kind, f)}
+        if sep and key in keys:
             raise f.error(key, problem) from None
         raise f.error("", str(err)) from None
 
 
+def file_key(spec: dataclasses.Field[Any]) -> str:
+    """The key a field of a table's dataclass has in the file: its own name, unless its
+    :func:`~testbed.config.types.param` says another (``from``, a Python keyword)."""
+    return spec.metadata.get("key") or spec.name
+
+
+def table_fields(kind: type, f: Fields | None = None) -> list[tuple[dataclasses.Field[Any], Any]]:
+    """The fields a file's table may set, with their resolved type annotations, in order; a
+    dataclass whose hints cannot be read is a ConfigError on ``f`` (a plug-in's mistake)."""
+    try:
+        hints = _hints(kind)
+    except Exception as err:
+        problem = f"the type hints of {kind.__qualname__} cannot be read: {err}"
+        if f is None:
+            raise TypeError(problem) from None
+        raise f.error("", problem) from None
+    return [(spec, hints[spec.name]) for spec in dataclasses.fields(kind) if spec.init]
+
+
+@functools.lru_cache(maxsize=256)
+def _hints(kind: type) -> dict[str, Any]:
+    """A dataclass's resolved type hints, read once per class (a world's thousands of
+    landmarks each fill one)."""
+    return typing.get_type_hints(kind)
+
+
+def optional_of(hint: Any) -> Any | None:
+    """``X`` for the hint ``X | None``, else None."""
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(hint) if a is not type(None)]
+        if len(args) == 1 and len(typing.get_args(hint)) == 2:
+            return args[0]
+    return None
+
+
+def table_or_string(hint: Any) -> type | None:
+    """The dataclass ``T`` of the hint ``T | str`` (a key that holds a table or a word, as
+    ``variation = "none"``), else None."""
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        args = typing.get_args(hint)
+        tables = [a for a in args if dataclasses.is_dataclass(a)]
+        if len(args) == 2 and str in args and len(tables) == 1:
+            return typing.cast(type, tables[0])
+    return None
+
+
+def is_table(hint: Any) -> bool:
+    return isinstance(hint, type) and dataclasses.is_dataclass(hint)
+
+
+def array_of_tables(hint: Any) -> type | None:
+    """The dataclass ``T`` of the hint ``tuple[T, ...]`` (an array of tables), else None."""
+    items = typing.get_args(hint) if typing.get_origin(hint) is tuple else ()
+    if len(items) == 2 and items[1] is Ellipsis and is_table(items[0]):
+        return typing.cast(type, items[0])
+    return None
+
+
 def _read_typed(f: Fields, key: str, hint: Any, default: Any, meta: dict[str, Any],
                 kind: type) -> Any:
+    inner = optional_of(hint)
+    if inner is not None:
+        if default is not None:
+            raise f.error(key, f"{kind.__qualname__}.{key}: an optional field's default must "
+                          f"be None")
+        return _read_typed(f, key, inner, _REQUIRED, meta, kind) if f.has(key) else None
+    sub = table_or_string(hint)
+    if sub is not None:
+        if isinstance(f.data.get(key), str):
+            return f.string(key, choices=meta.get("choices"))
+        value = _read_typed(f, key, sub, _REQUIRED if default is _REQUIRED else {}, meta, kind)
+        return value if f.has(key) or not isinstance(default, str) else default
+    if is_table(hint):
+        return read_params(f.table(key, required=default is _REQUIRED), hint)
+    element = array_of_tables(hint)
+    if element is not None:
+        return tuple(read_params(table, element) for table in f.tables(key))
     checks = {k: meta.get(k) for k in ("positive", "minimum", "maximum")}
     if hint is float:
         return f.number(key, default, positive=bool(checks["positive"]),
@@ -247,18 +321,31 @@ def _read_typed(f: Fields, key: str, hint: Any, default: Any, meta: dict[str, An
         items = typing.get_args(hint)
         bounds = {"positive": bool(checks["positive"]), "minimum": checks["minimum"],
                   "maximum": checks["maximum"]}
+        listed = default if default is _REQUIRED else [
+            list(v) if isinstance(v, tuple) else v for v in default]
         if items and all(item is float for item in items):
-            value = f.vector(key, len(items), default if default is _REQUIRED else list(default))
+            value = f.vector(key, len(items), listed)
             return tuple(f._check_number(f"{key}[{i}]", v, **bounds) for i, v in enumerate(value))
-        if len(items) == 2 and items[0] is float and items[1] is Ellipsis:
-            value = f._raw(key, default if default is _REQUIRED else list(default))
+        if items == (float, Ellipsis):
+            value = f._raw(key, listed)
             if not isinstance(value, list):
                 raise f.error(key, f"must be an array of numbers, not {_type_name(value)}")
             return tuple(f._check_number(f"{key}[{i}]", v, **bounds) for i, v in enumerate(value))
-        if len(items) == 2 and items[0] is str and items[1] is Ellipsis:
-            value = f._raw(key, default if default is _REQUIRED else list(default))
+        if items == (str, Ellipsis):
+            value = f._raw(key, listed)
             if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
                 raise f.error(key, f"must be an array of strings, not {value!r}")
+            choices = meta.get("choices")
+            for i, v in enumerate(value):
+                if choices is not None and v not in choices:
+                    raise f.error(f"{key}[{i}]", f"must be one of {', '.join(choices)}, "
+                                  f"not {v!r}")
             return tuple(value)
-    raise f.error(key, f"{kind.__qualname__}.{key} has the type {hint!r}, which a scenario "
-                  f"cannot give: use float, int, bool, str or a tuple of them")
+        if items == (tuple[float, float], Ellipsis):
+            points = f.points(key, listed)
+            return tuple((f._check_number(f"{key}[{i}][0]", x, **bounds),
+                          f._check_number(f"{key}[{i}][1]", y, **bounds))
+                         for i, (x, y) in enumerate(points))
+    raise f.error(key, f"{kind.__qualname__}.{key} has the type {hint!r}, which a file "
+                  f"cannot give: use float, int, bool, str, a tuple of them, or a table's "
+                  f"dataclass")

@@ -27,19 +27,25 @@ from numpy.typing import NDArray
 
 def param(default: Any = dataclasses.MISSING, *, doc: str = "", positive: bool = False,
           minimum: float | None = None, maximum: float | None = None,
-          choices: tuple[str, ...] | None = None) -> Any:
-    """A field of a component's parameter dataclass, as a scenario sets it.
+          choices: tuple[str, ...] | None = None, key: str | None = None) -> Any:
+    """A field of a table's dataclass (a component's parameters, or one table of a world or
+    scenario file: :mod:`testbed.config.keys`), as a file sets it.
 
-    ``default`` is what the key takes when the scenario leaves it out (no default: the key is
+    ``default`` is what the key takes when the file leaves it out (no default: the key is
     required); ``positive``, ``minimum``, ``maximum`` and ``choices`` are checked when the
-    scenario is loaded, with a one-line error naming the file and the key. The field's type
-    annotation says what the key holds: ``float``, ``int``, ``bool``, ``str``, or a tuple of
-    them (``tuple[float, float]`` for exactly two numbers, ``tuple[float, ...]`` for any
-    number). A dataclass may check more in ``__post_init__`` by raising
+    file is loaded, with a one-line error naming the file and the key; ``doc`` is what the
+    key means, in the reference the docs are generated from; ``key`` is the file's name for
+    the field where it cannot be the field's own (``from``). The field's type annotation says
+    what the key holds: ``float``, ``int``, ``bool``, ``str``, a tuple of them
+    (``tuple[float, float]`` for exactly two numbers, ``tuple[float, ...]`` for any number),
+    ``tuple[tuple[float, float], ...]`` for a list of points, another such dataclass for a
+    sub-table and a tuple of one for an array of tables (``[[key]]``); ``X | None`` with the
+    default None for a key whose absence means something the loader decides (its doc says
+    what). A dataclass may check more in ``__post_init__`` by raising
     ``ValueError("key: what is wrong")``.
     """
     metadata = {"doc": doc, "positive": positive, "minimum": minimum, "maximum": maximum,
-                "choices": choices}
+                "choices": choices, "key": key}
     return dataclasses.field(default=default, metadata=metadata)
 
 
@@ -160,6 +166,13 @@ class World:
     def landmark_positions(self) -> NDArray[np.float64]:
         """Landmark centres, shape (n, 2) [m], in the order of :attr:`landmarks`."""
         return np.array([m.position for m in self.landmarks], dtype=float).reshape(-1, 2)
+
+
+# generated worlds (testbed.worlds.generate): the kinds, and how large a side may be
+GENERATED_KINDS = ("rooms", "maze", "warehouse")
+GENERATED_SIZE = {"rooms": (8.0, 6.0), "maze": (6.0, 6.0), "warehouse": (10.0, 6.0)}  # [m]
+MIN_GENERATED_SIZE, MAX_GENERATED_SIZE = 3.0, 30.0  # [m] a side: 30 x 30 m of rooms is about
+# 1800 poles
 
 
 # -- simulation and sensors -------------------------------------------------------------------
@@ -406,20 +419,30 @@ class FuzzyParams:
                                "sets' peaks weighted by their rules' strengths)")
     input_range: tuple[float, float] = param((0.0, 4.0), minimum=0.0, maximum=1e6,
                                              doc="DOM universe")
-    S: Corners = param((0.0, 0.0, 0.3, 0.6), minimum=-1e6, maximum=1e6)
-    MS: Corners = param((0.3, 0.6, 0.6, 1.0), minimum=-1e6, maximum=1e6)
-    ZE: Corners = param((0.6, 1.0, 1.0, 1.6), minimum=-1e6, maximum=1e6)
-    MB: Corners = param((1.0, 1.6, 1.6, 2.5), minimum=-1e6, maximum=1e6)
-    B: Corners = param((1.6, 2.5, 4.0, 4.0), minimum=-1e6, maximum=1e6)
+    S: Corners = param((0.0, 0.0, 0.3, 0.6), minimum=-1e6, maximum=1e6,
+                     doc="the DOM set small: its corners a, b, c, d")
+    MS: Corners = param((0.3, 0.6, 0.6, 1.0), minimum=-1e6, maximum=1e6,
+                     doc="the DOM set medium small: its corners a, b, c, d")
+    ZE: Corners = param((0.6, 1.0, 1.0, 1.6), minimum=-1e6, maximum=1e6,
+                     doc="the DOM set about one (zero error): its corners a, b, c, d")
+    MB: Corners = param((1.0, 1.6, 1.6, 2.5), minimum=-1e6, maximum=1e6,
+                     doc="the DOM set medium big: its corners a, b, c, d")
+    B: Corners = param((1.6, 2.5, 4.0, 4.0), minimum=-1e6, maximum=1e6,
+                     doc="the DOM set big: its corners a, b, c, d")
     output_range: tuple[float, float] = param((-0.6, 0.6), minimum=-10.0, maximum=10.0,
                                               doc="alpha universe (R's factor 1 + alpha^3)")
     output_points: int = param(241, minimum=3, maximum=100_001,
                                doc="samples of the alpha universe")
-    RL: Corners = param((-0.6, -0.6, -0.6, -0.3), minimum=-10.0, maximum=10.0)
-    R: Corners = param((-0.6, -0.3, -0.3, 0.0), minimum=-10.0, maximum=10.0)
-    M: Corners = param((-0.3, 0.0, 0.0, 0.3), minimum=-10.0, maximum=10.0)
-    I: Corners = param((0.0, 0.3, 0.3, 0.6), minimum=-10.0, maximum=10.0)  # noqa: E741 (paper's)
-    IL: Corners = param((0.3, 0.6, 0.6, 0.6), minimum=-10.0, maximum=10.0)
+    RL: Corners = param((-0.6, -0.6, -0.6, -0.3), minimum=-10.0, maximum=10.0,
+                     doc="the alpha set large decrease: its corners a, b, c, d")
+    R: Corners = param((-0.6, -0.3, -0.3, 0.0), minimum=-10.0, maximum=10.0,
+                     doc="the alpha set decrease: its corners a, b, c, d")
+    M: Corners = param((-0.3, 0.0, 0.0, 0.3), minimum=-10.0, maximum=10.0,
+                     doc="the alpha set maintain: its corners a, b, c, d")
+    I: Corners = param((0.0, 0.3, 0.3, 0.6), minimum=-10.0, maximum=10.0,  # noqa: E741 (the paper's name)
+                     doc="the alpha set increase: its corners a, b, c, d")
+    IL: Corners = param((0.3, 0.6, 0.6, 0.6), minimum=-10.0, maximum=10.0,
+                     doc="the alpha set large increase: its corners a, b, c, d")
     r_min_factor: float = param(0.01, positive=True, maximum=1e6,
                                 doc="R's diagonal stays at least this multiple of the initial R")
     r_max_factor: float = param(100.0, positive=True, maximum=1e6,
@@ -512,7 +535,8 @@ class FollowerParams:
     traction_share: float = param(0.5, positive=True, maximum=1.0,
                                   doc="and at most this share of friction times g, with the "
                                       "floor's friction where the estimate is")
-    max_turn_accel_deg_s2: float = param(720.0, positive=True, maximum=1e5)
+    max_turn_accel_deg_s2: float = param(720.0, positive=True, maximum=1e5,
+                                         doc="the turn rate's change limit [deg/s^2]")
     heading_gain: float = param(4.0, positive=True, maximum=1e3,
                                 doc="turn rate [rad/s] per radian of heading error")
     turn_in_place_deg: float = param(45.0, positive=True, maximum=180.0,

@@ -17,12 +17,30 @@ from pathlib import Path
 from typing import Any
 
 from testbed.config import resources
-from testbed.config.fields import Fields, load_toml, read_params
+from testbed.config.fields import Fields, file_key, load_toml, read_params, table_fields
+from testbed.config.keys import (
+    FAULT_KEYS,
+    ControllerKeys,
+    EstimatorsKeys,
+    GeneratedWorldKeys,
+    KidnapKeys,
+    KinematicsKeys,
+    LidarBiasKeys,
+    LidarKeys,
+    PlannerKeys,
+    ProcessNoiseKeys,
+    RatesKeys,
+    RobotKeys,
+    ScenarioKeys,
+    SpuriousKeys,
+    VariationKeys,
+    WatchdogKeys,
+    WheelFaultKeys,
+)
 from testbed.config.registry import (
     CONTROLLERS,
     DEFAULT_CONTROLLER,
     DEFAULT_ESTIMATORS,
-    DEFAULT_IN_LOOP,
     DEFAULT_PLANNER,
     ESTIMATORS,
     PLANNERS,
@@ -30,9 +48,7 @@ from testbed.config.registry import (
     Registry,
 )
 from testbed.config.types import (
-    DEFAULT_PHYSICS_HZ,
     DEFAULT_PROCESS_NOISE,
-    DEFAULT_SOLVER_ITERATIONS,
     FAULT_KINDS,
     NO_VARIATION,
     NOMINAL_KINEMATICS,
@@ -115,79 +131,45 @@ def _component(registry: Registry, f: Fields, name: str, folder: Path, name_fiel
 
 
 def _read_rates(f: Fields) -> Rates:
-    physics_hz = f.integer("physics_hz", DEFAULT_PHYSICS_HZ, minimum=240, maximum=20_000)
-    control_hz = f.integer("control_hz", 50, minimum=1, maximum=physics_hz)
-    lidar_hz = f.integer("lidar_hz", 5, minimum=1, maximum=control_hz)
-    iterations = f.integer("solver_iterations", DEFAULT_SOLVER_ITERATIONS, minimum=1,
-                           maximum=10_000)
-    cone = f.boolean("cone_friction", False)
-    f.finish()
-    if physics_hz % control_hz:
-        raise f.error("control_hz", f"must divide physics_hz ({physics_hz}), not {control_hz}")
-    if control_hz % lidar_hz:
-        raise f.error("lidar_hz", f"must divide control_hz ({control_hz}), not {lidar_hz}")
-    return Rates(physics_hz, control_hz, lidar_hz, iterations, cone)
+    k: RatesKeys = read_params(f, RatesKeys)
+    return Rates(k.physics_hz, k.control_hz, k.lidar_hz, k.solver_iterations, k.cone_friction)
 
 
-VARIATION_KEYS = (  # [robot.variation] key, RobotVariation field, unit factor, largest sd
-    ("wheel_radius_pct", "wheel_radius", 0.01, 10.0),
-    ("wheel_mismatch_pct", "wheel_mismatch", 0.01, 10.0),
-    ("wheel_base_pct", "wheel_base", 0.01, 20.0),
-    ("tyre_friction_pct", "tyre_friction", 0.01, 30.0),
-    ("mass_pct", "mass", 0.01, 30.0),
-    ("com_offset_mm", "com_offset", 0.001, 10.0),
-    ("motor_gain_pct", "motor_gain", 0.01, 30.0),
+VARIATION_UNITS = (  # [robot.variation] key, RobotVariation field, the key's unit in SI
+    ("wheel_radius_pct", "wheel_radius", 0.01),
+    ("wheel_mismatch_pct", "wheel_mismatch", 0.01),
+    ("wheel_base_pct", "wheel_base", 0.01),
+    ("tyre_friction_pct", "tyre_friction", 0.01),
+    ("mass_pct", "mass", 0.01),
+    ("com_offset_mm", "com_offset", 0.001),
+    ("motor_gain_pct", "motor_gain", 0.01),
 )
 
 
-def _read_variation(f: Fields) -> RobotVariation:
-    """``[robot.variation]``: standard deviations, or ``variation = "none"``."""
-    raw = f.data.get("variation")
-    if raw is not None and not isinstance(raw, dict):
-        if raw != "none":
-            raise f.error("variation", f'must be "none" or a table of standard deviations, '
-                          f"not {str(raw)[:40]!r}")
-        f.string("variation")
+def _variation(keys: VariationKeys | str) -> RobotVariation:
+    """``[robot.variation]``'s standard deviations in SI, or ``variation = "none"``'s."""
+    if isinstance(keys, str):
         return NO_VARIATION
-    table = f.table("variation")
-    default = RobotVariation()
-    sds = {field: table.number(key, getattr(default, field) / unit, minimum=0.0,
-                               maximum=largest) * unit
-           for key, field, unit, largest in VARIATION_KEYS}
-    table.finish()
-    return RobotVariation(**sds)
+    return RobotVariation(**{field: getattr(keys, key) * unit
+                             for key, field, unit in VARIATION_UNITS})
 
 
 def _read_robot(f: Fields, here: Path) -> RobotConfig:
-    urdf = resources.resolve("urdf", f.string("urdf", "diffbot"), here, (f.file, f.name("urdf")))
     if f.has("max_wheel_torque_nm"):
         raise f.error("max_wheel_torque_nm", "the motors are now a torque-speed line: set "
                       "stall_torque_nm and no_load_speed_rpm instead")
-    d = RobotConfig(urdf=urdf)
-    config = RobotConfig(
-        urdf=urdf,
-        wheel_friction=f.number("wheel_friction", d.wheel_friction, positive=True,
-                                maximum=100.0),
-        max_wheel_speed=f.number("max_wheel_speed_m_s", d.max_wheel_speed, positive=True,
-                                 maximum=100.0),
-        motor_time_constant=f.number("motor_time_constant_s", d.motor_time_constant,
-                                     minimum=0.0, maximum=10.0),
-        stall_torque=f.number("stall_torque_nm", d.stall_torque, positive=True,
-                              maximum=1000.0),
-        no_load_speed=f.number("no_load_speed_rpm", d.no_load_speed * 60 / (2 * math.pi),
-                               positive=True, maximum=1e6) * 2 * math.pi / 60,
-        encoder_ticks_per_rev=f.number("encoder_ticks_per_rev", d.encoder_ticks_per_rev,
-                                       minimum=0.0, maximum=1e9),
-        settle_s=f.number("settle_s", d.settle_s, minimum=0.0, maximum=10.0),
-        variation=_read_variation(f),
-    )
-    f.finish()
-    return config
-
-
-def _read_noise_step(f: Fields, from_s: float) -> NoiseStep:
-    return NoiseStep(from_s, f.number("range_sigma_m", minimum=0.0, maximum=1e3),
-                     math.radians(f.number("bearing_sigma_deg", minimum=0.0, maximum=1e3)))
+    raw = f.data.get("variation")
+    if raw is not None and not isinstance(raw, dict) and raw != "none":
+        raise f.error("variation", f'must be "none" or a table of standard deviations, '
+                      f"not {str(raw)[:40]!r}")
+    k: RobotKeys = read_params(f, RobotKeys)
+    urdf = resources.resolve("urdf", k.urdf, here, (f.file, f.name("urdf")))
+    return RobotConfig(
+        urdf=urdf, wheel_friction=k.wheel_friction, max_wheel_speed=k.max_wheel_speed_m_s,
+        motor_time_constant=k.motor_time_constant_s, stall_torque=k.stall_torque_nm,
+        no_load_speed=k.no_load_speed_rpm * 2 * math.pi / 60,
+        encoder_ticks_per_rev=k.encoder_ticks_per_rev, settle_s=k.settle_s,
+        variation=_variation(k.variation))
 
 
 def _read_lidar(f: Fields, rates: Rates) -> LidarConfig:
@@ -196,63 +178,64 @@ def _read_lidar(f: Fields, rates: Rates) -> LidarConfig:
             raise f.error(key, "the per-landmark noise is now [lidar.landmark_noise] "
                           "(range_sigma_m, bearing_sigma_deg, [[lidar.landmark_noise.schedule]])"
                           "; the rays have their own (ray_range_sigma_m, ray_dropout)")
-    d = LidarConfig(0.0, 0.0, 0, ())
-    fov = math.radians(f.number("fov_deg", 90.0, positive=True, maximum=360.0))
-    max_range = f.number("range_m", 0.5, positive=True, maximum=1e3)
-    rays = f.integer("rays", 91, minimum=2, maximum=16383)  # PyBullet's batch holds 16383
-    min_hits = f.integer("min_hits", d.min_hits, minimum=1, maximum=rays)
-    ray_sigma = f.number("ray_range_sigma_m", d.ray_range_sigma, minimum=0.0, maximum=max_range)
-    dropout = f.number("ray_dropout", d.ray_dropout, minimum=0.0, maximum=1.0)
+    k: LidarKeys = read_params(f, LidarKeys)
     scan_period = 1.0 / rates.lidar_hz
-    scan_time = f.number("scan_time_s", d.scan_time, minimum=0.0, maximum=scan_period)
-    latency = f.number("latency_s", d.latency, minimum=0.0, maximum=10.0)
+    if k.scan_time_s > scan_period:
+        raise f.error("scan_time_s", f"must be at most {scan_period:g}, not {k.scan_time_s:g}")
     noise = [NoiseStep(0.0, 0.0, 0.0)]
-    if f.has("landmark_noise"):
-        table = f.table("landmark_noise")
-        noise = [_read_noise_step(table, 0.0)]
-        for step in table.tables("schedule"):
-            from_s = step.number("from_s", minimum=0.0, maximum=1e9)
-            if from_s <= noise[-1].from_s and len(noise) > 1:
-                raise step.error("from_s",
-                                 f"must be later than the step before ({noise[-1].from_s:g} s)")
-            noise.append(_read_noise_step(step, from_s))
-            step.finish()
-        table.finish()
-    f.finish()
-    return LidarConfig(fov, max_range, rays, tuple(noise), ray_range_sigma=ray_sigma,
-                       ray_dropout=dropout, min_hits=min_hits, scan_time=scan_time,
-                       latency=latency)
+    if k.landmark_noise is not None:
+        given = k.landmark_noise
+        noise = [NoiseStep(0.0, given.range_sigma_m, math.radians(given.bearing_sigma_deg))]
+        for i, step in enumerate(given.schedule):
+            if i > 0 and step.from_s <= noise[-1].from_s:
+                raise ConfigError(f.file, f.name(f"landmark_noise.schedule[{i}].from_s"),
+                                  f"must be later than the step before ({noise[-1].from_s:g} s)")
+            noise.append(NoiseStep(step.from_s, step.range_sigma_m,
+                                   math.radians(step.bearing_sigma_deg)))
+    return LidarConfig(math.radians(k.fov_deg), k.range_m, k.rays, tuple(noise),
+                       ray_range_sigma=k.ray_range_sigma_m, ray_dropout=k.ray_dropout,
+                       min_hits=k.min_hits, scan_time=k.scan_time_s, latency=k.latency_s)
+
+
+def _component_tables(f: Fields, names: Any) -> tuple[str, ...]:
+    """The tables of ``[estimators]`` that are estimators' own: of one that runs (``names``,
+    as the file gives them), of a plug-in (it has a ``class``) or of a known estimator."""
+    running = set(names) if isinstance(names, list) else set()
+    shared = {file_key(spec) for spec, _ in table_fields(EstimatorsKeys)}
+    return tuple(key for key, value in f.data.items()
+                 if isinstance(value, dict) and key not in shared
+                 and (key in running or "class" in value or ESTIMATORS.find(key) is not None))
+
+
+def _within(f: Fields, key: str, value: float, low: float, high: float) -> float:
+    """A value taken from elsewhere (a calibration, the lidar's noise) held to the range the
+    key itself would be."""
+    if not low <= value <= high:
+        raise f.error(key, f"must be from {low:g} to {high:g}, not {value:g}")
+    return value
 
 
 def _read_estimators(f: Fields, lidar: LidarConfig, folder: Path,
                      calibrated: bool = True) -> EstimatorsConfig:
-    names = f.value_list("run", list(DEFAULT_ESTIMATORS))
+    components = _component_tables(f, f.data.get("run", list(DEFAULT_ESTIMATORS)))
+    k: EstimatorsKeys = read_params(f, EstimatorsKeys, skip=components)
+    names = list(k.run) if k.run is not None else list(DEFAULT_ESTIMATORS)
+    if not names:
+        raise f.error("run", "must be a non-empty array of names, not []")
+    if len(set(names)) != len(names):
+        raise f.error("run", "names the same entry twice")
     for i, name in enumerate(names):
         _check_name(f, f"run[{i}]", name)
         if name in SHARED_ESTIMATOR_TABLES:
             raise f.error(f"run[{i}]", f"{name!r} is the table of a setting every estimator "
                           f"shares, not an estimator")
-    in_loop = f.string("in_loop", DEFAULT_IN_LOOP)  # one of them: checked once they are known
-    sx, sy, sth = f.vector("initial_sigma", 3, [0.01, 0.01, 1.0])
-    for i, (v, largest) in enumerate(((sx, 1e3), (sy, 1e3), (sth, 360.0))):
+    for i, (v, largest) in enumerate(zip(k.initial_sigma, (1e3, 1e3, 360.0), strict=True)):
         if not 0 < v <= largest:
             raise f.error(f"initial_sigma[{i}]", f"must be positive and at most {largest:g} "
                           f"({'degrees' if i == 2 else 'm'}), not {v:g}")
-    calibration = _read_calibration_key(f, folder) if calibrated else None
-    if not calibrated:
-        f.string("calibration", "")
-    process = _read_process_noise(f.table("process_noise"), calibration)
-    sigma = f.table("sigma_points")
-    sigma_points = SigmaPointsConfig(alpha=sigma.number("alpha", 1.0, positive=True,
-                                                        maximum=10.0),
-                                     beta=sigma.number("beta", 2.0, minimum=-1e3, maximum=1e3),
-                                     kappa=sigma.number("kappa", 0.0, minimum=-3.0,
-                                                        maximum=1e3))
-    sigma.finish()
-    if sigma_points.alpha**2 * (3 + sigma_points.kappa) <= 0:
-        raise sigma.error("kappa", "alpha^2 (3 + kappa) must be positive")
-    gate = f.number("gate_probability", 0.999, positive=True, maximum=1.0)
-    initial = f.string("initial", "draw", choices=("draw", "truth"))
+    calibration = _calibration(f, k.calibration, folder) if calibrated else None
+    process = _process_noise(k.process_noise, calibration)
+    sigma = k.sigma_points
     if calibration is not None:  # what the lab measured
         told = (calibration.range_sigma, calibration.bearing_sigma)
         bias = (calibration.range_bias, calibration.bearing_bias)
@@ -260,64 +243,50 @@ def _read_estimators(f: Fields, lidar: LidarConfig, folder: Path,
         base = lidar.landmark_noise[0]
         told = (base.range_sigma or 0.05, base.bearing_sigma or math.radians(0.05))
         bias = (0.0, 0.0)
-    range_sigma = f.number("range_sigma_m", told[0], minimum=1e-6, maximum=1e3)
-    bearing_sigma = math.radians(f.number("bearing_sigma_deg", math.degrees(told[1]),
-                                          minimum=1e-6, maximum=180.0))
-    range_bias = f.number("range_bias_m", bias[0], minimum=-1e3, maximum=1e3)
-    bearing_bias = math.radians(f.number("bearing_bias_deg", math.degrees(bias[1]),
-                                         minimum=-180.0, maximum=180.0))
-    kinematics = _read_kinematics(f.table("kinematics"), calibration)
-    watchdog = _read_watchdog(f.table("watchdog"))
+    range_sigma = (k.range_sigma_m if k.range_sigma_m is not None
+                   else _within(f, "range_sigma_m", told[0], 1e-6, 1e3))
+    bearing_sigma = math.radians(
+        k.bearing_sigma_deg if k.bearing_sigma_deg is not None
+        else _within(f, "bearing_sigma_deg", math.degrees(told[1]), 1e-6, 180.0))
+    range_bias = k.range_bias_m if k.range_bias_m is not None else bias[0]
+    bearing_bias = math.radians(k.bearing_bias_deg if k.bearing_bias_deg is not None
+                                else math.degrees(bias[1]))
     specs = tuple(_component(ESTIMATORS, f.table(name), name, folder, f.name(f"run[{i}]"))
                   for i, name in enumerate(names))
-    if in_loop not in names:
-        raise f.error("in_loop", f"{in_loop!r} must be one of the estimators that run "
+    if k.in_loop not in names:
+        raise f.error("in_loop", f"{k.in_loop!r} must be one of the estimators that run "
                       f"({', '.join(names)})")
-    for key, value in f.data.items():  # the table of an estimator that does not run this time
-        if key in names or key in SHARED_ESTIMATOR_TABLES or not isinstance(value, dict):
-            continue
-        if "class" in value or ESTIMATORS.find(key) is not None:
+    for key in components:  # the table of an estimator that does not run this time
+        if key not in names:
             _component(ESTIMATORS, f.table(key), _check_name(f, key, key), folder, f.name(key))
-    f.finish()
     return EstimatorsConfig(
-        run=specs, in_loop=in_loop, initial_sigma=(sx, sy, math.radians(sth)),
+        run=specs, in_loop=k.in_loop,
+        initial_sigma=(k.initial_sigma[0], k.initial_sigma[1], math.radians(k.initial_sigma[2])),
         range_sigma=range_sigma, bearing_sigma=bearing_sigma,
-        gate_probability=None if gate >= 1.0 else gate, process_noise=process,
-        sigma_points=sigma_points, initial=initial, kinematics=kinematics,
+        gate_probability=None if k.gate_probability >= 1.0 else k.gate_probability,
+        process_noise=process,
+        sigma_points=SigmaPointsConfig(alpha=sigma.alpha, beta=sigma.beta, kappa=sigma.kappa),
+        initial=k.initial, kinematics=_kinematics(k.kinematics, calibration),
         range_bias=range_bias, bearing_bias=bearing_bias,
-        calibration=None if calibration is None else calibration.path, watchdog=watchdog)
+        calibration=None if calibration is None else calibration.path,
+        watchdog=_watchdog(k.watchdog))
 
 
-def _read_watchdog(f: Fields) -> WatchdogConfig:
-    d = WatchdogConfig()
-    config = WatchdogConfig(
-        window_scans=f.integer("window_scans", d.window_scans, minimum=1, maximum=10_000),
-        probability=f.number("probability", d.probability, positive=True, maximum=1.0 - 1e-12),
-        gated_share=f.number("gated_share", d.gated_share, minimum=0.0, maximum=1.0),
-        min_gated=f.integer("min_gated", d.min_gated, minimum=1, maximum=1_000_000),
-        lost_scans=f.integer("lost_scans", d.lost_scans, minimum=1, maximum=10_000),
-        lost_nis=f.number("lost_nis", d.lost_nis, positive=True, maximum=1e12),
-
-        relocalise=f.boolean("relocalise", d.relocalise),
-        fix_observations=f.integer("fix_observations", d.fix_observations, minimum=2,
-                                   maximum=10_000),
-        spin=math.radians(f.number("spin_deg_s", math.degrees(d.spin), positive=True,
-                                   maximum=3600.0)),
-        look_every=math.radians(f.number("look_every_deg", math.degrees(d.look_every),
-                                         positive=True, maximum=360.0)),
-        look_s=f.number("look_s", d.look_s, minimum=0.0, maximum=60.0),
-        resume_sigma_m=f.number("resume_sigma_m", d.resume_sigma_m, positive=True,
-                                maximum=1e3),
-        resume_sigma=math.radians(f.number("resume_sigma_deg", math.degrees(d.resume_sigma),
-                                           positive=True, maximum=360.0)))
-    f.finish()
-    return config
+def _watchdog(k: WatchdogKeys) -> WatchdogConfig:
+    return WatchdogConfig(
+        window_scans=k.window_scans, probability=k.probability, gated_share=k.gated_share,
+        min_gated=k.min_gated, lost_scans=k.lost_scans, lost_nis=k.lost_nis,
+        relocalise=k.relocalise, fix_observations=k.fix_observations,
+        spin=math.radians(k.spin_deg_s), look_every=math.radians(k.look_every_deg),
+        look_s=k.look_s, resume_sigma_m=k.resume_sigma_m,
+        resume_sigma=math.radians(k.resume_sigma_deg))
 
 
-def _pose(f: Fields, key: str, largest_m: float = math.inf) -> tuple[float, float, float]:
-    """An [x, y, heading] array: x and y [m] within +/-``largest_m``, the heading in degrees
+def _pose(f: Fields, key: str, pose: tuple[float, float, float],
+          largest_m: float = math.inf) -> tuple[float, float, float]:
+    """An [x, y, heading] as read: x and y [m] within +/-``largest_m``, the heading in degrees
     within +/-360, returned in radians."""
-    x, y, heading = f.vector(key, 3)
+    x, y, heading = pose
     for i, (value, limit) in enumerate(((x, largest_m), (y, largest_m), (heading, 360.0))):
         if abs(value) > limit:
             unit = "degrees" if i == 2 else "m"
@@ -327,119 +296,99 @@ def _pose(f: Fields, key: str, largest_m: float = math.inf) -> tuple[float, floa
 
 def _read_fault(f: Fields, duration_s: float) -> Fault:
     kind = f.string("kind", choices=FAULT_KINDS)
-    if kind == "kidnap":
-        at_s = f.number("at_s", minimum=0.0, maximum=duration_s)
-        dx, dy, dheading = _pose(f, "offset", largest_m=100.0)
-        f.finish()
-        return Fault(kind, at_s, at_s, offset=(dx, dy, dheading))
-    from_s = f.number("from_s", minimum=0.0, maximum=duration_s)
-    to_s = f.number("to_s", maximum=1e9)
-    if to_s <= from_s:
-        raise f.error("to_s", f"must be later than from_s ({from_s:g} s), not {to_s:g}")
-    fault = Fault(kind, from_s, to_s)
-    if kind in ("encoder_freeze", "wheel_stall"):
-        fault = Fault(kind, from_s, to_s, wheel=WHEELS.index(f.string("wheel", choices=WHEELS)))
-    elif kind == "spurious_landmarks":
-        fault = Fault(kind, from_s, to_s, rate_hz=f.number("rate_hz", positive=True,
-                                                           maximum=1000.0))
-    elif kind == "lidar_bias":
-        fault = Fault(kind, from_s, to_s,
-                      range_bias=f.number("range_m", 0.0, minimum=-10.0, maximum=10.0),
-                      bearing_bias=math.radians(f.number("bearing_deg", 0.0, minimum=-180.0,
-                                                         maximum=180.0)))
-    f.finish()
-    return fault
+    k = read_params(f, FAULT_KEYS[kind])
+    if isinstance(k, KidnapKeys):
+        if k.at_s > duration_s:
+            raise f.error("at_s", f"must be at most {duration_s:g}, not {k.at_s:g}")
+        dx, dy, dheading = _pose(f, "offset", k.offset, largest_m=100.0)
+        return Fault(kind, k.at_s, k.at_s, offset=(dx, dy, dheading))
+    if k.from_s > duration_s:
+        raise f.error("from_s", f"must be at most {duration_s:g}, not {k.from_s:g}")
+    if isinstance(k, WheelFaultKeys):
+        return Fault(kind, k.from_s, k.to_s, wheel=WHEELS.index(k.wheel))
+    if isinstance(k, SpuriousKeys):
+        return Fault(kind, k.from_s, k.to_s, rate_hz=k.rate_hz)
+    if isinstance(k, LidarBiasKeys):
+        return Fault(kind, k.from_s, k.to_s, range_bias=k.range_m,
+                     bearing_bias=math.radians(k.bearing_deg))
+    return Fault(kind, k.from_s, k.to_s)
 
 
 def _read_faults(f: Fields, duration_s: float) -> tuple[Fault, ...]:
-    """``[[faults]]``: each with its ``kind`` and that kind's keys (README, "Faults")."""
+    """``[[faults]]``: each with its ``kind`` and that kind's keys (config.keys.FAULT_KEYS)."""
     return tuple(_read_fault(table, duration_s) for table in f.tables("faults"))
 
 
-def _read_calibration_key(f: Fields, folder: Path) -> Calibration | None:
+def _calibration(f: Fields, name: str | None, folder: Path) -> Calibration | None:
     """The calibration file ``estimators.calibration`` names (a shipped name or a path), read;
     ``"none"`` (as a scenario that extends a calibrated one may say) for none."""
-    if not f.has("calibration"):
-        return None
-    name = f.string("calibration")
-    if name == "none":  # the lidar's stated noise, the default Q, the nominal robot
-        return None
+    if name is None or name == "none":  # the lidar's stated noise, the default Q, the nominal
+        return None  # robot
     path = resources.resolve("calibration", name, folder, (f.file, f.name("calibration")))
     return read_calibration(path)
 
 
-def _read_process_noise(noise: Fields, calibration: Calibration | None) -> ProcessNoiseConfig:
+def _process_noise(k: ProcessNoiseKeys, calibration: Calibration | None) -> ProcessNoiseConfig:
     """``[estimators.process_noise]``: each key given overrides the calibration's (or the
     default, the paper's speed_turn model with sigma_v 0.05 m/s, sigma_gamma 0.05 deg)."""
     base = calibration.process_noise if calibration is not None else DEFAULT_PROCESS_NOISE
-    process = ProcessNoiseConfig(
-        model=noise.string("model", base.model, choices=("speed_turn", "wheel")),
-        sigma_v=noise.number("sigma_v_m_s", base.sigma_v, positive=True, maximum=1e3),
-        sigma_gamma=math.radians(noise.number("sigma_gamma_deg", math.degrees(base.sigma_gamma),
-                                              positive=True, maximum=180.0)),
-        wheel_k=noise.number("wheel_k", base.wheel_k, minimum=0.0, maximum=1e3),
-        wheel_floor=noise.number("wheel_floor_m", base.wheel_floor, positive=True, maximum=1e3),
-        wheel_c=noise.number("wheel_c", base.wheel_c, minimum=0.0, maximum=1e3),
-        wheel_common=noise.number("wheel_common", base.wheel_common, minimum=0.0, maximum=1e3),
-        per_friction=noise.boolean("per_friction", base.per_friction))
-    noise.finish()
-    return process
+
+    def given(value: Any, default: Any) -> Any:
+        return default if value is None else value
+
+    return ProcessNoiseConfig(
+        model=given(k.model, base.model), sigma_v=given(k.sigma_v_m_s, base.sigma_v),
+        sigma_gamma=math.radians(given(k.sigma_gamma_deg, math.degrees(base.sigma_gamma))),
+        wheel_k=given(k.wheel_k, base.wheel_k),
+        wheel_floor=given(k.wheel_floor_m, base.wheel_floor),
+        wheel_c=given(k.wheel_c, base.wheel_c),
+        wheel_common=given(k.wheel_common, base.wheel_common),
+        per_friction=given(k.per_friction, base.per_friction))
 
 
-def _read_kinematics(f: Fields, calibration: Calibration | None) -> Kinematics:
+def _kinematics(k: KinematicsKeys, calibration: Calibration | None) -> Kinematics:
     """``[estimators.kinematics]``: the odometry's wheel radii and wheel base, each key given
     overriding the calibration's (or the nominal robot's)."""
     base = calibration.kinematics if calibration is not None else NOMINAL_KINEMATICS
-
-    def value(key: str, default: float | None) -> float | None:
-        if not f.has(key):
-            return default
-        return f.number(key, minimum=1e-3, maximum=100.0)  # from a millimetre to 100 m
-
-    kinematics = Kinematics(value("wheel_radius_l_m", base.wheel_radius_l),
-                            value("wheel_radius_r_m", base.wheel_radius_r),
-                            value("wheel_base_m", base.wheel_base))
-    f.finish()
-    return kinematics
+    return Kinematics(base.wheel_radius_l if k.wheel_radius_l_m is None else k.wheel_radius_l_m,
+                      base.wheel_radius_r if k.wheel_radius_r_m is None else k.wheel_radius_r_m,
+                      base.wheel_base if k.wheel_base_m is None else k.wheel_base_m)
 
 
-PLANNING_KEYS = ("name", "margin_m", "resolution_m", "replan_stray_m", "replan_stall_s",
-                 "replan_progress_m", "max_replans")
-
-
-def _default_name(f: Fields, fallback: str) -> str:
+def _default_name(f: Fields, given: str | None, fallback: str) -> str:
     """A component's name: ``name``, else the class's own name, else ``fallback``."""
-    if f.has("name"):
-        return _check_name(f, "name", f.string("name"))
+    if given is not None:
+        return _check_name(f, "name", given)
     reference = f.data.get("class")
     if isinstance(reference, str) and ":" in reference:
         return reference.rsplit(":", 1)[1].split(".")[0]
     return fallback
 
 
+def _own_keys(kind: type) -> tuple[str, ...]:
+    return tuple(file_key(spec) for spec, _ in table_fields(kind))
+
+
 def _read_planner(f: Fields, world: World, folder: Path) -> tuple[PlanningConfig, ReplanConfig]:
-    name = _default_name(f, DEFAULT_PLANNER)
-    margin = f.number("margin_m", 0.08, minimum=0.0)
-    resolution = f.number("resolution_m", 0.01, positive=True, maximum=0.1)
+    k: PlannerKeys = read_params(f, PlannerKeys, finish=False)
+    name = _default_name(f, k.name, DEFAULT_PLANNER)
     width = world.bounds_max[0] - world.bounds_min[0]
     height = world.bounds_max[1] - world.bounds_min[1]
-    cells = (width / resolution + 1) * (height / resolution + 1)
+    cells = (width / k.resolution_m + 1) * (height / k.resolution_m + 1)
     if cells > MAX_GRID_CELLS:
-        raise f.error("resolution_m", f"{resolution:g} m makes a grid of {cells:.3g} cells "
+        raise f.error("resolution_m", f"{k.resolution_m:g} m makes a grid of {cells:.3g} cells "
                       f"over this world, more than {MAX_GRID_CELLS:.3g}: choose a coarser one")
-    replan = ReplanConfig(stray=f.number("replan_stray_m", 0.25, positive=True),
-                          stall_s=f.number("replan_stall_s", 6.0, positive=True),
-                          progress=f.number("replan_progress_m", 0.05, minimum=0.0),
-                          max_replans=f.integer("max_replans", 5, minimum=0))
-    spec = _component(PLANNERS, f, name, folder, f.name("name"), PLANNING_KEYS)
-    return PlanningConfig(spec, margin, resolution), replan
+    replan = ReplanConfig(stray=k.replan_stray_m, stall_s=k.replan_stall_s,
+                          progress=k.replan_progress_m, max_replans=k.max_replans)
+    spec = _component(PLANNERS, f, name, folder, f.name("name"), _own_keys(PlannerKeys))
+    return PlanningConfig(spec, k.margin_m, k.resolution_m), replan
 
 
 def _read_controller(f: Fields, folder: Path) -> ControllerConfig:
-    name = _default_name(f, DEFAULT_CONTROLLER)
-    tolerance = f.number("goal_tolerance_m", 0.05, positive=True)
-    spec = _component(CONTROLLERS, f, name, folder, f.name("name"), ("name", "goal_tolerance_m"))
-    return ControllerConfig(spec, tolerance)
+    k: ControllerKeys = read_params(f, ControllerKeys, finish=False)
+    name = _default_name(f, k.name, DEFAULT_CONTROLLER)
+    spec = _component(CONTROLLERS, f, name, folder, f.name("name"), _own_keys(ControllerKeys))
+    return ControllerConfig(spec, k.goal_tolerance_m)
 
 
 def _read_reference(f: Fields) -> tuple[dict[str, dict[str, float]], str]:
@@ -453,37 +402,32 @@ def _read_reference(f: Fields) -> tuple[dict[str, dict[str, float]], str]:
     return numbers, source
 
 
-def _read_world(root: Fields, path: Path, here: Path,
+def _read_world(root: Fields, given: GeneratedWorldKeys | str, path: Path, here: Path,
                 world_seed: int | None) -> tuple[World, Any]:
     """The scenario's world: a file (a path or a shipped name), or generated from a table
     ``{ generate = KIND, seed = S, size = [W, H] }`` (then also what the generator drew, for
     the start and the goal)."""
-    if not isinstance(root.raw("world"), dict):
+    if isinstance(given, str):
         if world_seed is not None:
             raise root.error("world", "a world drawn anew for every seed (--vary world) must "
                              "be generated: world = { generate = \"rooms\", seed = 0 }")
-        world_path = resources.resolve("world", root.string("world"), here, (path, "world"))
+        world_path = resources.resolve("world", given, here, (path, "world"))
         return load_world(world_path), None
     from testbed.worlds.from_map import GridError
-    from testbed.worlds.generate import KINDS, MAX_SIZE, MIN_SIZE, generate, world_document
+    from testbed.worlds.generate import MAX_SIZE, MIN_SIZE, generate, world_document
 
     f = root.table("world")
-    kind = f.string("generate", choices=KINDS)
-    seed = f.integer("seed", 0, minimum=0)
-    size = None
-    if f.has("size"):
-        size = f.vector("size", 2)
-        for i, side in enumerate(size):
+    if given.size is not None:
+        for i, side in enumerate(given.size):
             if not MIN_SIZE <= side <= MAX_SIZE:
                 raise f.error(f"size[{i}]", f"must be from {MIN_SIZE:g} to {MAX_SIZE:g} m, "
                               f"not {side:g}")
-    f.finish()
-    drawn = generate(kind, seed if world_seed is None else world_seed,
-                     (size[0], size[1]) if size else None)
+    drawn = generate(given.generate, given.seed if world_seed is None else world_seed,
+                     given.size)
     try:
-        text = world_document(drawn, f"{kind}-seed{drawn.seed}")
+        text = world_document(drawn, f"{given.generate}-seed{drawn.seed}")
     except GridError as err:
-        raise f.error("size" if size else "generate", str(err)) from None
+        raise f.error("size" if given.size else "generate", str(err)) from None
     return world_from_document(tomllib.loads(text), path), drawn
 
 
@@ -541,24 +485,25 @@ def load_scenario(source: str | os.PathLike[str], calibrated: bool = True,
     path = find_scenario(source) if isinstance(source, str) else Path(source)
     root = Fields(_scenario_data(path), path)
     here = path.parent
-    name = _run_name(root, root.string("name", path.stem))
-    description = root.string("description", "")
-    world, generated = _read_world(root, path, here, world_seed)
-    seed = root.integer("seed", 0, minimum=0)
-    duration_s = root.number("duration_s", positive=True, maximum=MAX_DURATION_S)
-    if generated is not None and not (root.has("start") or root.has("goal")):
+    k: ScenarioKeys = read_params(root, ScenarioKeys, finish=False)
+    name = _run_name(root, k.name if k.name is not None else path.stem)
+    world, generated = _read_world(root, k.world, path, here, world_seed)
+    if generated is not None and k.start is None and k.goal is None:
         from testbed.worlds.generate import ROBOT_CLEARANCE, endpoints
 
         start_deg, goal = endpoints(generated, world, ROBOT_CLEARANCE)  # in different rooms
         start = (start_deg[0], start_deg[1], math.radians(start_deg[2]))
     else:
-        if generated is not None and not (root.has("start") and root.has("goal")):
-            raise root.error("start" if not root.has("start") else "goal",
+        if generated is not None and (k.start is None or k.goal is None):
+            raise root.error("start" if k.start is None else "goal",
                              "give both start and goal, or neither (a generated world's "
                              "generator then picks them, in different rooms)")
-        start = _pose(root, "start")  # x, y inside the bounds: _check_place
-        goal = root.vector("goal", 2)
-    waypoints = root.points("waypoints", [])
+        if k.start is None or k.goal is None:
+            raise root.error("start" if k.start is None else "goal", "is required but missing")
+        start = _pose(root, "start", k.start)  # x, y inside the bounds: _check_place
+        goal = k.goal
+    waypoints = k.waypoints
+    duration_s = k.duration_s
     footprint = world_footprint(world)
     _check_place(root, "start", footprint, start)
     _check_place(root, "goal", footprint, goal)
@@ -573,7 +518,7 @@ def load_scenario(source: str | os.PathLike[str], calibrated: bool = True,
     estimators = _read_estimators(root.table("estimators"), lidar, here, calibrated)
     _check_run_size(root, duration_s, rates.control_hz, len(estimators.run))
     scenario = Scenario(
-        name=name, description=description, path=path, world=world, seed=seed,
+        name=name, description=k.description, path=path, world=world, seed=k.seed,
         duration_s=duration_s, start=(start[0], start[1], start[2]), goal=(goal[0], goal[1]),
         waypoints=waypoints, rates=rates, robot=robot, lidar=lidar, controller=controller,
         estimators=estimators, planner=planner, replan=replan,
@@ -585,7 +530,6 @@ def load_scenario(source: str | os.PathLike[str], calibrated: bool = True,
     return scenario
 
 
-MAX_DURATION_S = 86_400.0  # [s] a day of simulated time
 MAX_RUN_ROWS = 10_000_000  # control ticks times estimators: about 1 GB of trace
 
 

@@ -26,14 +26,20 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from testbed.config.types import World
+from testbed.config.types import (
+    GENERATED_KINDS,
+    GENERATED_SIZE,
+    MAX_GENERATED_SIZE,
+    MIN_GENERATED_SIZE,
+    World,
+)
 from testbed.core.streams import stream
 from testbed.worlds.footprint import world_footprint
 from testbed.worlds.from_map import GridWorld, grid_world, world_text
 from testbed.worlds.occupancy import FREE, OCCUPIED
 
-KINDS = ("rooms", "maze", "warehouse")
-DEFAULT_SIZE = {"rooms": (8.0, 6.0), "maze": (6.0, 6.0), "warehouse": (10.0, 6.0)}
+KINDS = GENERATED_KINDS
+DEFAULT_SIZE = GENERATED_SIZE
 RESOLUTION = 0.05  # [m]
 WALL = 2  # cells: 0.1 m
 DOOR = 16  # cells: 0.8 m
@@ -41,7 +47,7 @@ MIN_ROOM = 32  # cells: 1.6 m
 MAZE_PITCH = 20  # cells: 1 m, a cell and one wall
 AISLE = 20  # cells: 1 m
 SHELF = 8  # cells: 0.4 m
-MIN_SIZE, MAX_SIZE = 3.0, 30.0  # [m] a side: 30 x 30 m of rooms is about 1800 poles
+MIN_SIZE, MAX_SIZE = MIN_GENERATED_SIZE, MAX_GENERATED_SIZE  # [m] a side
 SPACING, CLEARANCE = 0.5, 0.35  # the poles'
 
 Region = tuple[int, int, int, int]  # rows r0..r1, columns c0..c1 (half open), free cells
