@@ -22,9 +22,9 @@ from testbed import models
 from testbed.estimators.ukf import state_mean
 from testbed.loop.estimation import build_estimators
 from testbed.loop.run import run_scenario
-from testbed.loop.sensing import lidar_noise
 from testbed.models import range_bearing_mean, range_bearing_residual
 from testbed.scenario.loading import find_scenario, load_scenario
+from testbed.sensors.lidar import lidar_noise
 
 REPEATS = 15
 

@@ -23,7 +23,7 @@ from pathlib import Path
 from testbed.config import registry, resources
 from testbed.config.registry import PLANNERS
 from testbed.loop.navigation import configuration_space
-from testbed.planning.ompl import PlannerSetup, plan_seed
+from testbed.planning.base import PlannerSetup, plan_seed
 from testbed.planning.visibility import shortest_path_length
 from testbed.scenario.loading import find_scenario, load_scenario
 

@@ -29,7 +29,8 @@ def wrap_angle(angle: ArrayLike) -> Array:
     """Wrap angles [rad] to (-pi, pi]."""
     wrapped = np.mod(np.asarray(angle, dtype=float) + np.pi, 2.0 * np.pi) - np.pi
     if wrapped.ndim == 0:
-        return np.float64(np.pi) if wrapped == -np.pi else wrapped
+        # one angle in, one out: a numpy scalar at pi, where Array's callers take either
+        return np.float64(np.pi) if wrapped == -np.pi else wrapped  # type: ignore[return-value]
     wrapped[wrapped == -np.pi] = np.pi
     return wrapped
 

@@ -12,7 +12,8 @@ import pytest
 
 from testbed import models
 from testbed.config.types import FollowerParams
-from testbed.control.follower import ControllerSetup, WaypointFollower
+from testbed.control.base import ControllerSetup
+from testbed.control.follower import WaypointFollower
 from testbed.core.geometry import distance_to_polyline
 
 DT = 0.02  # [s]

@@ -11,8 +11,8 @@ import pytest
 from testbed import models
 from testbed.loop.estimation import build_estimators
 from testbed.loop.run import run_scenario
-from testbed.loop.sensing import lidar_noise
 from testbed.scenario.loading import find_scenario, load_scenario
+from testbed.sensors.lidar import lidar_noise
 
 from .test_estimators import DT, LANDMARKS, L, landmark_measurement
 

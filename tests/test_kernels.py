@@ -16,9 +16,9 @@ import pytest
 from testbed.config.types import DEFAULT_PROCESS_NOISE, ProcessNoiseConfig
 from testbed.loop.estimation import build_estimators
 from testbed.loop.run import run_scenario
-from testbed.loop.sensing import lidar_noise
 from testbed.models import wrap_angle
 from testbed.scenario.loading import load_scenario
+from testbed.sensors.lidar import lidar_noise
 
 from .conftest import DATA
 

@@ -19,8 +19,8 @@ from testbed.config.registry import PLANNERS
 from testbed.core.geometry import path_length
 from testbed.loop.navigation import configuration_space
 from testbed.loop.run import run_scenario
+from testbed.planning.base import TAUT_SLACK, PlannerSetup, plan_seed, pull_taut
 from testbed.planning.cspace import ConfigurationSpace
-from testbed.planning.ompl import TAUT_SLACK, PlannerSetup, plan_seed, pull_taut
 from testbed.planning.visibility import shortest_path_length
 from testbed.scenario.loading import find_scenario, load_scenario
 from testbed.worlds.footprint import Circle, Footprint, Rectangle, world_footprint

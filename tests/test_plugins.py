@@ -317,7 +317,7 @@ class Unmapped(NoPlan):
 
 class EmptyPlan(NoPlan):
     def plan(self, start, goal, seed):
-        from testbed.planning.ompl import Plan
+        from testbed.planning.base import Plan
 
         return Plan(path=[[0.5, float("nan")]])
 '''
@@ -365,7 +365,7 @@ PLUGIN_CASES = {
                                  "does not meet the planner protocol: it has no plan()"),
     "a planner that returns no plan": ('[planner]\nclass = "filters:NoPlan"\n', "planner",
                                        "NoPlan's plan() returned NoneType, not a "
-                                       "testbed.planning.ompl.Plan"),
+                                       "testbed.planning.base.Plan"),
     "a planner whose path is not finite": ('[planner]\nclass = "filters:EmptyPlan"\n',
                                            "planner", "EmptyPlan's plan() returned a path with a "
                                            "point that is not finite"),

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from testbed.plugins import Array, Estimator, EstimatorSetup, Measurement, param, wrap_angle
+from testbed.plugins import Array, EstimatorBase, EstimatorSetup, Measurement, param, wrap_angle
 
 
 @dataclass(frozen=True)
@@ -29,7 +29,7 @@ class ComplementaryParams:
                           doc="a fix farther than this from the estimate is ignored [m]")
 
 
-class ComplementaryFilter(Estimator):
+class ComplementaryFilter(EstimatorBase):
     """Dead reckoning, pulled towards the pose each scan's landmarks imply."""
 
     colour = (255, 150, 40)

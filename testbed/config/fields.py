@@ -153,8 +153,8 @@ class Fields:
         value = self._raw(key, default)
         if not isinstance(value, list):
             raise self.error(key, f"must be an array of [x, y] pairs, not {_type_name(value)}")
-        return tuple(self._check_vector(f"{key}[{i}]", item, 2)  # type: ignore[misc]
-                     for i, item in enumerate(value))
+        pairs = (self._check_vector(f"{key}[{i}]", item, 2) for i, item in enumerate(value))
+        return tuple((x, y) for x, y in pairs)
 
     def value_list(self, key: str, default: Any = _REQUIRED, *,
                    choices: tuple[str, ...] | None = None) -> list[str]:
@@ -319,18 +319,21 @@ def _read_typed(f: Fields, key: str, hint: Any, default: Any, meta: dict[str, An
         return f.string(key, default, choices=meta.get("choices"))
     if typing.get_origin(hint) is tuple:
         items = typing.get_args(hint)
-        bounds = {"positive": bool(checks["positive"]), "minimum": checks["minimum"],
-                  "maximum": checks["maximum"]}
+        positive, low, high = bool(checks["positive"]), checks["minimum"], checks["maximum"]
+
+        def number(where: str, v: Any) -> float:
+            return f._check_number(where, v, positive=positive, minimum=low, maximum=high)
+
         listed = default if default is _REQUIRED else [
             list(v) if isinstance(v, tuple) else v for v in default]
         if items and all(item is float for item in items):
             value = f.vector(key, len(items), listed)
-            return tuple(f._check_number(f"{key}[{i}]", v, **bounds) for i, v in enumerate(value))
+            return tuple(number(f"{key}[{i}]", v) for i, v in enumerate(value))
         if items == (float, Ellipsis):
             value = f._raw(key, listed)
             if not isinstance(value, list):
                 raise f.error(key, f"must be an array of numbers, not {_type_name(value)}")
-            return tuple(f._check_number(f"{key}[{i}]", v, **bounds) for i, v in enumerate(value))
+            return tuple(number(f"{key}[{i}]", v) for i, v in enumerate(value))
         if items == (str, Ellipsis):
             value = f._raw(key, listed)
             if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
@@ -343,8 +346,7 @@ def _read_typed(f: Fields, key: str, hint: Any, default: Any, meta: dict[str, An
             return tuple(value)
         if items == (tuple[float, float], Ellipsis):
             points = f.points(key, listed)
-            return tuple((f._check_number(f"{key}[{i}][0]", x, **bounds),
-                          f._check_number(f"{key}[{i}][1]", y, **bounds))
+            return tuple((number(f"{key}[{i}][0]", x), number(f"{key}[{i}][1]", y))
                          for i, (x, y) in enumerate(points))
     raise f.error(key, f"{kind.__qualname__}.{key} has the type {hint!r}, which a file "
                   f"cannot give: use float, int, bool, str, a tuple of them, or a table's "

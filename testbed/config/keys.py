@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from testbed.config.registry import DEFAULT_IN_LOOP
 from testbed.config.types import (
     DEFAULT_PHYSICS_HZ,
     DEFAULT_SOLVER_ITERATIONS,
@@ -397,7 +398,7 @@ class EstimatorsKeys:
 
     run: tuple[str, ...] | None = param(None, doc="their names, in order; default every "
                                                   "shipped estimator")
-    in_loop: str = param("faukf", doc="the one whose estimate the robot drives on; one of "
+    in_loop: str = param(DEFAULT_IN_LOOP, doc="the one whose estimate the robot drives on; one of "
                                       "run")
     initial_sigma: tuple[float, float, float] = param(
         (0.01, 0.01, 1.0), doc="[m, m, deg] the start estimate's standard deviations, P0; "
@@ -441,6 +442,9 @@ class PlannerKeys:
 
     name: str | None = param(None, doc="a planner by name (testbed list); default the class's "
                                        "name with class, else rrtstar")
+    reference: str | None = param(None, key="class",
+                                  doc="a plug-in planner's import path, module:Class (the "
+                                      "module looked for beside the scenario first)")
     margin_m: float = param(0.08, minimum=0.0,
                             doc="[m] the safety margin beyond the robot's radius")
     resolution_m: float = param(0.01, positive=True, maximum=0.1,
@@ -462,9 +466,24 @@ class ControllerKeys:
 
     name: str | None = param(None, doc="a controller by name; default the class's name with "
                                        "class, else follower")
+    reference: str | None = param(None, key="class",
+                                  doc="a plug-in controller's import path, module:Class")
     goal_tolerance_m: float = param(0.05, positive=True,
                                     doc="[m] the robot has arrived when its estimate is this "
                                         "close to the goal")
+
+
+@dataclass(frozen=True, kw_only=True)
+class SensorKeys:
+    """``[[sensors]]``: a sensor beside the robot's own wheel encoders and lidar (which every
+    run has), each table one sensor. The rest of the table is the sensor's own settings."""
+
+    name: str | None = param(None, doc="what its readings are called: letters, digits and _; "
+                                       "default the class's name")
+    reference: str | None = param(None, key="class",
+                                  doc="its factory's import path, module:Class (the module "
+                                      "looked for beside the scenario first); default: a "
+                                      "sensor registered under name")
 
 
 # -- scenario files: faults -------------------------------------------------------------------
@@ -588,6 +607,7 @@ SCENARIO_TABLES: tuple[tuple[str, type], ...] = (
     ("estimators.watchdog", WatchdogKeys),
     ("planner", PlannerKeys),
     ("controller", ControllerKeys),
+    ("sensors", SensorKeys),
 )
 
 WORLD_TABLES: tuple[tuple[str, type], ...] = (

@@ -1,10 +1,10 @@
-"""Registries: estimators, planners and controllers by name.
+"""Registries: estimators, planners, controllers and sensors by name.
 
 A scenario names each component it uses. A name resolves, in this order, to
 1. a component registered in this process with :meth:`Registry.register` (scripts, notebooks);
 2. one the testbed ships (``SHIPPED`` below: the one place our own components are listed);
 3. one an installed package declares as an entry point in the group ``testbed.estimators``,
-   ``testbed.planners`` or ``testbed.controllers``;
+   ``testbed.planners``, ``testbed.controllers`` or ``testbed.sensors``;
 and a scenario can instead give an import path, ``module:Class`` (or ``module:function``),
 whose module is looked for first in the scenario's own folder and then on ``sys.path``.
 
@@ -12,13 +12,16 @@ Whatever the source, a component is a *factory*: a class or function called with
 argument, ``setup`` (what the run gives every component of its kind), or two, ``(setup,
 params)``; the type annotation of ``params`` names a frozen dataclass whose fields (declared
 with :func:`testbed.config.types.param`) the scenario's table fills. Our components go through
-exactly this path.
+exactly this path. What a component of each kind must have is its protocol (``Estimator``,
+``Planner``, ``Controller``, ``Sensor``: :mod:`testbed.plugins`); a class that lacks one of the
+protocol's methods is refused when the scenario is loaded.
 """
 
 from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import hashlib
 import importlib
 import importlib.metadata
@@ -51,13 +54,24 @@ class Found:
 class Registry:
     """Names to factories for one kind of component."""
 
-    def __init__(self, kind: str, group: str, shipped: dict[str, str],
-                 required: tuple[str, ...]) -> None:
-        self.kind = kind  # "estimator", "planner" or "controller"
+    def __init__(self, kind: str, group: str, shipped: dict[str, str], protocol: str) -> None:
+        self.kind = kind  # "estimator", "planner", "controller" or "sensor"
         self.group = group  # the entry-point group
         self.shipped = dict(shipped)  # name -> "module:attribute", imported when first used
-        self.required = required  # methods a class must have
+        self.protocol = protocol  # "module:Protocol", what a component of this kind must have
         self._registered: dict[str, Factory] = {}
+
+    @functools.cached_property
+    def required(self) -> tuple[str, ...]:
+        """The methods the kind's protocol declares: a component must have each."""
+        return protocol_methods(import_object(self.protocol, None))
+
+    @functools.cached_property
+    def attributes(self) -> tuple[str, ...]:
+        """The data attributes the kind's protocol declares (``x`` and ``P``)."""
+        protocol = import_object(self.protocol, None)
+        return tuple(name for name in getattr(protocol, "__annotations__", {})
+                     if not name.startswith("_"))
 
     def register(self, name: str, factory: Factory) -> None:
         """Make ``factory`` available under ``name`` in this process (a script's or a
@@ -91,7 +105,7 @@ class Registry:
                                  f"cannot be loaded: {type(err).__name__}: {err}") from None
         return Found(factory, f"entry point {name} = {entry.value}")
 
-    def resolve(self, name: str, reference: str | None, folder: Path) -> Found:
+    def resolve(self, name: str, reference: str | None, folder: Path | None) -> Found:
         """The factory of component ``name``: by its import path ``reference`` if given (the
         module looked for in ``folder`` first), else by name. Raises ComponentError."""
         if reference is not None:
@@ -104,6 +118,13 @@ class Registry:
             found = known
         kind = check_factory(found.factory, self.required, self.kind)
         return dataclasses.replace(found, params=kind)
+
+
+def protocol_methods(protocol: type) -> tuple[str, ...]:
+    """The methods a protocol class declares in its own body, in order (its properties and
+    attributes aside)."""
+    return tuple(name for name, member in vars(protocol).items()
+                 if not name.startswith("_") and inspect.isfunction(member))
 
 
 def import_object(reference: str, folder: Path | None) -> Any:
@@ -207,7 +228,7 @@ def params_type(factory: Factory) -> type | None:
     if len(arguments) != 2:
         raise ComponentError(f"{name} must take (setup) or (setup, params), not "
                              f"({', '.join(p.name for p in arguments)})")
-    target = factory.__init__ if isinstance(factory, type) else factory
+    target = getattr(factory, "__init__") if isinstance(factory, type) else factory  # noqa: B009 (mypy refuses instance.__init__)
     try:
         hints = typing.get_type_hints(target)
     except Exception as err:
@@ -245,18 +266,23 @@ ESTIMATORS = Registry("estimator", "testbed.estimators", {
     "ukf": "testbed.estimators:ukf",
     "faukf": "testbed.estimators:faukf",
     "aukf": "testbed.estimators:aukf",
-}, required=("predict", "update"))
+}, protocol="testbed.estimators.base:Estimator")
 
 PLANNERS = Registry("planner", "testbed.planners", {
     "rrtstar": "testbed.planning.ompl:RRTstar",
     "informed_rrtstar": "testbed.planning.ompl:InformedRRTstar",
     "bitstar": "testbed.planning.ompl:BITstar",
     "prmstar": "testbed.planning.ompl:PRMstar",
-}, required=("plan",))
+}, protocol="testbed.planning.base:Planner")
 
 CONTROLLERS = Registry("controller", "testbed.controllers", {
     "follower": "testbed.control.follower:WaypointFollower",
-}, required=("follow", "step"))
+}, protocol="testbed.control.base:Controller")
+
+SENSORS = Registry("sensor", "testbed.sensors", {
+    "encoders": "testbed.sensors.encoders:encoders",
+    "lidar": "testbed.sensors.lidar:lidar",
+}, protocol="testbed.sensors.base:Sensor")
 
 # What a scenario runs when it does not say: every shipped estimator, the FAUKF in the loop
 # (the paper's), RRT* and the route follower.
@@ -266,3 +292,4 @@ DEAD_RECKONING = "odometry"  # the shipped estimator that is the motion model al
 REFERENCE_FILTER = "ekf"  # the shipped filter ``testbed calibrate`` tunes the process noise on
 DEFAULT_PLANNER = "rrtstar"
 DEFAULT_CONTROLLER = "follower"
+ROBOT_SENSORS = ("encoders", "lidar")  # the robot's own, in every run, read first in this order

@@ -7,7 +7,7 @@ is :mod:`testbed.worlds.loading`'s and :mod:`testbed.scenario.loading`'s job.
 Components chosen by name (estimators, planners, controllers) keep their own parameters in a
 frozen dataclass whose fields are declared with :func:`param`; the scenario loader reads a
 TOML table into it, checking each key's type and range. Our own components do so exactly as a
-plug-in's do (``README.md``, "Plug-ins").
+plug-in's do (``docs/guides/plugins.md``).
 """
 
 from __future__ import annotations
@@ -179,7 +179,7 @@ MIN_GENERATED_SIZE, MAX_GENERATED_SIZE = 3.0, 30.0  # [m] a side: 30 x 30 m of r
 
 GRAVITY = 9.81  # [m/s^2] the simulation's, and the one the controller's traction limit takes
 
-DEFAULT_PHYSICS_HZ = 250  # chosen by benchmarks/convergence.py (README, "The robot")
+DEFAULT_PHYSICS_HZ = 250  # chosen by benchmarks/convergence.py (docs/model/robot.md)
 DEFAULT_SOLVER_ITERATIONS = 100  # likewise
 
 
@@ -189,7 +189,7 @@ class Rates:
     control_hz: int  # encoder reads, estimator predicts and motor commands per second
     lidar_hz: int  # lidar scans per second
     solver_iterations: int
-    cone_friction: bool = False  # PyBullet's cone friction (README, "The robot": off, and why)
+    cone_friction: bool = False  # PyBullet's cone friction (off, and why: docs/model/robot.md)
 
     @property
     def substeps(self) -> int:
@@ -245,7 +245,7 @@ class RobotConfig:
     wheel_friction: float = 1.0  # tyre friction coefficient; PyBullet multiplies it by the floor's
     max_wheel_speed: float = 1.5  # [m/s] rim speed the motor controller commands at most
     motor_time_constant: float = 0.03  # [s] first-order lag of each motor's speed
-    stall_torque: float = 0.056  # [N m] at the wheel, at zero speed (README, "The robot")
+    stall_torque: float = 0.056  # [N m] at the wheel, at zero speed (docs/model/robot.md)
     no_load_speed: float = 1000 * 2 * math.pi / 60  # [rad/s] of the wheel: torque falls to 0
     encoder_ticks_per_rev: float = 12 * 29.86  # counts per wheel revolution; 0: ideal
     settle_s: float = 0.1  # [s] the robot rests on its wheels this long before the clock starts
@@ -403,7 +403,7 @@ Corners = tuple[float, float, float, float]
 
 @dataclass(frozen=True)
 class FuzzyParams:
-    """The FAUKF's adaptation of R (``[estimators.faukf]``, METHOD.md section 4).
+    """The FAUKF's adaptation of R (``[estimators.faukf]``; the method: ``docs/model/index.md``).
 
     Defaults: ZE covers DOM's 95% band for a well-matched filter at W = 20 (about 0.6-1.5);
     the output universe keeps one update's change of R within a factor (1 +/- 0.6^3) =
@@ -471,8 +471,8 @@ class FuzzyParams:
 
 @dataclass(frozen=True)
 class SageHusaParams:
-    """The AUKF's covariance matching of R's diagonal (``[estimators.aukf]``, METHOD.md
-    section 4b)."""
+    """The AUKF's covariance matching of R's diagonal (``[estimators.aukf]``; the method:
+    ``docs/model/index.md``)."""
 
     fading: float = param(0.97, positive=True, maximum=0.9999, doc="b, the fading factor")
     burn_in: int = param(20, minimum=0, maximum=1_000_000,
@@ -508,7 +508,7 @@ class OmplParams:
                           doc="> 0: a wall-clock budget instead (not reproducible)")
     simplify: bool = param(True, doc="OMPL's PathSimplifier.simplifyMax after planning")
     taut: bool = param(True, doc="then pull the path taut in the configuration space "
-                                 "(testbed.planning.ompl.pull_taut)")
+                                 "(testbed.planning.base.pull_taut)")
     range_m: float = param(1.0, minimum=0.0, maximum=1e3,
                            doc="longest tree edge [m]; 0: OMPL's default")
     # OMPL's default, a fifth of the space's extent, is 1.9 m in the office, where edges that
@@ -643,6 +643,8 @@ class Scenario:
     reference_source: str
     faults: tuple[Fault, ...] = ()  # in the file's order
     expect: tuple[Expectation, ...] = ()  # what its results must show (testbed.evaluation.expect)
+    sensors: tuple[ComponentSpec, ...] = ()  # [[sensors]]: beside the robot's own encoders and
+    # lidar, in the file's order
 
     @property
     def route(self) -> tuple[tuple[float, float], ...]:

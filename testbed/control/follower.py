@@ -1,47 +1,18 @@
-"""Controllers: turn a route and a pose estimate into wheel speeds. The protocol, and the route
-follower the testbed ships.
-
-A controller sees only the estimate it is given, never the ground truth. It is built by its
-factory, ``factory(setup)`` or ``factory(setup, params)`` (:mod:`testbed.config.registry`), with a
-:class:`ControllerSetup`, and the navigation stage then calls
-- ``follow(route, start)``: drive along ``route`` (waypoints (n, 2) [m], the goal last) from
-  ``start`` (2,); called for the first plan and again for every replan;
-- ``step(pose) -> (v_left, v_right)``: wheel rim speeds [m/s] for the next control tick, from
-  the in-loop estimate ``pose`` (3,);
-and reads ``arrived`` (at the goal by the estimate), ``stopped`` (arrived and at rest),
-``target`` (the point (2,) it steers for, for the recording) and ``remaining()`` (the route
-still ahead (k >= 2, 2), from which the navigation stage judges whether the robot strayed).
-"""
+"""The route follower the testbed ships: a :class:`~testbed.control.base.Controller` that
+turns a route and the in-loop pose estimate into wheel speeds."""
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from testbed.config.types import GRAVITY, FollowerParams
+from testbed.control.base import ControllerSetup
 from testbed.models import wrap
 
 Array = NDArray[np.float64]
-
-
-def _no_friction_known(x: float, y: float) -> float:
-    return math.inf
-
-
-@dataclass(frozen=True)
-class ControllerSetup:
-    """What the run gives a controller."""
-
-    wheel_base: float  # [m] as the controller knows the robot (nominal)
-    dt: float  # [s] control period
-    goal: tuple[float, float]  # [m]
-    goal_tolerance: float  # [m] it must stop within this distance of the goal
-    friction: Callable[[float, float], float] = _no_friction_known  # tyre-floor friction
-    # coefficient at a point [m], as the world's map gives it for the nominal tyres
 
 
 def _heading(a: tuple[float, float], b: tuple[float, float]) -> float:

@@ -4,6 +4,7 @@ quaternions, polyline lengths, the distance from a point to a polyline. Pure fun
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -23,8 +24,8 @@ def yaw_from_quaternion(quaternion: ArrayLike) -> Any:
     if isinstance(q, tuple) or q.ndim == 1:
         x, y, z, w = (float(v) for v in q)
         return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    qx, qy, qz, qw = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
 
 def quaternion_from_yaw(yaws: ArrayLike) -> Array:
@@ -45,14 +46,14 @@ def path_length(points: ArrayLike) -> float:
 POLYLINE_PLAIN_MAX = 20  # segments: up to about this many, plain floats beat numpy's calls
 
 
-def distance_to_polyline(point: ArrayLike, polyline: ArrayLike) -> float:
+def distance_to_polyline(point: Sequence[float] | Array, polyline: ArrayLike) -> float:
     """Distance [m] from ``point`` (2,) to the nearest point of a polyline (k >= 2, 2).
 
     The replanning policy asks this every control tick. A route of a few waypoints is measured
     in plain floats, segment by segment, where numpy's calls would cost more than the
     arithmetic; a longer one (a path pulled taut has dozens of vertices) in one numpy pass,
     with the same arithmetic."""
-    x, y = float(point[0]), float(point[1])  # type: ignore[index]
+    x, y = float(point[0]), float(point[1])
     vertices = np.asarray(polyline, dtype=float)
     if len(vertices) - 1 > POLYLINE_PLAIN_MAX:
         ax, ay = vertices[:-1, 0], vertices[:-1, 1]

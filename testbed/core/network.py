@@ -25,8 +25,8 @@ def host_and_port(address: str) -> tuple[str, int] | None:
         except ValueError:
             return None
         return (parts.hostname, port) if parts.hostname and port else None
-    host, _, port = address.rpartition(":")
-    return (host, int(port)) if host and port.isdigit() else None
+    host, _, digits = address.rpartition(":")
+    return (host, int(digits)) if host and digits.isdigit() else None
 
 
 def unreachable(address: str, timeout_s: float = 5.0) -> str | None:

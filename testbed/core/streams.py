@@ -6,7 +6,7 @@ deviations from its drawing (:mod:`testbed.sim.variation`), the estimators' init
 draw from P0 around the true start), each estimator's own stream (for filters that sample),
 the false returns of a scenario's faults (:mod:`testbed.sim.faults`) and a generated world
 (:mod:`testbed.worlds.generate`). The planner seeds OMPL
-itself from the seed (:func:`testbed.planning.ompl.plan_seed`). The sensors' stream is the seed's
+itself from the seed (:func:`testbed.planning.base.plan_seed`). The sensors' stream is the seed's
 own sequence, as ``np.random.default_rng(seed)`` makes it; the others are children of it, told
 apart by a fixed key, and an estimator's also by its name.
 """

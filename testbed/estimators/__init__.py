@@ -12,15 +12,15 @@ import numpy as np
 
 from testbed.config.types import FuzzyParams, SageHusaParams
 from testbed.estimators.adapt import FuzzyAdaptation, SageHusaAdaptation
-from testbed.estimators.base import Estimator, EstimatorSetup
+from testbed.estimators.base import Estimator, EstimatorBase, EstimatorSetup
 from testbed.estimators.ekf import EKF
 from testbed.estimators.fuzzy import MamdaniFIS, Trapezoid
 from testbed.estimators.odometry import Odometry
 from testbed.estimators.ukf import AUKF, FAUKF, UKF, SigmaPoints
 from testbed.models import RANGE_BEARING
 
-__all__ = ["AUKF", "EKF", "FAUKF", "UKF", "Estimator", "EstimatorSetup", "Odometry", "aukf",
-           "ekf", "faukf", "fuzzy_system", "odometry", "ukf"]
+__all__ = ["AUKF", "EKF", "FAUKF", "UKF", "Estimator", "EstimatorBase", "EstimatorSetup",
+           "Odometry", "aukf", "ekf", "faukf", "fuzzy_system", "odometry", "ukf"]
 
 
 def fuzzy_system(params: FuzzyParams) -> MamdaniFIS:

@@ -1,12 +1,6 @@
-"""What every estimator is and what the run gives it: the protocol a plug-in meets.
-
-An estimator keeps a pose estimate ``x`` (3,) [m, m, rad] with covariance ``P`` (3, 3), valid
-from construction. Each control tick the run calls ``predict(u)`` with the wheel distances
-``u = [ds_l, ds_r]`` [m] rolled since the tick before; whenever a sensor reports, it calls
-``update(measurement)`` with a :class:`~testbed.models.Measurement` (values, their model, their
-noise R). ``diagnostics()`` reports whatever the estimator wants to show after an update (the
-FAUKF: its degree of match, alpha and tr(R)); the recording, the results and the sweep show
-every key. ``updates`` and ``rejected`` count the measurement items used and gated out.
+"""What every estimator is and what the run gives it: the :class:`Estimator` protocol a
+plug-in meets, the :class:`EstimatorSetup` it is built from, and :class:`EstimatorBase`, the
+base of ours and a convenient one for a plug-in's.
 
 The run builds each estimator through its factory, ``factory(setup)`` or
 ``factory(setup, params)`` (:mod:`testbed.config.registry`), with an :class:`EstimatorSetup`.
@@ -16,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -35,26 +30,127 @@ from testbed.models import Measurement
 @dataclass(frozen=True)
 class EstimatorSetup:
     """Everything the run gives an estimator: the same for every estimator of a run, but for
-    ``name`` and ``rng``."""
+    ``name`` and ``rng``.
 
-    name: str  # what the results call it
-    x0: Array  # (3,) the starting estimate [m, m, rad]
-    P0: Array  # (3, 3) its covariance
-    wheel_base: float  # [m] as the filters know the robot (nominal)
-    dt: float  # [s] the control period: one predict per period
-    process_cov: ProcessCovariance  # Q(x, u, u_previous) (3, 3): the scenario's process noise
-    # model; u_previous is the u of the predict before (zeros at the first)
-    noise: Mapping[str, Array]  # measurement model name -> R (dim, dim) the sensors state
-    gate_probability: float | None  # per-item chi-square gate; None: no gate
-    sigma_points: SigmaPointsConfig  # for unscented filters
-    rng: np.random.Generator  # the estimator's own random stream (for sampling filters)
-    motion: MotionModel = field(default=models.motion)  # the midpoint model, METHOD.md eq. 10
+    Attributes
+    ----------
+    name : str
+        What the results call it.
+    x0 : ndarray (3,)
+        The starting estimate [m, m, rad]: one draw from N(start, P0), the same for every
+        estimator of the run (``estimators.initial``).
+    P0 : ndarray (3, 3)
+        Its covariance (``estimators.initial_sigma``).
+    wheel_base : float
+        [m] the motion model's L, as the filters know the robot (nominal, or calibrated).
+    dt : float
+        [s] the control period: one predict a period.
+    process_cov : callable
+        ``Q(x, u, u_previous) -> (3, 3)``, the scenario's process noise model (its
+        ``[estimators.process_noise]``); ``u_previous`` is the ``u`` of the predict before
+        (zeros at the first), which :meth:`EstimatorBase.remember_input` keeps.
+    noise : mapping
+        Measurement model name -> the R (dim, dim) its sensor states (``"range_bearing"``:
+        the lidar's, per landmark); a measurement carries its own R too.
+    gate_probability : float or None
+        The chi-square probability of each item's innovation gate; None: no gate.
+    sigma_points : SigmaPointsConfig
+        Van der Merwe's alpha, beta, kappa, for unscented filters.
+    rng : numpy.random.Generator
+        The estimator's own random stream (for sampling filters), seeded from the run's
+        seed and the estimator's name: another estimator's draws never shift it.
+    motion : callable
+        ``motion(x, u, L)``, the midpoint motion model (:func:`testbed.models.motion`).
+    motion_jacobians : callable
+        ``motion_jacobians(x, u, L) -> (F, G)``, its Jacobians in x and u.
+    """
+
+    name: str
+    x0: Array
+    P0: Array
+    wheel_base: float
+    dt: float
+    process_cov: ProcessCovariance
+    noise: Mapping[str, Array]
+    gate_probability: float | None
+    sigma_points: SigmaPointsConfig
+    rng: np.random.Generator
+    motion: MotionModel = field(default=models.motion)
     motion_jacobians: MotionJacobians = field(default=models.motion_jacobians)
 
 
-class Estimator:
-    """The base of our estimators, and a convenient one for a plug-in's (which need only have
-    ``x``, ``P``, ``predict`` and ``update``; the rest has defaults here)."""
+class Estimator(Protocol):
+    """A pose estimator: what a plug-in estimator must have, and what the run reads.
+
+    It is valid from construction: its factory gets an :class:`EstimatorSetup` and returns
+    it with an estimate. Each control tick the run calls :meth:`predict`; whenever a sensor
+    reports, :meth:`update`; after each step it reads :attr:`x` and :attr:`P`. Every estimator
+    of a run gets the identical calls, in the same order.
+
+    Attributes
+    ----------
+    x : ndarray (3,)
+        The pose estimate [m, m, rad], the heading wrapped to (-pi, pi]. Recorded every tick;
+        the errors, the NEES and the TUM files come from it, and the robot drives on the one
+        in the loop (``estimators.in_loop``), which must stay finite.
+    P : ndarray (3, 3)
+        Its covariance: symmetric and positive definite wherever it is finite (the NEES
+        takes its inverse). A plug-in's x and P are checked after each step, and one of the
+        wrong shape or kind stops the run with a one-line error naming it.
+
+    Methods
+    -------
+    predict(u)
+        Move the estimate by the wheel distances ``u = [ds_l, ds_r]`` [m] the encoders counted
+        over the last control tick (``setup.motion`` and ``setup.motion_jacobians`` are the
+        motion model; ``setup.process_cov`` is the scenario's Q).
+    update(measurement)
+        Correct the estimate with a :class:`~testbed.models.Measurement`: its values ``z``
+        (m, dim), the ``args`` its model needs (landmark positions, anchor positions), its
+        ``model`` (h, Jacobian, residual, mean) and its noise ``R``. It may have no items
+        (a scan that saw nothing). Ignore a model you do not use (check
+        ``measurement.model.name``): every sensor's measurements reach every estimator.
+
+    Optional attributes and methods
+    -------------------------------
+    The run reads these where the estimator has them (:class:`EstimatorBase` has them all).
+
+    innovation, innovation_cov : ndarray (k,), ndarray (k, k)
+        The last update's innovation and its covariance over the items it used. The run's
+        NIS (``nis_mean`` in the results) and the watchdog's judgement of divergence read
+        them after every update: without them an estimator has no NIS and is never judged
+        diverged.
+    updates, rejected : int
+        Measurement items used, and turned away by a gate, over the run (the results'
+        ``updates`` and ``rejected``; the watchdog's gated share).
+    R : ndarray (2, 2)
+        The lidar R it uses now (an adaptive filter's own); the relocalisation's fix is
+        weighted by it when it is the one in the loop.
+    reset(x, P)
+        Start again from ``x`` with covariance ``P``: the watchdog calls it on the in-loop
+        estimator once it has found the robot again after it was lost. Without it, ``x`` and
+        ``P`` are assigned. An estimator with more state than x and P (particles, a window,
+        an adapted R) must define it, or that state carries on from before the fix.
+    diagnostics() -> dict[str, float]
+        What it wants shown after an update, by name (the FAUKF: ``dom``, ``alpha``,
+        ``r_trace``): recorded as time series, summarised in the results (``final``,
+        ``mean``) and in a sweep. Values that are not finite are left out.
+    colour : (r, g, b)
+        Its colour in the recording, 0-255; default: one handed out.
+    """
+
+    x: Array
+    P: Array
+
+    def predict(self, u: Array) -> None: ...
+
+    def update(self, measurement: Measurement) -> None: ...
+
+
+class EstimatorBase:
+    """The base of our estimators, and a convenient one for a plug-in's: it has every optional
+    member of :class:`Estimator` (a plug-in need only define :meth:`predict` and
+    :meth:`update`, and :meth:`reset` if it keeps more state than x and P)."""
 
     colour: Colour | None = None  # in the recording; None: one is handed out
 

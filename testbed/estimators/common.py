@@ -5,7 +5,7 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,22 +33,24 @@ class SpeedTurnNoise:
     sigma_gamma: float
     dt: float
     wheel_base: float
+    # (var(ds_l), cov(ds_l, ds_r), var(ds_r)): the same every tick, so worked out once
+    entries: tuple[float, float, float] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         half = 0.5 * self.wheel_base
         # [ds, dtheta] -> [ds_l, ds_r] is [[1, -half], [1, half]]
         v, g = (self.sigma_v * self.dt) ** 2, self.sigma_gamma**2
-        object.__setattr__(self, "_entries", (v + half * half * g, v - half * half * g,
-                                              v + half * half * g))
+        object.__setattr__(self, "entries", (v + half * half * g, v - half * half * g,
+                                             v + half * half * g))
 
     def input_variances(self, u_l: float, u_r: float, previous_l: float, previous_r: float,
                         friction: float) -> tuple[float, float, float]:
         """``(var(ds_l), cov(ds_l, ds_r), var(ds_r))`` (the same for every tick)."""
-        return self._entries  # type: ignore[attr-defined, no-any-return]
+        return self.entries
 
     def input_covariance(self, u: Array, u_previous: Array, friction: float) -> Array:
         """Covariance (2, 2) of ``u = [ds_l, ds_r]`` (the same for every tick)."""
-        ll, lr, rr = self._entries  # type: ignore[attr-defined]
+        ll, lr, rr = self.entries
         return np.array([[ll, lr], [lr, rr]])
 
 

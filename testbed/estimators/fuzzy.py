@@ -179,7 +179,7 @@ class MamdaniFIS:
         those two samples (the largest set at each sample, joined by a line), not bent where
         the sets cross."""
         grid = self._grid
-        extra = []
+        extra: list[float] = []
         for i in range(len(each)):
             for j in range(i + 1, len(each)):
                 vi, vj = each[i], each[j]

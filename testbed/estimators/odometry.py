@@ -5,9 +5,10 @@ from __future__ import annotations
 
 from testbed.core import palette
 from testbed.estimators import kernels
-from testbed.estimators.base import Estimator
+from testbed.estimators.base import EstimatorBase
 from testbed.estimators.common import (
     Array,
+    InputProcessCovariance,
     MotionJacobians,
     MotionModel,
     ProcessCovariance,
@@ -16,7 +17,7 @@ from testbed.estimators.common import (
 from testbed.models import Measurement
 
 
-class Odometry(Estimator):
+class Odometry(EstimatorBase):
     """Integrates wheel encoder increments; measurements are ignored."""
 
     colour = palette.ODOMETRY
@@ -32,7 +33,7 @@ class Odometry(Estimator):
         self.fused = kernels.fused(motion, process_cov, jacobians)
 
     def predict(self, u: Array) -> None:
-        if self.fused:
+        if self.fused and isinstance(self.process_cov, InputProcessCovariance):
             self.x, self.P = kernels.midpoint_predict(self.x, self.P, u, self.u_previous,
                                                       self.wheel_base, self.process_cov)
             self.remember_input(u)

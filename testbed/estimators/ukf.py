@@ -20,9 +20,10 @@ import numpy as np
 from testbed.core import palette
 from testbed.core.linalg import mahalanobis2
 from testbed.estimators import kernels
-from testbed.estimators.base import Estimator
+from testbed.estimators.base import EstimatorBase
 from testbed.estimators.common import (
     Array,
+    InputProcessCovariance,
     MotionModel,
     ProcessCovariance,
     block_diagonal,
@@ -111,7 +112,7 @@ class Adaptation(Protocol):
         ...
 
 
-class UKF(Estimator):
+class UKF(EstimatorBase):
     """Unscented Kalman filter. With an ``adaptation``, an adaptive one: it adapts its own R
     for the measurements of the model ``adapts`` (starting from ``R0``) and uses the R each
     other measurement comes with."""
@@ -160,7 +161,7 @@ class UKF(Estimator):
             restart()
 
     def predict(self, u: Array) -> None:
-        if self.fused:
+        if self.fused and isinstance(self.process_cov, InputProcessCovariance):
             moved = kernels.unscented_midpoint_predict(self.x, self.P, u, self.u_previous,
                                                        self.wheel_base, self.process_cov,
                                                        *self._weights)

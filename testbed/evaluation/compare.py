@@ -94,8 +94,8 @@ def check_comparable(baseline: dict[int, dict[str, Any]], candidate: dict[int, d
             raise TestbedError(f"{b}: seed {seed} ran world {y.get('world')!r}, {a} world "
                                f"{x.get('world')!r}: compare sweeps of the same world")
         ox, oy = x.get("optimal_path_m"), y.get("optimal_path_m")
-        if (ox is None) != (oy is None) or (ox is not None and not math.isclose(
-                ox, oy, rel_tol=1e-9, abs_tol=1e-9)):
+        if (ox is None) != (oy is None) or (ox is not None and oy is not None and not
+                                             math.isclose(ox, oy, rel_tol=1e-9, abs_tol=1e-9)):
             raise TestbedError(f"{b}: seed {seed} drove another route than {a} (shortest "
                                f"path {oy} m against {ox} m): compare sweeps of the same start, "
                                "waypoints and goal")
@@ -118,7 +118,10 @@ def compare_runs(baseline: dict[int, dict[str, Any]], candidate: dict[int, dict[
         x, y = x[keep], y[keep]
         if len(x) == 0 or float(np.mean(x)) <= 0.0:  # nothing to measure a change against
             if lost:
-                verdicts.append(Verdict(name, len(x), baseline_mean, *[math.nan] * 7,
+                nan = math.nan
+                verdicts.append(Verdict(name, len(x), baseline_mean, candidate_mean=nan,
+                                        difference=nan, change=nan, change_low=nan,
+                                        change_high=nan, worse_on=nan, p_value=nan,
                                         regressed=True, lost=lost))
             continue
         change = float(np.mean(y) / np.mean(x) - 1.0)

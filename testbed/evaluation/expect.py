@@ -46,10 +46,11 @@ def read_expectations(f: Fields, estimators: list[str]) -> tuple[Expectation, ..
     found = []
     for path, value in _flatten(f.data):
         leaves = {kind: _leaf(cls, path.split("."), estimators) for kind, cls in DOCUMENTS}
-        scope = tuple(kind for kind, leaf in leaves.items() if leaf is not None)
+        found_in = {kind: leaf for kind, leaf in leaves.items() if leaf is not None}
+        scope = tuple(found_in)
         if not scope:
             raise f.error(path, _unknown(path, estimators))
-        op, bound = _comparison(f, path, value, leaves[scope[0]])
+        op, bound = _comparison(f, path, value, found_in[scope[0]])
         found.append(Expectation(path, op, bound, scope))
     return tuple(found)
 

@@ -75,7 +75,7 @@ from testbed.loop.navigation import build_planner, configuration_space
 from testbed.loop.run import run_scenario
 from testbed.models import RANGE_BEARING, Measurement, measure, range_bearing_residual, wrap_angle
 from testbed.outputs.export import atomic_text
-from testbed.planning.ompl import plan_seed
+from testbed.planning.base import plan_seed
 from testbed.scenario.calibration_file import calibration_text
 from testbed.scenario.loading import calibration_named, load_scenario
 from testbed.sensors.base import Reading
@@ -288,9 +288,9 @@ def windows_of(drives: Sequence[Drive], ticks: int) -> Windows:
         parts["robot"].append(np.full(n, seeds.index(drive.seed)))
     if not parts["s"]:
         raise TestbedError("the calibration drives were too short to cut into windows")
-    return Windows(ticks, *(np.concatenate(parts[k]) for k in ("s", "th", "lat", "u", "up",
-                                                                "mu")),
-                   np.concatenate(parts["robot"]).astype(np.int64))
+    joined = {key: np.concatenate(value) for key, value in parts.items()}
+    return Windows(ticks, joined["s"], joined["th"], joined["lat"], joined["u"], joined["up"],
+                   joined["mu"], joined["robot"].astype(np.int64))
 
 
 def kinematic_residuals(w: Windows, scale_l: float, scale_r: float,
@@ -516,7 +516,8 @@ def fit(scenario: Scenario, drives: Sequence[Drive], nominal_radius: float,
         return replay_nees(scenario, drives, mean, R, told_bias,
                            slip_noise(theta, per_friction, scales, common))
 
-    scales = tuple(_round(float(v), 3) for v in fit_scales(replayed))
+    slip_scale, common_scale = fit_scales(replayed)
+    scales = (_round(float(slip_scale), 3), _round(float(common_scale), 3))
     before = replayed((1.0, 1.0))
     after = replayed(scales)
     noise = slip_noise(theta, per_friction, scales, common)

@@ -112,7 +112,8 @@ def write_run(out: Path, record: RunRecord) -> None:
     json_path, npz_path = run_files(out, record.seed)
     if record.arrays is not None:
         with atomic_path(npz_path) as tmp, tmp.open("wb") as handle:
-            np.savez(handle, **record.arrays)
+            # numpy's stub would take an array named allow_pickle for that keyword
+            np.savez(handle, **record.arrays)  # type: ignore[arg-type]
     write_json(json_path, record.results)
 
 
@@ -177,6 +178,7 @@ def _run_local(tasks: list[Task], jobs: int | None,
     context = multiprocessing.get_context("fork")
     pending = list(tasks)
     running: dict[Connection, tuple[multiprocessing.process.BaseProcess, Task]] = {}
+    process: multiprocessing.process.BaseProcess
     try:
         while pending or running:
             while pending and len(running) < (jobs or multiprocessing.cpu_count()):
@@ -228,7 +230,8 @@ def _run_on_ray(tasks: list[Task], address: str | None,
             raise TestbedError(f"--address: cannot reach a Ray cluster at {address}: "
                                f"{err}") from None
     try:
-        remote = ray.remote(num_cpus=1)(run_one)
+        # Any: Ray's typed overloads count run_one's parameters without their defaults
+        remote: Any = ray.remote(num_cpus=1)(run_one)
         pending = {remote.remote(*task): task for task in tasks}
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1)

@@ -21,7 +21,7 @@ from testbed.config import registry
 from testbed.config.types import ComponentSpec, EstimatorsConfig, ProcessNoiseConfig, WatchdogConfig
 from testbed.core.errors import ConfigError
 from testbed.core.streams import stream
-from testbed.estimators.base import EstimatorSetup
+from testbed.estimators.base import Estimator, EstimatorSetup
 from testbed.estimators.common import (
     Friction,
     InputNoise,
@@ -72,7 +72,7 @@ def estimator_setups(config: EstimatorsConfig, x0: Array, wheel_base: float, dt:
             for spec in config.run]
 
 
-def build_estimator(spec: ComponentSpec, setup: EstimatorSetup, file: Path) -> Any:
+def build_estimator(spec: ComponentSpec, setup: EstimatorSetup, file: Path) -> Estimator:
     """Build one estimator through its factory and check that it meets the protocol; a
     plug-in that does not is a one-line ConfigError naming the scenario and the field."""
     where = f"estimators.{spec.name}"
@@ -83,7 +83,7 @@ def build_estimator(spec: ComponentSpec, setup: EstimatorSetup, file: Path) -> A
                           f"{type(err).__name__}: {err}") from None
     missing = [name for name in registry.ESTIMATORS.required
                if not callable(getattr(estimator, name, None))]
-    missing += [name for name in ("x", "P") if not hasattr(estimator, name)]
+    missing += [name for name in registry.ESTIMATORS.attributes if not hasattr(estimator, name)]
     if missing:
         raise ConfigError(file, where, f"{spec.name} ({spec.source}) is not an estimator: it "
                           f"has no {', '.join(missing)}")
@@ -96,7 +96,7 @@ def build_estimator(spec: ComponentSpec, setup: EstimatorSetup, file: Path) -> A
 
 def build_estimators(config: EstimatorsConfig, x0: Array, wheel_base: float, dt: float,
                      noise: Mapping[str, Array], seed: int, file: Path,
-                     friction: Friction = friction_unknown) -> dict[str, Any]:
+                     friction: Friction = friction_unknown) -> dict[str, Estimator]:
     """The estimators of ``config.run``, by name in that order, all starting from ``x0``
     (also for replaying a recorded stream through them outside a run)."""
     setups = estimator_setups(config, x0, wheel_base, dt, noise, seed, friction)
@@ -188,7 +188,7 @@ class Estimation:
     :class:`~testbed.loop.watchdog.Watchdog`; with a ``relocaliser``, the in-loop one is set
     again from the landmarks once lost, and :attr:`holding` is true until it has been."""
 
-    def __init__(self, estimators: dict[str, Any], in_loop: str,
+    def __init__(self, estimators: dict[str, Estimator], in_loop: str,
                  watchdog: WatchdogConfig | None = None,
                  relocaliser: Relocaliser | None = None,
                  plugins: frozenset[str] = frozenset()) -> None:

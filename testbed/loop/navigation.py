@@ -23,11 +23,11 @@ from numpy.typing import NDArray
 
 from testbed.config import registry
 from testbed.config.types import Scenario
-from testbed.control.follower import ControllerSetup
+from testbed.control.base import Controller, ControllerSetup
 from testbed.core.errors import ConfigError
 from testbed.core.geometry import distance_to_polyline, path_length
+from testbed.planning.base import Plan, Planner, PlannerSetup, plan_seed
 from testbed.planning.cspace import ConfigurationSpace
-from testbed.planning.ompl import Plan, PlannerSetup, plan_seed
 from testbed.worlds.footprint import Footprint, placement_problem, world_footprint
 
 Array = NDArray[np.float64]
@@ -75,31 +75,33 @@ def check_plannable(scenario: Scenario, cspace: ConfigurationSpace) -> None:
                           "passage wide enough for the robot joins them")
 
 
-def build_controller(scenario: Scenario, wheel_base: float, dt: float) -> Any:
+def build_controller(scenario: Scenario, wheel_base: float, dt: float) -> Controller:
     spec = scenario.controller.spec
     setup = ControllerSetup(wheel_base, dt, scenario.goal, scenario.controller.goal_tolerance,
                             scenario.friction_at)
     try:
-        return registry.build(spec.factory, setup, spec.params)
+        controller: Controller = registry.build(spec.factory, setup, spec.params)
     except Exception as err:
         raise ConfigError(scenario.path, "controller", f"building {spec.name} ({spec.source}) "
                           f"failed: {type(err).__name__}: {err}") from None
+    return controller
 
 
-def build_planner(scenario: Scenario, cspace: ConfigurationSpace) -> Any:
+def build_planner(scenario: Scenario, cspace: ConfigurationSpace) -> Planner:
     spec = scenario.planner.spec
     try:
-        return registry.build(spec.factory, PlannerSetup(cspace), spec.params)
+        planner: Planner = registry.build(spec.factory, PlannerSetup(cspace), spec.params)
     except Exception as err:
         raise ConfigError(scenario.path, "planner", f"building {spec.name} ({spec.source}) "
                           f"failed: {type(err).__name__}: {err}") from None
+    return planner
 
 
 def plan_problem(plan: Any) -> str | None:
     """What is wrong with what a planner returned, if it is not a Plan whose path is one or
     more finite points (n, 2); None if nothing is."""
     if not isinstance(plan, Plan):
-        return f"{type(plan).__name__}, not a testbed.planning.ompl.Plan"
+        return f"{type(plan).__name__}, not a testbed.planning.base.Plan"
     try:
         path = np.asarray(plan.path, dtype=float)
     except (TypeError, ValueError):
@@ -130,7 +132,7 @@ class Navigation:
         self.controller = build_controller(scenario, wheel_base, dt)
         self.plans: list[PlanRecord] = []
         self.cspace: ConfigurationSpace | None = None
-        self.planner: Any = None
+        self.planner: Planner | None = None
         start = np.asarray(scenario.start[:2], dtype=float)
         if scenario.waypoints:
             route = np.array(scenario.route, dtype=float)
@@ -158,6 +160,7 @@ class Navigation:
         if self.on_plan is not None:
             self.on_plan(t, along, self.route_m)
         began = time.perf_counter()
+        assert self.planner is not None  # built for every route that is planned
         plan = self.planner.plan(here, self.scenario.goal, plan_seed(self.seed, len(self.plans)))
         problem = plan_problem(plan)
         if problem is not None:
@@ -169,7 +172,7 @@ class Navigation:
         self.route_m = along + plan.length
         return plan
 
-    def along(self, position: Sequence[float]) -> float:
+    def along(self, position: Sequence[float] | Array) -> float:
         """How far [m] ``position`` is along the route, 0 to :attr:`route_m`: the route's
         length less what is still to drive (to the controller's next waypoint, then on)."""
         ahead = self.controller.remaining()[1:]

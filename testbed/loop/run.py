@@ -26,9 +26,10 @@ from testbed.config.types import Scenario
 from testbed.loop.actuation import Actuation
 from testbed.loop.estimation import Estimation, build_estimators, initial_estimate
 from testbed.loop.navigation import Navigation
-from testbed.loop.sensing import Sensing, lidar_noise, sensors_for
+from testbed.loop.sensing import Sensing, sensors_for
 from testbed.loop.trace import RunResult, Trace
 from testbed.loop.watchdog import Relocaliser
+from testbed.sensors.lidar import lidar_noise
 from testbed.sim.simulation import Simulation
 
 __all__ = ["ClosedLoop", "Progress", "RunResult", "Status", "run_scenario"]

@@ -1,39 +1,87 @@
-"""The sensing stage: every sensor of the run, each read at its own rate."""
+"""The sensing stage: every sensor of the run, each read at its own rate.
+
+The robot's own sensors (the wheel encoders, then the lidar) come first, then the scenario's
+``[[sensors]]`` in the file's order; each is built through its factory in
+:data:`testbed.config.registry.SENSORS` with a :class:`~testbed.sensors.base.SensorSetup`.
+"""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
-from testbed.config.types import Scenario
+from testbed.config import registry
+from testbed.config.types import ComponentSpec, Scenario
+from testbed.core.errors import ConfigError
 from testbed.core.streams import stream
-from testbed.sensors.base import Reading, Sensor
-from testbed.sensors.encoders import WheelEncoders
-from testbed.sensors.lidar import Lidar, LidarSensor
+from testbed.sensors.base import Reading, Sensor, SensorSetup
 from testbed.sim.simulation import Simulation
 
 
-def lidar_noise(scenario: Scenario) -> NDArray[np.float64]:
-    """The per-landmark R (2, 2) the filters are told the lidar has: ``[estimators]
-    range_sigma_m`` and ``bearing_sigma_deg``."""
-    config = scenario.estimators
-    return np.diag([config.range_sigma**2, config.bearing_sigma**2])
+def sensor_setup(name: str, scenario: Scenario, sim: Simulation, seed: int) -> SensorSetup:
+    """What the sensor called ``name`` is built from: the simulation, and its own stream."""
+    return SensorSetup(name, sim.client, sim.robot, sim.scene, scenario, seed,
+                       stream(seed, "sensors", name))
+
+
+def build_sensor(spec: ComponentSpec, setup: SensorSetup, file: Path) -> Sensor:
+    """One sensor through its factory, checked against the protocol: a plug-in that does not
+    meet it is a one-line ConfigError naming the scenario and the field."""
+    where = f"sensors.{spec.name}"
+    try:
+        sensor = registry.build(spec.factory, setup, spec.params)
+    except Exception as err:
+        if spec.source == "testbed":
+            raise
+        raise ConfigError(file, where, f"building {spec.name} ({spec.source}) failed: "
+                          f"{type(err).__name__}: {err}") from None
+    missing = [name for name in registry.SENSORS.required
+               if not callable(getattr(sensor, name, None))]
+    missing += [name for name in (*registry.SENSORS.attributes, "noise")
+                if not hasattr(sensor, name)]
+    if missing:
+        raise ConfigError(file, where, f"{spec.name} ({spec.source}) is not a sensor: it has "
+                          f"no {', '.join(missing)}")
+    period = getattr(sensor, "period", None)
+    if not (isinstance(period, int) and not isinstance(period, bool) and period >= 1):
+        raise ConfigError(file, where, f"{spec.name} ({spec.source}): its period must be a "
+                          f"whole number of control ticks, at least 1, not {period!r}")
+    if getattr(sensor, "name", None) != spec.name:
+        raise ConfigError(file, where, f"{spec.name} ({spec.source}): its name must be the "
+                          f"one the run gave it ({spec.name!r}), not "
+                          f"{getattr(sensor, 'name', None)!r}")
+    noise = sensor.noise
+    if not isinstance(noise, dict) or not all(isinstance(key, str) and _covariance(value)
+                                              for key, value in noise.items()):
+        raise ConfigError(file, where, f"{spec.name} ({spec.source}): its noise must be a "
+                          f"table of square, finite R matrices by measurement model name")
+    return sensor
+
+
+def _covariance(value: object) -> bool:
+    """Whether ``value`` is a square, finite matrix of numbers (an R)."""
+    try:
+        matrix = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    return (matrix.ndim == 2 and matrix.shape[0] == matrix.shape[1] >= 1
+            and bool(np.isfinite(matrix).all()))
+
+
+def robot_sensor(name: str) -> ComponentSpec:
+    """One of the robot's own sensors, as the registry ships it."""
+    found = registry.SENSORS.resolve(name, None, None)
+    return ComponentSpec(name, found.factory, None, found.source)
 
 
 def sensors_for(scenario: Scenario, sim: Simulation, seed: int) -> list[Sensor]:
-    """The sensors of a run, in the order they are read each tick: the wheel encoders every
-    tick, the lidar every ``ticks_per_scan`` ticks, its noise from the run's sensor stream. The
-    encoders' radii and the lidar's bias correction are the estimators' (a calibration's); the
-    scenario's faults act on both (:mod:`testbed.sim.faults`)."""
-    lidar = Lidar(sim.client, sim.robot, sim.scene, scenario.lidar)
-    config = scenario.estimators
-    radii = config.kinematics.radii(sim.robot.nominal.wheel_radius)
-    return [WheelEncoders(sim.robot, scenario.robot.encoder_ticks_per_rev, radii,
-                          scenario.faults),
-            LidarSensor(lidar, scenario.rates.ticks_per_scan, scenario.world.landmarks,
-                        lidar_noise(scenario), stream(seed, "sensors"),
-                        (config.range_bias, config.bearing_bias), scenario.faults,
-                        stream(seed, "faults"), 1.0 / scenario.rates.lidar_hz)]
+    """The sensors of a run, in the order they are read each tick: the robot's own (the wheel
+    encoders every tick, the lidar every ``ticks_per_scan`` ticks), then the scenario's."""
+    specs = [robot_sensor(name) for name in registry.ROBOT_SENSORS] + list(scenario.sensors)
+    return [build_sensor(spec, sensor_setup(spec.name, scenario, sim, seed), scenario.path)
+            for spec in specs]
 
 
 class Sensing:
@@ -54,3 +102,4 @@ class Sensing:
         """The readings of control tick ``k`` at sim time ``t`` [s]."""
         readings = (sensor.read(t) for sensor in self.sensors if k % sensor.period == 0)
         return [reading for reading in readings if reading is not None]
+

@@ -7,7 +7,7 @@ import functools
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 from numpy.typing import NDArray
@@ -231,15 +231,22 @@ def _optimal_route(world: World, stops: tuple[tuple[float, float], ...],
     return float(sum(legs)) if all(math.isfinite(leg) for leg in legs) else None
 
 
+class Consistency(TypedDict):
+    rpe_trans_m: float | None
+    rpe_rot_rad: float | None
+    nis_mean: float | None
+    nis_in_bounds: float | None
+
+
 def _consistency(truth: Array, estimate: Array,
-                 innovations: list[tuple[float, int]]) -> dict[str, float | None]:
+                 innovations: list[tuple[float, int]]) -> Consistency:
     """The relative pose error over 1 m (as evo's) and the innovations' NIS statistics."""
     rpe_trans, rpe_rot = rpe_rmse(truth, estimate)
     nis = np.array([n for n, _ in innovations], dtype=float)
     dof = np.array([d for _, d in innovations], dtype=int)
     nis_mean, nis_in_bounds = nis_consistency(nis, dof)
-    return {"rpe_trans_m": rpe_trans, "rpe_rot_rad": rpe_rot, "nis_mean": nis_mean,
-            "nis_in_bounds": nis_in_bounds}
+    return Consistency(rpe_trans_m=rpe_trans, rpe_rot_rad=rpe_rot, nis_mean=nis_mean,
+                       nis_in_bounds=nis_in_bounds)
 
 
 def fault_summaries(result: RunResult) -> list[FaultSummary]:

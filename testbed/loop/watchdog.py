@@ -224,7 +224,7 @@ class Relocaliser:
         return found
 
     def _fix(self, noise: Array) -> tuple[Array, Array] | None:
-        weight = np.linalg.inv(noise)
+        weight = np.asarray(np.linalg.inv(noise), dtype=np.float64)
         items = list(self._items)
         while (len(items) >= self.min_observations
                and len({tuple(item[1]) for item in items}) >= 2):
@@ -265,8 +265,8 @@ class Relocaliser:
                                     models.measure(compose(pose, relative), landmark[None])[0],
                                     began, angles=(1,))
                  for relative, landmark, _ in items]
-            information = sum(j.T @ weight @ j for j in J)
-            gradient = sum(j.T @ weight @ e for j, e in zip(J, r, strict=True))
+            information = sum((j.T @ weight @ j for j in J), np.zeros((3, 3)))
+            gradient = sum((j.T @ weight @ e for j, e in zip(J, r, strict=True)), np.zeros(3))
             try:
                 step = np.linalg.solve(information, gradient)
             except np.linalg.LinAlgError:

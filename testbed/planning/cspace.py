@@ -20,7 +20,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
-from testbed.worlds.footprint import Footprint, circle_distance, rectangle_distance
+from testbed.worlds.footprint import (
+    Circle,
+    Footprint,
+    Rectangle,
+    circle_distance,
+    rectangle_distance,
+)
 
 Array = NDArray[np.float64]
 REACH = 0.5  # [m] clearances are exact up to this distance from the obstacles, capped beyond
@@ -44,7 +50,8 @@ class ConfigurationSpace:
         ys = y0 + resolution * np.arange(ny)
         edge = np.minimum.outer(np.minimum(xs - x0, x1 - xs), np.minimum(ys - y0, y1 - ys))
         self.grid = np.minimum(edge, REACH)
-        for shape in (*footprint.rectangles, *footprint.circles):
+        shapes: tuple[Rectangle | Circle, ...] = (*footprint.rectangles, *footprint.circles)
+        for shape in shapes:
             self._carve(shape, xs, ys)
         self.grid.flags.writeable = False
         # the same values as plain floats, row after row, for the point queries below: a
@@ -53,22 +60,22 @@ class ConfigurationSpace:
         self._values: list[float] = self.grid.ravel().tolist()
         self._x0, self._y0 = float(x0), float(y0)
 
-    def _carve(self, shape: object, xs: Array, ys: Array) -> None:
+    def _carve(self, shape: Rectangle | Circle, xs: Array, ys: Array) -> None:
         """Lower the grid to the shape's signed distance within REACH of it."""
-        if hasattr(shape, "half_extents"):
-            corners = shape.corners()  # type: ignore[attr-defined]
+        if isinstance(shape, Rectangle):
+            corners = shape.corners()
             lo, hi = corners.min(axis=0) - REACH, corners.max(axis=0) + REACH
-            distance = rectangle_distance
         else:
-            c, r = np.asarray(shape.center), shape.radius  # type: ignore[attr-defined]
+            c, r = np.asarray(shape.center), shape.radius
             lo, hi = c - r - REACH, c + r + REACH
-            distance = circle_distance
         i0, i1 = np.searchsorted(xs, [lo[0], hi[0]])
         j0, j1 = np.searchsorted(ys, [lo[1], hi[1]])
         if i0 >= i1 or j0 >= j1:
             return
         gx, gy = np.meshgrid(xs[i0:i1], ys[j0:j1], indexing="ij")
-        d = distance(shape, np.column_stack([gx.ravel(), gy.ravel()]))  # type: ignore[arg-type]
+        points = np.column_stack([gx.ravel(), gy.ravel()])
+        d = (rectangle_distance(shape, points) if isinstance(shape, Rectangle)
+             else circle_distance(shape, points))
         block = self.grid[i0:i1, j0:j1]
         np.minimum(block, d.reshape(block.shape), out=block)
 

@@ -77,9 +77,10 @@ def shortest_route(footprint: Footprint, clearance: float,
             count += 2
     nodes = np.concatenate(points)
     free = _free_points(footprint, clearance, nodes)
-    edges = np.array(pairs, dtype=int).reshape(-1, 2)
-    edges = edges[free[edges[:, 0]] & free[edges[:, 1]]]
-    edges = [edges[_free_segments(footprint, clearance, nodes[edges[:, 0]], nodes[edges[:, 1]])]]
+    stop_edges = np.array(pairs, dtype=int).reshape(-1, 2)
+    stop_edges = stop_edges[free[stop_edges[:, 0]] & free[stop_edges[:, 1]]]
+    edge_blocks = [stop_edges[_free_segments(footprint, clearance, nodes[stop_edges[:, 0]],
+                                             nodes[stop_edges[:, 1]])]]
     points, owner = [nodes], [np.concatenate(owner)]
     # the four common tangents of every pair of circles, a batch of pairs at a time, each
     # kept only if it is free: memory goes with the free tangents, not with the square of the
@@ -101,11 +102,11 @@ def shortest_route(footprint: Footprint, clearance: float,
         own = np.empty(2 * m, dtype=int)
         own[0::2], own[1::2] = ki, kj
         owner.append(own)
-        edges.append(count + np.arange(2 * m).reshape(m, 2))
+        edge_blocks.append(count + np.arange(2 * m).reshape(m, 2))
         count += 2 * m
     nodes = np.concatenate(points)
     owners = np.concatenate(owner)
-    edges = np.concatenate(edges)
+    edges = np.concatenate(edge_blocks)
     lengths = list(np.hypot(*(nodes[edges[:, 1]] - nodes[edges[:, 0]]).T))
     rows, cols = list(edges[:, 0]), list(edges[:, 1])
     # a tangent point no free segment reaches is no waypoint: the arcs either side of it
@@ -232,7 +233,8 @@ def _free_segments(footprint: Footprint, clearance: float, a: Array,
     # most are blocked somewhere along them: a few points on each, cheaply, turn those away
     fractions = np.linspace(0.0, 1.0, SAMPLES + 2)[1:-1]
     samples = (a[:, None, :] + fractions[None, :, None] * (b - a)[:, None, :]).reshape(-1, 2)
-    ok = _free_points(footprint, clearance, samples).reshape(len(a), SAMPLES).all(axis=1)
+    ok: NDArray[np.bool_] = np.asarray(
+        _free_points(footprint, clearance, samples).reshape(len(a), SAMPLES).all(axis=1))
     left = np.flatnonzero(ok)
     for s in range(0, len(left), CHUNK):
         some = left[s:s + CHUNK]

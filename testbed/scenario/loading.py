@@ -1,5 +1,5 @@
 """Scenario files: which world, which robot, the sensors, the route, the estimators, the
-planner and the controller (README, "Scenarios").
+planner and the controller (``docs/guides/scenarios.md``).
 
 Loading validates everything and returns a frozen :class:`~testbed.config.types.Scenario`; a problem
 is a one-line :class:`~testbed.core.errors.ConfigError` naming the file and the field. Estimators,
@@ -32,6 +32,7 @@ from testbed.config.keys import (
     RatesKeys,
     RobotKeys,
     ScenarioKeys,
+    SensorKeys,
     SpuriousKeys,
     VariationKeys,
     WatchdogKeys,
@@ -44,6 +45,8 @@ from testbed.config.registry import (
     DEFAULT_PLANNER,
     ESTIMATORS,
     PLANNERS,
+    ROBOT_SENSORS,
+    SENSORS,
     ComponentError,
     Registry,
 )
@@ -391,6 +394,24 @@ def _read_controller(f: Fields, folder: Path) -> ControllerConfig:
     return ControllerConfig(spec, k.goal_tolerance_m)
 
 
+def _read_sensors(root: Fields, folder: Path) -> tuple[ComponentSpec, ...]:
+    """``[[sensors]]``: each a sensor by registered name or import path, with its settings;
+    every name once, and none of the robot's own."""
+    specs: list[ComponentSpec] = []
+    for f in root.tables("sensors"):
+        k: SensorKeys = read_params(f, SensorKeys, finish=False)
+        if k.name is None and k.reference is None:
+            raise f.error("name", "name a registered sensor, or give its class = "
+                          "\"module:Class\"")
+        name = _default_name(f, k.name, "")
+        if name in ROBOT_SENSORS or name in (spec.name for spec in specs):
+            raise f.error("name", f"{name!r} is already a sensor of the run (the robot's own: "
+                          f"{', '.join(ROBOT_SENSORS)}); give it another name")
+        specs.append(_component(SENSORS, f, name, folder, f.name("name"),
+                                _own_keys(SensorKeys)))
+    return tuple(specs)
+
+
 def _read_reference(f: Fields) -> tuple[dict[str, dict[str, float]], str]:
     source = f.string("source", "")
     numbers: dict[str, dict[str, float]] = {}
@@ -523,7 +544,7 @@ def load_scenario(source: str | os.PathLike[str], calibrated: bool = True,
         waypoints=waypoints, rates=rates, robot=robot, lidar=lidar, controller=controller,
         estimators=estimators, planner=planner, replan=replan,
         reference=reference, reference_source=reference_source,
-        faults=_read_faults(root, duration_s),
+        faults=_read_faults(root, duration_s), sensors=_read_sensors(root, here),
         expect=read_expectations(root.table("expect"), [spec.name for spec in estimators.run]),
     )
     root.finish()

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from testbed.config.types import Fault
-from testbed.sensors.base import Reading
+from testbed.sensors.base import Reading, SensorSetup
 from testbed.sim.faults import frozen_wheels
 from testbed.sim.robot import Robot
 
@@ -66,3 +66,12 @@ class WheelEncoders:
     def read(self, t: float) -> Reading:
         frozen = frozen_wheels(self.faults, t) if self.faults else (False, False)
         return Reading(self.name, t, odometry=self.distances(frozen))
+
+
+def encoders(setup: SensorSetup) -> WheelEncoders:
+    """The robot's wheel encoders: its ``encoder_ticks_per_rev``, the radii the estimators know
+    (a calibration's, else the drawing's) and the scenario's ``encoder_freeze`` faults."""
+    scenario = setup.scenario
+    radii = scenario.estimators.kinematics.radii(setup.robot.nominal.wheel_radius)
+    return WheelEncoders(setup.robot, scenario.robot.encoder_ticks_per_rev, radii,
+                         scenario.faults)

@@ -35,10 +35,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from testbed.config.types import Fault, Landmark, LidarConfig
+from testbed.config.types import Fault, Landmark, LidarConfig, Scenario
 from testbed.core.geometry import yaw_from_quaternion
+from testbed.core.streams import stream
 from testbed.models import RANGE_BEARING, Measurement, range_bearing_residual, wrap_angle
-from testbed.sensors.base import Reading
+from testbed.sensors.base import Reading, SensorSetup
 from testbed.sim import faults as fault_effects
 from testbed.sim.physics import pybullet
 from testbed.sim.robot import RAYS_SKIP_ROBOT, Robot
@@ -290,7 +291,8 @@ class LidarSensor:
         seen = self.lidar.observe(scan)
         noise = config.landmark_noise_at(began)
         observed = seen.with_noise(noise.range_sigma, noise.bearing_sigma, self.rng)
-        spurious, kinds = None, ()
+        spurious: NDArray[np.bool_] | None = None
+        kinds: tuple[str, ...] = ()
         if self.faults:
             scan, observed, spurious, kinds = self._with_faults(began, scan, observed)
         z = range_bearing_residual(np.column_stack([observed.ranges, observed.bearings]),
@@ -328,3 +330,24 @@ class LidarSensor:
             ranges = np.concatenate([ranges, false_ranges])
             bearings = np.concatenate([bearings, false_bearings])
         return scan, Observations(ids, ranges, bearings), spurious, kinds
+
+
+def lidar(setup: SensorSetup) -> LidarSensor:
+    """The robot's lidar as the scenario sets it (``[lidar]``), with the R and the bias
+    correction the estimators are told (``[estimators]``, a calibration's). Its noise comes
+    from the run's sensor stream itself, and its faults' false returns from the faults'
+    stream: the streams it drew from before sensors had streams of their own, so that its
+    draws, and every shipped result, stay what they were."""
+    scenario, config = setup.scenario, setup.scenario.estimators
+    ray_caster = Lidar(setup.client, setup.robot, setup.scene, scenario.lidar)
+    return LidarSensor(ray_caster, scenario.rates.ticks_per_scan, scenario.world.landmarks,
+                       lidar_noise(scenario), stream(setup.seed, "sensors"),
+                       (config.range_bias, config.bearing_bias), scenario.faults,
+                       stream(setup.seed, "faults"), 1.0 / scenario.rates.lidar_hz)
+
+
+def lidar_noise(scenario: Scenario) -> NDArray[np.float64]:
+    """The per-landmark R (2, 2) the filters are told the lidar has: ``[estimators]
+    range_sigma_m`` and ``bearing_sigma_deg``."""
+    config = scenario.estimators
+    return np.diag([config.range_sigma**2, config.bearing_sigma**2])

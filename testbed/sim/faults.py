@@ -1,4 +1,4 @@
-"""A scenario's faults (``[[faults]]``, README "Faults and recovery"): what each one does.
+"""A scenario's faults (``[[faults]]``, ``docs/guides/faults.md``): what each one does.
 
 The sensors' faults are applied to what the sensors report, after their own noise was drawn,
 so that a fault never shifts the sensors' random stream:
@@ -53,8 +53,8 @@ def lidar_bias(faults: tuple[Fault, ...], t: float) -> tuple[float, float]:
 
 
 def spurious_returns(rng: np.random.Generator, rate_hz: float, scan_period: float,
-                     fov: float, max_range: float, ids: Array,
-                     seen: Array) -> tuple[Array, Array, Array]:
+                     fov: float, max_range: float, ids: NDArray[np.int64],
+                     seen: NDArray[np.int64]) -> tuple[NDArray[np.int64], Array, Array]:
     """False returns for one scan: how many is a Poisson draw of mean ``rate_hz *
     scan_period``; each has a range uniform in (0.05 max_range, max_range), a bearing
     uniform in the field of view, and the id of a known landmark (``ids``) this scan did not
