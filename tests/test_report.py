@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
 from testbed.evaluation.summary import (
@@ -55,7 +57,10 @@ def test_the_run_table_prints_each_estimator_in_the_paper_s_layout():
     assert lines[0] == ("scenario paper (world paper_room, seed 7): 12.98 s simulated in 1.23 s, "
                         "5.04 m driven")
     assert lines[1] == ("goal reached: yes (0.026 m from the goal), collisions: 0, in the loop: "
-                        "mine (calibration: none)")
+                        "mine")
+    assert lines[2] == ("uncalibrated: the filters use the stated noise (the scenario names no "
+                        "estimators.calibration)")
+    lines.pop(2)
     assert lines[2] == ("lidar: 65 scans, 64 landmark observations, longest stretch without one "
                         "1.2 s")
     assert " ".join(lines[3:5]).replace("   ", " ") == (
@@ -137,3 +142,25 @@ def test_the_sweep_table_prints_the_anees_test_and_the_paired_comparisons():
 def test_a_sweep_with_no_finished_run_says_so():
     summary = SweepSummary(runs=0, failed=[FailedRun(0, "x")], seeds=[0])
     assert sweep_table(summary).splitlines() == ["scenario ?: 0 runs, 1 failed", "no run finished"]
+
+
+def test_an_uncalibrated_run_says_so_and_a_calibrated_one_names_its_calibration():
+    calibrated = summary_table(dataclasses.replace(RUN, calibration="paper"))
+    assert "in the loop: mine (calibration: paper)" in calibrated
+    assert "uncalibrated" not in calibrated
+    assert "uncalibrated: the filters use the stated noise" in summary_table(RUN)
+
+
+def test_check_names_the_scenarios_that_ran_uncalibrated(tmp_path):
+    from testbed.experiments.suite import Case, junit_xml, suite_table
+
+    cases = [Case("mine", tmp_path / "mine.toml", 0, 1.0),
+             Case("paper", tmp_path / "paper.toml", 0, 1.0, calibration="paper"),
+             Case("broken", tmp_path / "broken.toml", 0, 0.0, error="ValueError: no")]
+    table = suite_table(cases).splitlines()
+    assert table[-1] == ("uncalibrated: the filters use the stated noise (the scenario names no "
+                         "estimators.calibration): mine")
+    xml = junit_xml(cases, 2.0)
+    assert xml.count("<system-out>uncalibrated: the filters use the stated noise") == 1
+    mine = xml[xml.index('classname="mine"'):xml.index('classname="paper"')]
+    assert "<system-out>" in mine and "</testcase>" in mine

@@ -19,6 +19,7 @@ from testbed.core.errors import TestbedError
 from testbed.evaluation.expect import check
 from testbed.experiments.sweep import RunRecord, Task, _run_local
 from testbed.outputs.export import atomic_text
+from testbed.outputs.report import UNCALIBRATED, UNCALIBRATED_NOTE
 from testbed.scenario.loading import find_scenario, load_scenario
 
 
@@ -32,6 +33,7 @@ class Case:
     seconds: float  # [s] the run's wall time
     failures: list[str] = field(default_factory=list)  # expectations that did not hold
     error: str | None = None  # the run could not be made
+    calibration: str = UNCALIBRATED  # what the estimators were told by (the results' field)
 
     @property
     def passed(self) -> bool:
@@ -85,7 +87,8 @@ def run_suite(paths: list[str], seeds: int, jobs: int | None = None,
                 continue
             failed = [f.line() for f in check(scenario.expect, results, "run")]
             cases.append(Case(scenario.name, path, seed, float(results.get("wall_s", 0.0)),
-                              failed))
+                              failed, calibration=str(results.get("calibration",
+                                                                  UNCALIBRATED))))
     return cases
 
 
@@ -103,10 +106,16 @@ def junit_xml(cases: list[Case], elapsed_s: float) -> str:
         head = (f'    <testcase classname={quoteattr(case.scenario)} '
                 f'name={quoteattr(f"seed {case.seed}")} file={quoteattr(str(case.path))} '
                 f'time="{case.seconds:.3f}"')
-        if case.passed:
+        note = ([f"      <system-out>{escape(UNCALIBRATED_NOTE)}</system-out>"]
+                if case.error is None and case.calibration == UNCALIBRATED else [])
+        if case.passed and not note:
             lines.append(head + "/>")
             continue
         lines.append(head + ">")
+        lines += note
+        if case.passed:
+            lines.append("    </testcase>")
+            continue
         if case.error is not None:
             lines.append(f"      <error message={quoteattr(case.error.splitlines()[0][:500])}>"
                          f"{escape(case.error)}</error>")
@@ -140,5 +149,9 @@ def suite_table(cases: list[Case]) -> str:
         lines.append(f"{name:<{width}}  {passed:>2}/{len(runs):<3}  {why}"[:100].rstrip())
     total = sum(c.passed for c in cases)
     lines += ["", f"{total} of {len(cases)} cases passed"]
+    uncalibrated = [name for name, runs in by.items()
+                    if any(c.error is None and c.calibration == UNCALIBRATED for c in runs)]
+    if uncalibrated:
+        lines += [f"{UNCALIBRATED_NOTE}: {', '.join(uncalibrated)}"]
     return "\n".join(lines)
 

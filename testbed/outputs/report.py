@@ -12,6 +12,10 @@ TABLE_COLUMNS = (("mae_x", "mae x"), ("mae_y", "mae y"), ("mae_theta", "mae th")
 EXTRA_COLUMNS = (("final_error_m", "final"), ("nees_mean", "nees"), ("nees3_mean", "nees3"))
 
 
+UNCALIBRATED = "none"  # a run's calibration when its scenario names none
+UNCALIBRATED_NOTE = ("uncalibrated: the filters use the stated noise (the scenario names no "
+                     "estimators.calibration)")
+
 def _table(rows: list[tuple[str, ...]]) -> list[str]:
     widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
     lines = ["  ".join(cell.rjust(w) if i else cell.ljust(w)
@@ -87,7 +91,10 @@ def summary_table(summary: RunSummary, reference: dict[str, dict[str, float]] | 
         f"{summary.distance_m:.2f} m driven",
         f"goal reached: {'yes' if summary.goal_reached else 'no'} "
         f"({summary.goal_distance_m:.3f} m from the goal), collisions: {summary.collisions}, "
-        f"in the loop: {summary.estimator_in_loop} (calibration: {summary.calibration})",
+        f"in the loop: {summary.estimator_in_loop}"
+        + ("" if summary.calibration == UNCALIBRATED else
+           f" (calibration: {summary.calibration})"),
+        *([UNCALIBRATED_NOTE] if summary.calibration == UNCALIBRATED else []),
         f"lidar: {lidar.scans} scans, {lidar.observations} landmark observations, "
         f"longest stretch without one {lidar.longest_blind_s:.1f} s",
         robot_line(summary),
