@@ -8,15 +8,16 @@ import signal
 import socket
 import subprocess
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from testbed.cli.main import main, status_line
 from testbed.core.errors import Interrupted
+from testbed.core.geometry import yaw_from_quaternion
 from testbed.evaluation.metrics import error_summary
 from testbed.loop.run import Status
-from testbed.outputs.export import read_tum
 
 from .conftest import DATA, RERUN, recording_entities
 
@@ -28,6 +29,13 @@ def short_run(tmp_path_factory):
             "--record", str(out / "r.rrd"), "--tum", str(out / "tum")]
     code = main(argv)
     return code, out
+
+
+def read_tum(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Times (k,) and planar poses (k, 3) from a TUM file the testbed wrote."""
+    rows = np.loadtxt(path, ndmin=2)
+    theta = yaw_from_quaternion(rows[:, 4:8])
+    return rows[:, 0], np.stack([rows[:, 1], rows[:, 2], theta], axis=1)
 
 
 def test_run_writes_results_json_with_the_documented_fields(short_run):
@@ -171,7 +179,8 @@ def test_list_names_the_shipped_files_and_every_component(capsys):
     assert lines[2] == "calibrations: faults, office, paper, paper_literal, warehouse"
     assert lines[3:] == ["estimators: odometry, ekf, ukf, faukf, aukf",
                          "planners: rrtstar, informed_rrtstar, bitstar, prmstar",
-                         "controllers: follower"]
+                         "controllers: follower",
+                         "sensors: encoders, lidar"]
 
 
 def test_progress_tells_the_planning_then_the_distance_along_the_route(tmp_path):

@@ -149,3 +149,19 @@ def test_a_sensor_registered_by_a_script_is_found_by_name(tmp_path, monkeypatch)
     assert [r.t for r in result.readings["ticker"]] == [0.0, 0.5, 1.0, 1.5, 2.0][
         :len(result.readings["ticker"])]
     assert len(result.readings["ticker"]) >= 4
+
+
+def test_a_sensor_that_raises_while_the_run_runs_is_one_line_naming_it(tmp_path, capsys,
+                                                                         monkeypatch):
+    module = SENSOR.replace("PERIOD", "1").replace("        return Reading(self.name, t)",
+                                                   "        if t > 0.1:\n"
+                                                   "            raise RuntimeError('unplugged')\n"
+                                                   "        return Reading(self.name, t)")
+    (tmp_path / "mine.py").write_text(module)
+    (tmp_path / "s.toml").write_text('extends = "paper"\nname = "s"\nduration_s = 1.0\n\n'
+                                     '[[sensors]]\nclass = "mine:Mine"\n')
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", "s.toml", "--quiet", "--json", str(tmp_path / "r.json")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert "sensors.Mine: the plug-in Mine raised RuntimeError: unplugged (in Mine.read" in err

@@ -1,12 +1,14 @@
 """The shipped scenarios: each runs, arrives without touching anything, and sees landmarks
-about once a second along its route."""
+about once a second along its route (and its planned route is predicted to)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from testbed.cli.jobs import route_check
 from testbed.config import resources
+from testbed.evaluation.coverage import MAX_GAP_S, MIN_SHARE, CoverageLimits, window_coverage
 from testbed.evaluation.expect import check
 from testbed.scenario.loading import find_scenario, load_scenario
 
@@ -37,12 +39,18 @@ def test_landmarks_are_seen_about_once_a_second(shipped):
     if shipped.scenario.faults:
         pytest.skip("its faults blind the lidar and stop the robot on purpose")
     seen = np.array([record.t for record in shipped.scans if len(record.observations)])
-    end = shipped.times[-1]
-    gaps = np.diff(np.concatenate([[0.0], seen, [end]]))
-    assert gaps.max() <= 2.5
-    starts = np.arange(0.0, end - 1.0, 0.2)
-    covered = [np.any((seen >= a) & (seen < a + 1.0)) for a in starts]
-    assert np.mean(covered) >= 0.75  # ray dropouts and noise lose an observation now and then
+    windows = window_coverage(seen, float(shipped.times[-1]))  # as `worlds check` predicts it
+    assert windows.longest_gap_s <= MAX_GAP_S, windows
+    assert windows.share >= MIN_SHARE, windows  # ray dropouts and noise lose one now and then
+
+
+@pytest.mark.parametrize("name", resources.shipped_names("scenario"))
+def test_the_planned_route_passes_worlds_check(name):
+    # the geometric prediction `testbed worlds check NAME` makes, before anything runs, with
+    # the limits the runs above are held to (and no pole the robot may brush)
+    checked = route_check(load_scenario(find_scenario(name)))
+    assert checked.limits == CoverageLimits(MIN_SHARE, MAX_GAP_S)
+    assert checked.problems == [], checked.problems
 
 
 @pytest.mark.parametrize("name, seed", [(name, seed) for name in resources.shipped_names("scenario")

@@ -3,22 +3,38 @@ validate worlds, record a world. Each command-line verb calls one function here.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from collections.abc import Callable, Iterable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
+import numpy as np
+from numpy.typing import NDArray
+
 from testbed.config import resources
 from testbed.config.fields import INTEGER_LIMIT
-from testbed.config.types import Scenario, World
+from testbed.config.types import FollowerParams, Scenario, World
 from testbed.core.errors import ConfigError, Interrupted, TestbedError
+from testbed.evaluation.coverage import (
+    Coverage,
+    CoverageLimits,
+    LidarMount,
+    coverage_lines,
+    coverage_problems,
+    route_coverage,
+)
 from testbed.evaluation.summary import SweepSummary
 from testbed.experiments.sweep import sweep
 from testbed.loop.estimation import PluginStateError
+from testbed.loop.navigation import Navigation
 from testbed.loop.run import ClosedLoop, Progress, RunResult
 from testbed.outputs.export import TEMPORARY_NAME_EXTRA, write_json, write_trajectories
 from testbed.scenario.loading import find_scenario, load_scenario, run_name_problem
+from testbed.sim.robot import RobotGeometry
+from testbed.sim.simulation import Simulation
 from testbed.worlds.loading import MAX_NAME, load_world
 
 T = TypeVar("T")
@@ -126,7 +142,7 @@ def run_job(scenario: str | None, seed: int | None = None, record: Path | None =
                 result = loop.result()
             except BaseException as err:
                 if recorder is not None:
-                    _writing(record or json_path, lambda error=err: recorder.stop(error))
+                    _writing(record or json_path, functools.partial(recorder.stop, err))
                     if isinstance(err, KeyboardInterrupt) and record is not None:
                         raise Interrupted(f"the recording up to then is in {record}") from None
                 raise
@@ -154,6 +170,7 @@ def plugin_failure(scenario: Scenario, err: BaseException) -> TestbedError | Non
 
     specs = [(f"estimators.{spec.name}", spec) for spec in scenario.estimators.run]
     specs += [("planner", scenario.planner.spec), ("controller", scenario.controller.spec)]
+    specs += [(f"sensors.{spec.name}", spec) for spec in scenario.sensors]
     by_file: dict[str, list[tuple[str, str, str]]] = {}  # file: (qualname, field, name)
     for field, spec in specs:
         if spec.source == "testbed":
@@ -340,7 +357,7 @@ def calibrate_shipped_job(runs: int, jobs: int | None = None,
     try:
         for source, target in shipped_calibrations():
             found = calibrate(source, runs, jobs, progress)
-            _writing(target, lambda found=found, target=target: write_calibration(found, target))
+            _writing(target, functools.partial(write_calibration, found, target))
             written.append(target)
     except KeyboardInterrupt:
         if not written:
@@ -475,11 +492,123 @@ def generate_world_job(kind: str, seed: int, size: tuple[float, float] | None, o
 
 def show_world(file: str, record: Path) -> World:
     """Write a recording of one world's geometry (path or shipped name)."""
+    check_writable(record)
     world = load_world(resources.resolve("world", file, Path.cwd()))
+    check_distinct({"--record": record}, [("the world file", world.path)])
     from testbed.outputs.recording import write_world_recording
 
     _writing(record, lambda: write_world_recording(record, world))
     return world
+
+
+@dataclass(frozen=True)
+class RouteCheck:
+    """A scenario's first route and its landmark coverage (``testbed worlds check``)."""
+
+    scenario: Scenario
+    seed: int  # the run's seed the route was planned with
+    planned: bool  # False: the scenario's fixed waypoints
+    coverage: Coverage
+    limits: CoverageLimits
+    speed_assumed: bool = False  # the controller names no speed_m_s or max_turn_rate_deg_s:
+    # the follower's defaults are taken
+
+    @property
+    def problems(self) -> list[str]:
+        """What is wrong with the route, a line each (:func:`coverage_problems`)."""
+        return coverage_problems(self.coverage, self.limits)
+
+
+def check_route_job(scenario: str, seed: int | None = None,
+                    limits: CoverageLimits | None = None) -> RouteCheck:
+    """``testbed worlds check``: plan a scenario's route (shipped name or path) as its run's
+    first plan is made, with the run's ``seed`` (default: the scenario's), or take its fixed
+    waypoints, and predict the landmark coverage along it
+    (:func:`testbed.evaluation.coverage.route_coverage`), to be judged by ``limits``
+    (default: the shipped scenarios' test's)."""
+    limits = limits or CoverageLimits()
+    if not (math.isfinite(limits.min_share) and 0.0 <= limits.min_share <= 1.0):
+        raise TestbedError(f"--min-share: must be from 0 to 1 (a share: 0.75 is 75%), not "
+                           f"{limits.min_share}")
+    if not (math.isfinite(limits.max_gap_s) and limits.max_gap_s > 0.0):
+        raise TestbedError(f"--max-gap-s: must be a positive number of seconds, not "
+                           f"{limits.max_gap_s}")
+    _check_seed(seed)
+    return route_check(load_scenario(find_scenario(scenario)), seed, limits)
+
+
+def route_check(scenario: Scenario, seed: int | None = None,
+                limits: CoverageLimits | None = None) -> RouteCheck:
+    """The landmark coverage of the route a run of a loaded ``scenario`` with ``seed``
+    (default: the scenario's) first drives (:func:`first_route`), at the cruise speed and the
+    largest turn rate of its controller (``speed_m_s``, ``max_turn_rate_deg_s``; a controller
+    without them: the follower's defaults)."""
+    seed = scenario.seed if seed is None else seed
+    route, nominal = first_route(scenario, seed)
+    params, defaults = scenario.controller.spec.params, FollowerParams()
+    speed = _positive(getattr(params, "speed_m_s", None))
+    turn_deg_s = _positive(getattr(params, "max_turn_rate_deg_s", None))
+    mount = LidarMount(nominal.lidar_offset[0], nominal.lidar_offset[1],
+                       nominal.wheel_radius + nominal.lidar_offset[2])  # base frame: axle height
+    coverage = route_coverage(
+        route, scenario.world, scenario.lidar, mount, nominal.radius,
+        defaults.speed_m_s if speed is None else speed, scenario.start[2],
+        math.radians(defaults.max_turn_rate_deg_s if turn_deg_s is None else turn_deg_s))
+    return RouteCheck(scenario, seed, not scenario.waypoints, coverage,
+                      limits or CoverageLimits(), speed is None or turn_deg_s is None)
+
+
+def _positive(value: Any) -> float | None:
+    """``value`` if it is a positive finite number, else None."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and \
+            math.isfinite(value) and value > 0:
+        return float(value)
+    return None
+
+
+def _check_seed(seed: int | None) -> None:
+    if seed is not None and not 0 <= seed < INTEGER_LIMIT:
+        raise TestbedError(f"--seed: must be a non-negative integer below 2^63, not {seed}")
+
+
+def first_route(scenario: Scenario, seed: int) -> tuple[NDArray[np.float64], RobotGeometry]:
+    """The route (k, 2) [m] a run of ``scenario`` with ``seed`` first drives, start first and
+    goal last: its first plan, made by the run's own navigation stage
+    (:class:`~testbed.loop.navigation.Navigation`: the same checks of the start and the goal,
+    planner, settings and seed), or its fixed waypoints; and the robot's nominal geometry, as
+    PyBullet measures it from its URDF (the run's navigation knows the robot so)."""
+    with Simulation(scenario, seed) as sim:
+        nominal = sim.robot.nominal
+    try:
+        navigation = Navigation(scenario, nominal.radius, nominal.wheel_base,
+                                1.0 / scenario.rates.control_hz, seed)
+    except Exception as err:
+        failure = None if isinstance(err, TestbedError) else plugin_failure(scenario, err)
+        if failure is None:
+            raise
+        raise failure from None
+    if navigation.plans:
+        return np.array(navigation.plans[0].plan.path, dtype=float), nominal
+    return np.array([scenario.start[:2], *scenario.route], dtype=float), nominal
+
+
+def show_scenario(scenario: str, record: Path, seed: int | None = None) -> RouteCheck:
+    """``testbed worlds show --scenario``: write a recording of a scenario's world, its start,
+    goal and first route, and which poles are seen from where along it (:func:`route_check`,
+    judged by the default limits)."""
+    _check_seed(seed)
+    check_writable(record)
+    loaded = load_scenario(find_scenario(scenario))
+    check_distinct({"--record": record},
+                   [("the scenario file", loaded.path), ("the world file", loaded.world.path),
+                    ("the calibration file", loaded.estimators.calibration)])
+    checked = route_check(loaded, seed)
+    from testbed.outputs.recording import write_scenario_recording
+
+    report = coverage_lines(checked.coverage, checked.limits) + checked.problems
+    _writing(record, lambda: write_scenario_recording(record, loaded, checked.coverage,
+                                                      checked.seed, report))
+    return checked
 
 
 def view_recording(path: Path) -> None:

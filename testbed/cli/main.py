@@ -1,7 +1,8 @@
 """The ``testbed`` command: a thin layer over :mod:`testbed.cli.jobs`.
 
 Exit codes: 0 done; 1 what ran failed (an expectation of the scenario's, a sweep none of
-whose runs finished, a regression ``compare`` found), each failure a line; 2 an error the user
+whose runs finished, a regression ``compare`` found, a route ``worlds check`` found seeing poles
+too seldom or passing too near one), each failure a line; 2 an error the user
 can fix, one line, ``testbed: error: ...``; 130 an interrupt (Ctrl-C) at any moment, one
 line, ``testbed: interrupted``.
 """
@@ -25,7 +26,8 @@ from testbed.core.errors import Interrupted, TestbedError
 from testbed.core.network import host_and_port, rerun_viewer_url, unreachable
 
 if TYPE_CHECKING:  # the simulation's modules load inside main(), so a Ctrl-C while they load
-    from testbed.loop.run import Progress, Status  # is one line like any other
+    from testbed.cli.jobs import RouteCheck  # is one line like any other
+    from testbed.loop.run import Progress, Status
 
 EXIT_FAILED = 1  # the command ran, and what it ran failed
 EXIT_USAGE = 2
@@ -38,13 +40,13 @@ def _terminal_progress(label: str) -> Progress | None:
         return None
     sys.stderr.write(f"{label}: setting up the world and the robot")
     sys.stderr.flush()
-    last = [0.0, ""]
+    shown_at, shown_phase = [0.0], [""]  # when the last line was shown, and in what phase
 
     def show(status: Status) -> None:
         now = time.monotonic()
-        if now - last[0] < 0.1 and status.phase == last[1]:
+        if now - shown_at[0] < 0.1 and status.phase == shown_phase[0]:
             return
-        last[:] = [now, status.phase]
+        shown_at[0], shown_phase[0] = now, status.phase
         sys.stderr.write(f"\r\033[K{label}: {status_line(status)}")
         sys.stderr.flush()
 
@@ -238,11 +240,49 @@ def _cmd_worlds_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_worlds_show(args: argparse.Namespace) -> int:
-    from testbed.cli.jobs import show_world
+    from testbed.cli.jobs import show_scenario, show_world
 
-    world = show_world(args.file, args.record)
-    print(f"wrote recording {args.record} of world {world.name}")
+    if (args.file is None) == (args.scenario is None):
+        raise TestbedError("worlds show: name a world FILE, or a scenario with --scenario "
+                           "SCENARIO, not both")
+    if args.scenario is None:
+        if args.seed is not None:
+            raise TestbedError("worlds show: --seed plans a scenario's route; it needs "
+                               "--scenario")
+        world = show_world(args.file, args.record)
+        print(f"wrote recording {args.record} of world {world.name}")
+        return 0
+    checked = show_scenario(args.scenario, args.record, args.seed)
+    coverage = checked.coverage
+    print(f"wrote recording {args.record} of scenario {checked.scenario.name} (world "
+          f"{checked.scenario.world.name}, seed {checked.seed}): {_route_kind(checked)} "
+          f"{coverage.length_m:.2f} m, a pole in view in {coverage.share:.0%} of the 1 s "
+          f"windows, {len(coverage.poles_seen)} of {len(coverage.landmark_ids)} poles seen")
     return 0
+
+
+def _route_kind(checked: RouteCheck) -> str:
+    return "the planned route" if checked.planned else "the fixed route"
+
+
+def _cmd_worlds_check(args: argparse.Namespace) -> int:
+    from testbed.cli.jobs import check_route_job
+    from testbed.evaluation.coverage import CoverageLimits, coverage_lines
+
+    limits = CoverageLimits()
+    checked = check_route_job(args.scenario, args.seed, CoverageLimits(
+        limits.min_share if args.min_share is None else args.min_share,
+        limits.max_gap_s if args.max_gap_s is None else args.max_gap_s))
+    scenario = checked.scenario
+    print(f"{scenario.name} (world {scenario.world.name}, seed {checked.seed}): "
+          f"{_route_kind(checked)}"
+          + (" (the controller names no speed_m_s or max_turn_rate_deg_s: the follower's "
+             "defaults are taken)" if checked.speed_assumed else ""))
+    for line in coverage_lines(checked.coverage, checked.limits):
+        print(f"  {line}" if not line.startswith(("ok:", "poor:")) else line)
+    for line in checked.problems:
+        print(f"testbed: coverage: {line}", file=sys.stderr)
+    return EXIT_FAILED if checked.problems else 0
 
 
 def _cmd_worlds_import(args: argparse.Namespace) -> int:
@@ -276,11 +316,11 @@ def _cmd_view(args: argparse.Namespace) -> int:
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
-    from testbed.config.registry import CONTROLLERS, ESTIMATORS, PLANNERS
+    from testbed.config.registry import CONTROLLERS, ESTIMATORS, PLANNERS, SENSORS
 
     for kind in ("scenario", "world", "calibration"):
         print(f"{kind}s: {', '.join(resources.shipped_names(kind))}")
-    for registry in (ESTIMATORS, PLANNERS, CONTROLLERS):
+    for registry in (ESTIMATORS, PLANNERS, CONTROLLERS, SENSORS):
         print(f"{registry.kind}s: {', '.join(registry.names())}")
     return 0
 
@@ -381,10 +421,32 @@ def _parser() -> argparse.ArgumentParser:
     validate = world_verbs.add_parser("validate", help="check world files")
     validate.add_argument("files", nargs="+", metavar="FILE", help="world file or shipped name")
     validate.set_defaults(handler=_cmd_worlds_validate)
-    show = world_verbs.add_parser("show", help="write a recording of a world")
-    show.add_argument("file", metavar="FILE", help="world file or shipped name")
+    show = world_verbs.add_parser("show", help="write a recording of a world, or of a "
+                                                "scenario's route and the poles seen along it")
+    show.add_argument("file", nargs="?", metavar="FILE", help="world file or shipped name")
+    show.add_argument("--scenario", metavar="SCENARIO",
+                      help="instead of a world: a scenario file or shipped name, drawn with its "
+                           "start, goal, planned route and which poles are seen from where")
+    show.add_argument("--seed", type=int, metavar="N",
+                      help="with --scenario: the run's seed the route is planned with "
+                           "(default: the scenario's)")
     show.add_argument("--record", type=Path, required=True, metavar="FILE.rrd")
     show.set_defaults(handler=_cmd_worlds_show)
+    route_check = world_verbs.add_parser(
+        "check", help="plan a scenario's route and predict how often the lidar sees a pole "
+                      "along it (exit 1 if too seldom, or if the robot may brush a pole)")
+    route_check.add_argument("scenario", metavar="SCENARIO",
+                             help="scenario file or shipped name")
+    route_check.add_argument("--seed", type=int, metavar="N",
+                             help="the run's seed the route is planned with (default: the "
+                                  "scenario's)")
+    route_check.add_argument("--min-share", type=float, metavar="S",
+                             help="least share of 1 s windows with a pole in view (default "
+                                  "0.75, as the shipped scenarios' test asks of runs)")
+    route_check.add_argument("--max-gap-s", type=float, metavar="T",
+                             help="longest stretch [s] without a pole in view (default 2.5, "
+                                  "as the shipped scenarios' test asks)")
+    route_check.set_defaults(handler=_cmd_worlds_check)
     importer = world_verbs.add_parser("import", help="make a world from a ROS map_server map "
                                                      "(YAML and PGM or PNG)")
     importer.add_argument("map", type=Path, metavar="MAP.yaml")
@@ -420,8 +482,8 @@ def _parser() -> argparse.ArgumentParser:
     view.set_defaults(handler=_cmd_view)
 
     listing = verbs.add_parser("list", help="list the shipped scenarios, worlds and "
-                                            "calibrations, and the estimators, planners and "
-                                            "controllers by name")
+                                            "calibrations, and the estimators, planners, "
+                                            "controllers and sensors by name")
     listing.set_defaults(handler=_cmd_list)
     return parser
 

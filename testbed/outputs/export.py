@@ -19,7 +19,7 @@ from typing import IO, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from testbed.core.geometry import quaternion_from_yaw, yaw_from_quaternion
+from testbed.core.geometry import quaternion_from_yaw
 from testbed.loop.trace import RunResult
 from testbed.models import wrap_angle
 
@@ -91,13 +91,6 @@ def write_tum(target: Path, times: NDArray[np.float64], poses: NDArray[np.float6
     with atomic_text(target) as handle:
         for t, (x, y, _), (_, _, qz, qw) in zip(times, poses, quaternions, strict=True):
             handle.write(f"{t:.6f} {x:.9f} {y:.9f} 0 0 0 {qz:.9f} {qw:.9f}\n")
-
-
-def read_tum(path: Path) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Times (k,) and planar poses (k, 3) from a TUM file written by :func:`write_tum`."""
-    rows = np.loadtxt(path, ndmin=2)
-    theta = yaw_from_quaternion(rows[:, 4:8])
-    return rows[:, 0], np.stack([rows[:, 1], rows[:, 2], theta], axis=1)
 
 
 def write_steps_csv(target: Path, times: NDArray[np.float64], truth: NDArray[np.float64],

@@ -13,7 +13,7 @@ recording reads well at a glance once the run is over.
 
 A run's recording streams while the run runs (:class:`RunRecorder`): every ``CHUNK_TICKS``
 completed ticks go out as columns (``send_columns``: under 1 us a row, against 100-270 us for
-a ``log`` call, ``../shared/MEASURED.md``), with the scans, plans and diagnostics made
+a ``log`` call: ``docs/development.md``), with the scans, plans and diagnostics made
 meanwhile, to a file, to a viewer, or both. The file is written beside its name and renamed
 onto it when the recording stops, so it is always whole: a run that fails or is interrupted
 leaves the recording of what happened until then.
@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -36,6 +36,7 @@ from testbed.config.types import WHEELS, Fault, Scenario, World
 from testbed.core import palette
 from testbed.core.geometry import quaternion_from_yaw
 from testbed.core.network import RERUN_VIEWER_PORT, rerun_viewer_url
+from testbed.evaluation.coverage import Coverage
 from testbed.evaluation.metrics import nees, pose_errors
 from testbed.evaluation.summary import RunSummary
 from testbed.loop.estimation import DiagnosticSeries
@@ -75,8 +76,10 @@ def covariance_ellipses(covariances: np.ndarray, sigmas: float = 2.0) -> tuple[n
     return half_sizes, quaternion_from_yaw(yaw)
 
 
-def log_world(rec: rr.RecordingStream, world: World) -> None:
-    """The world's static geometry under ``world/map``."""
+def log_world(rec: rr.RecordingStream, world: World,
+              landmark_colours: Sequence[palette.Colour] | None = None) -> None:
+    """The world's static geometry under ``world/map``; the poles each in its colour of
+    ``landmark_colours`` (in the world's order; default: all the landmarks' colour)."""
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     (x0, y0), (x1, y1) = world.bounds_min, world.bounds_max
     rec.log("world/map/bounds", rr.LineStrips3D(
@@ -103,7 +106,8 @@ def log_world(rec: rr.RecordingStream, world: World) -> None:
             lengths=[m.height for m in world.landmarks], radii=[m.radius for m in world.landmarks],
             centers=[(*m.position, m.height / 2) for m in world.landmarks],
             labels=[f"L{m.id}" for m in world.landmarks], show_labels=False,
-            colors=[palette.LANDMARK], fill_mode="solid"), static=True)
+            colors=[palette.LANDMARK] if landmark_colours is None else list(landmark_colours),
+            fill_mode="solid"), static=True)
     if world.source_map is not None:
         log_occupancy(rec, world.source_map)
     if world.zones:
@@ -384,7 +388,8 @@ def log_diagnostics(rec: rr.RecordingStream,
                 rec.log(path, rr.SeriesLines(colors=[colours[name]], names=[name]), static=True)
                 done = 0
             if len(series.values) > done:
-                _scalars(rec, path, np.asarray(series.times[done:]), series.values[done:])
+                _scalars(rec, path, np.asarray(series.times[done:]),
+                         np.asarray(series.values[done:]))
                 sent[(name, key)] = len(series.values)
 
 
@@ -598,6 +603,25 @@ def _plot(origin: str, name: str, legends: dict[str, LegendPlace] | None, key: s
                                   corner=getattr(rrb.Corner2D, place.corner), visible=True))
 
 
+def _world_views(world: World, robot: str | None = None) -> tuple[rrb.Spatial3DView,
+                                                                  rrb.Spatial3DView]:
+    """The world looked at from behind its lower edge, without the planner's tree and the
+    inflated outlines, and the map looking straight down on it with them (:func:`blueprint`)."""
+    (x0, y0), (x1, y1) = world.bounds_min, world.bounds_max
+    centre = ((x0 + x1) / 2, (y0 + y1) / 2, 0.0)
+    span = max(x1 - x0, y1 - y0)
+    hidden = [] if robot is None else [f"- $origin/robot/urdf/{robot}/collision_geometries/**"]
+    world_view = rrb.Spatial3DView(
+        origin="world", name="world", contents=["+ $origin/**", "- $origin/plan/**", *hidden],
+        eye_controls=rrb.EyeControls3D(position=(centre[0], centre[1] - 0.55 * span, 0.95 * span),
+                                       look_target=centre, eye_up=(0, 0, 1)))
+    map_view = rrb.Spatial3DView(
+        origin="world", name="map (from above)", contents=["+ $origin/**", *hidden],
+        eye_controls=rrb.EyeControls3D(position=(centre[0], centre[1], 1.25 * span),
+                                       look_target=centre, eye_up=(0, 1, 0)))
+    return world_view, map_view
+
+
 def blueprint(world: World, diagnostics: dict[str, list[str]] | None = None,
               faults: bool = False, tab: str = "world",
               legends: dict[str, LegendPlace] | None = None,
@@ -613,18 +637,7 @@ def blueprint(world: World, diagnostics: dict[str, list[str]] | None = None,
     in front; ``robot``, the robot's name in its URDF, whose collision shapes the 3-D views
     leave out (they draw its visual shapes). Without ``diagnostics`` (None), the world
     alone."""
-    (x0, y0), (x1, y1) = world.bounds_min, world.bounds_max
-    centre = ((x0 + x1) / 2, (y0 + y1) / 2, 0.0)
-    span = max(x1 - x0, y1 - y0)
-    hidden = [] if robot is None else [f"- $origin/robot/urdf/{robot}/collision_geometries/**"]
-    world_view = rrb.Spatial3DView(
-        origin="world", name="world", contents=["+ $origin/**", "- $origin/plan/**", *hidden],
-        eye_controls=rrb.EyeControls3D(position=(centre[0], centre[1] - 0.55 * span, 0.95 * span),
-                                       look_target=centre, eye_up=(0, 0, 1)))
-    map_view = rrb.Spatial3DView(
-        origin="world", name="map (from above)", contents=["+ $origin/**", *hidden],
-        eye_controls=rrb.EyeControls3D(position=(centre[0], centre[1], 1.25 * span),
-                                       look_target=centre, eye_up=(0, 1, 0)))
+    world_view, map_view = _world_views(world, robot)
     front = VIEW_TABS.index(tab)
     if diagnostics is None:
         return rrb.Blueprint(rrb.Tabs(world_view, map_view, active_tab=min(front, 1)),
@@ -661,3 +674,163 @@ def write_world_recording(target: Path, world: World) -> None:
     """Write a recording of a world's geometry alone."""
     _write(target, f"world-{world.name}", blueprint(world),
            lambda rec: log_world(rec, world))
+
+
+# what `testbed worlds show --scenario` draws of a route's coverage
+IN_VIEW: palette.Colour = palette.TRUTH  # the route where a pole is in view
+BLIND: palette.Colour = palette.ROUTE  # and where none is
+LONGEST_BLIND: palette.Colour = palette.FAULT  # the longest stretch without one
+POLE_UNSEEN: palette.Colour = (150, 150, 170)  # a pole seen from nowhere along the route
+SIGHT_RGBA = (255, 0, 200, 150)  # a line from the lidar to a pole it sees
+BRUSH: palette.Colour = (255, 40, 40)  # a pole the robot may brush
+START: palette.Colour = (245, 245, 245)  # the start's heading arrow
+SIGHT_EVERY_M = 0.1  # [m] along the route between the poses whose sight lines are drawn
+POLE_LABELS_MAX = 40  # a world with more poles than this shows no pole's label at first
+
+
+@dataclass(frozen=True)
+class _Sizes:
+    """How thick [m] the coverage's marks are drawn in a world ``span`` [m] across, so that they
+    read in a view of the whole of it."""
+
+    span: float
+
+    @property
+    def line(self) -> float:
+        return max(0.006, self.span / 1000.0)
+
+    @property
+    def marker(self) -> float:
+        return min(max(0.04, self.span / 100.0), 0.2)
+
+
+def _stretches(coverage: Coverage) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """The route cut where a pole comes into view or goes out of it: the stretches (each
+    (m, 2) [m]) with a pole in view, and those without; a turn on the spot is no stretch."""
+    xy, in_view = coverage.poses[:, :2], coverage.in_view
+    seen: list[np.ndarray] = []
+    blind: list[np.ndarray] = []
+    changes = np.flatnonzero(np.diff(in_view.astype(np.int8))) + 1
+    for a, b in zip(np.concatenate([[0], changes]), np.concatenate([changes, [len(xy)]]),
+                    strict=True):
+        strip = xy[a:min(b + 1, len(xy))]  # on to the next stretch's first pose: no holes
+        if len(strip) > 1 and np.ptp(strip, axis=0).max() > 1e-9:
+            (seen if in_view[a] else blind).append(strip)
+    return seen, blind
+
+
+def _sight_lines(coverage: Coverage) -> np.ndarray:
+    """Lines (k, 2, 2) [m] from the lidar to each pole it sees, thinned: the route is cut into
+    pieces ``SIGHT_EVERY_M`` long (a turn on the spot belongs to the piece it is in), and
+    each pole seen from a piece gets one line, from the first pose of it that sees the pole."""
+    marks = np.floor(coverage.along_m / SIGHT_EVERY_M + 1e-9)
+    begins = np.flatnonzero(np.concatenate([[True], np.diff(marks) > 0]))
+    lines: list[np.ndarray] = []
+    for a, b in zip(begins, np.concatenate([begins[1:], [len(marks)]]), strict=True):
+        block = coverage.seen[a:b]
+        for j in np.flatnonzero(block.any(axis=0)).tolist():
+            first = a + int(np.argmax(block[:, j]))
+            lines.append(np.array([coverage.lidar_xy[first], coverage.landmark_xy[j]]))
+    return np.array(lines) if lines else np.zeros((0, 2, 2))
+
+
+def log_coverage(rec: rr.RecordingStream, scenario: Scenario, coverage: Coverage) -> None:
+    """A scenario's start (an arrow along its heading), goal and route, and the route's
+    coverage: the stretches with a pole in view and without (the longest without picked
+    out), lines from the lidar to the poles it sees (thinned), a disc under each pole (seen
+    from somewhere or from nowhere), and a red ring round each the robot may brush."""
+    (x0, y0), (x1, y1) = scenario.world.bounds_min, scenario.world.bounds_max
+    size = _Sizes(max(x1 - x0, y1 - y0))
+    x, y, heading = scenario.start
+    arrow = 8.0 * size.marker
+    rec.log("world/start", rr.Arrows3D(
+        origins=[[x, y, PATH_Z]], vectors=[[arrow * math.cos(heading), arrow * math.sin(heading),
+                                            0.0]],
+        colors=[START], radii=1.5 * size.line, labels=["start"]), static=True)
+    rec.log("world/goal", rr.Points3D(np.array([[*scenario.goal, FLOOR_Z]]),
+                                      radii=scenario.controller.goal_tolerance,
+                                      colors=[palette.ROUTE], labels=["goal"]), static=True)
+    ever = np.asarray(coverage.seen.any(axis=0), dtype=bool)
+    brush = {pole.id: pole for pole in coverage.near}
+    if len(ever):
+        rec.log("world/coverage/poles", rr.Points3D(
+            _flat(coverage.landmark_xy, 2 * FLOOR_Z), radii=size.marker,
+            colors=np.where(ever[:, None], palette.LANDMARK, POLE_UNSEEN).astype(np.uint8),
+            labels=[f"L{i}" if i not in brush else f"L{i} may be brushed ("
+                    + ("on the route" if brush[i].distance_m < 0 else
+                       f"{brush[i].distance_m:.3f} m") + ")" for i in coverage.landmark_ids],
+            show_labels=len(ever) <= POLE_LABELS_MAX), static=True)
+    if coverage.near:
+        turn = np.linspace(0.0, 2.0 * math.pi, 33)
+        ring = 1.6 * size.marker * np.column_stack([np.cos(turn), np.sin(turn)])
+        rec.log("world/coverage/may_brush", rr.LineStrips3D(
+            [_flat(ring + np.asarray(pole.position), PATH_Z) for pole in coverage.near],
+            radii=1.5 * size.line, colors=[BRUSH]), static=True)
+    seen, blind = _stretches(coverage)
+    for key, strips, colour in (("in_view", seen, IN_VIEW), ("blind", blind, BLIND)):
+        if strips:
+            rec.log(f"world/route/{key}", rr.LineStrips3D(
+                [_flat(strip, PATH_Z) for strip in strips], colors=[colour], radii=size.line),
+                static=True)
+    w = coverage.windows
+    label = f"longest without a pole: {w.longest_gap_s:.2f} s, " + (
+        f"{coverage.longest_gap_m:.2f} m" if coverage.gap_to_m > coverage.gap_from_m
+        else "turning on the spot")
+    if coverage.gap_to_m > coverage.gap_from_m:
+        along = coverage.along_m
+        inside = coverage.poses[(along >= coverage.gap_from_m - 1e-9)
+                                & (along <= coverage.gap_to_m + 1e-9), :2]
+        rec.log("world/route/longest_blind", rr.LineStrips3D(
+            [_flat(inside, PATH_Z + 0.002)], colors=[LONGEST_BLIND], radii=1.8 * size.line,
+            labels=[label]), static=True)
+    elif w.longest_gap_s > 0:  # all of it in a turn on the spot
+        rec.log("world/route/longest_blind", rr.Points3D(
+            [[*coverage.gap_from_xy, PATH_Z]], colors=[LONGEST_BLIND], radii=size.marker,
+            labels=[label]), static=True)
+    lines = _sight_lines(coverage)
+    if len(lines):
+        rec.log("world/coverage/sight_lines", rr.LineStrips3D(
+            _flat(lines, PATH_Z), colors=[SIGHT_RGBA], radii=0.25 * size.line), static=True)
+
+
+def coverage_markdown(scenario: Scenario, seed: int, report: Sequence[str]) -> str:
+    """The text panel of a scenario's recording: its report, and what the colours mean."""
+    legend = [
+        "- the route: **green** where a pole is in view, **red** where none is, "
+        "**orange** (thicker) the longest stretch without one",
+        "- **magenta** lines: from the lidar to each pole it sees (from a pose every "
+        f"{SIGHT_EVERY_M:g} m)",
+        "- the disc under a pole: **yellow** seen from somewhere along the route, **grey** seen "
+        "from nowhere; a **red** ring round a pole the robot may brush",
+        "- the **white** arrow: the start and its heading; the **red** disc: the goal and its "
+        "tolerance",
+    ]
+    return "\n".join([f"# {scenario.name} (world {scenario.world.name}, seed {seed})", "",
+                      *(f"- {line}" for line in report), "", "## Colours", "", *legend])
+
+
+def scenario_blueprint(world: World) -> rrb.Blueprint:
+    """The layout of a scenario's recording: the map from above in front, the world from
+    behind its lower edge in a second tab, the report beside them."""
+    world_view, map_view = _world_views(world)
+    return rrb.Blueprint(rrb.Horizontal(rrb.Tabs(map_view, world_view, active_tab=0),
+                                        rrb.TextDocumentView(origin="coverage", name="coverage"),
+                                        column_shares=[3, 1]), collapse_panels=True)
+
+
+def write_scenario_recording(target: Path, scenario: Scenario, coverage: Coverage, seed: int,
+                             report: Sequence[str]) -> None:
+    """Write a recording of a scenario's world, start, goal and route, and which poles are
+    seen from where along it (:func:`log_coverage`; the poles seen from nowhere in grey), with
+    ``report`` (lines of text) beside it (``testbed worlds show --scenario``)."""
+    seen = np.asarray(coverage.seen.any(axis=0), dtype=bool)
+    colours = [palette.LANDMARK if s else POLE_UNSEEN for s in seen.tolist()]
+
+    def fill(rec: rr.RecordingStream) -> None:
+        log_world(rec, scenario.world, colours)
+        log_coverage(rec, scenario, coverage)
+        rec.log("coverage", rr.TextDocument(coverage_markdown(scenario, seed, report),
+                                            media_type=rr.MediaType.MARKDOWN), static=True)
+
+    _write(target, f"scenario-{scenario.name}-seed{seed}", scenario_blueprint(scenario.world),
+           fill)
