@@ -74,6 +74,19 @@ def shipped_run(name: str, seed: int = 0) -> RunResult:
     return _SHIPPED_RUNS[key]
 
 
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Every test that reads the session's shipped runs, itself or through a fixture, in one
+    group: run in parallel (``pytest -n 2``), one worker simulates them, not each."""
+    for item in items:
+        definitions = getattr(getattr(item, "_fixtureinfo", None), "name2fixturedefs", {})
+        functions = [getattr(item, "function", None)]
+        functions += [d.func for name in getattr(item, "fixturenames", ())
+                      for d in definitions.get(name, ())]
+        if any("shipped_run" in getattr(f, "__code__", compile("", "", "exec")).co_names
+               for f in functions if f is not None):
+            item.add_marker(pytest.mark.xdist_group("shipped"))
+
+
 RERUN = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
 
 

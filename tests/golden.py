@@ -73,6 +73,15 @@ def cases() -> list[tuple[str, int]]:
     return [(name, seed) for name in resources.shipped_names("scenario") for seed in SEEDS]
 
 
+def tiered(pairs: list[tuple[str, int]]) -> list[Any]:
+    """``(name, seed)`` pairs as pytest parameters, seed 1 of each in the slow tier: the fast
+    tier (``pytest -m "not slow"``) holds every shipped scenario at seed 0."""
+    import pytest
+
+    return [pytest.param(name, seed, marks=[pytest.mark.slow] if seed else [])
+            for name, seed in pairs]
+
+
 def fresh_results(name: str, seed: int) -> dict[str, Any]:
     """The results document of one shipped scenario and seed, as ``testbed run`` writes it,
     timing aside."""

@@ -35,14 +35,14 @@ def test_every_exported_name_resolves_and_nothing_else_does():
 
 
 def test_the_readme_s_three_lines_run_the_default_scenario():
-    result = testbed.run("paper", seed=0)
+    result = testbed.run("paper", seed=1)
     assert isinstance(result, testbed.RunResult)
     assert isinstance(result.summary, testbed.RunSummary)
     rmse = result.summary.estimators["faukf"].rmse_pos
     assert 0 < rmse < 0.02  # [m]
     # the same run as the command line's library call makes
     assert without_timing(result.summary.to_json()) == without_timing(
-        shipped_run("paper", 0).summary.to_json())
+        shipped_run("paper", 1).summary.to_json())
 
 
 def test_a_scenario_is_a_shipped_name_a_path_a_string_path_or_loaded(tmp_path, monkeypatch):

@@ -67,6 +67,7 @@ def _synthetic_drives(scales, base, noise: WheelNoise, lidar_bias, lidar_sigma, 
     return drives
 
 
+@pytest.mark.slow
 def test_the_fit_recovers_the_kinematics_the_slip_and_the_lidar_that_made_the_data():
     scenario = load_scenario(find_scenario("paper"), calibrated=False)
     noise = WheelNoise(k=1e-3, floor=4e-5, c=0.15)
@@ -219,6 +220,7 @@ def test_each_shipped_scenario_uses_a_calibration_made_for_its_robot_lidar_and_w
 REMADE_IN_THE_TESTS = ("paper", "warehouse")
 
 
+@pytest.mark.slow
 def test_the_shipped_calibrations_are_what_testbed_calibrate_shipped_makes():
     pairs = calibrate.shipped_calibrations()
     assert {target.stem for _, target in pairs} >= set(REMADE_IN_THE_TESTS)
@@ -231,6 +233,7 @@ def test_the_shipped_calibrations_are_what_testbed_calibrate_shipped_makes():
             f"{target} is stale: regenerate with `testbed calibrate --shipped`")
 
 
+@pytest.mark.slow
 def test_the_calibration_s_radii_scale_the_encoders_and_its_bias_comes_off_the_lidar():
     from testbed.config.types import Kinematics
     from testbed.loop.run import run_scenario

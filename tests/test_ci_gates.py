@@ -136,6 +136,7 @@ def sweeps(tmp_path_factory):
     return folder
 
 
+@pytest.mark.slow
 def test_the_gate_catches_a_filter_told_too_small_an_r(sweeps, capsys):
     code = main(["compare", str(sweeps / "base"), str(sweeps / "cand")])
     said = capsys.readouterr()
@@ -148,6 +149,7 @@ def test_the_gate_catches_a_filter_told_too_small_an_r(sweeps, capsys):
     assert "**regressed** (ekf, ukf" in (sweeps / "cand" / "compare.md").read_text()
 
 
+@pytest.mark.slow
 def test_the_gate_passes_an_identical_candidate(sweeps, tmp_path, capsys):
     out = tmp_path / "same.md"
     assert main(["compare", str(sweeps / "base"), str(sweeps / "base"), "--markdown", str(out),
@@ -158,6 +160,7 @@ def test_the_gate_passes_an_identical_candidate(sweeps, tmp_path, capsys):
                  "--markdown", str(out), "--json", str(tmp_path / "wide.json")]) == 0
 
 
+@pytest.mark.slow
 def test_the_gate_refuses_sweeps_of_other_seeds_or_worlds(sweeps, tmp_path, capsys):
     fewer = tmp_path / "fewer"
     fewer.mkdir()
@@ -190,6 +193,7 @@ def _copy_sweep(source: Path, folder: Path, edit) -> Path:
     return folder
 
 
+@pytest.mark.slow
 def test_a_candidate_that_loses_the_metric_regresses(sweeps, tmp_path, capsys):
     def lose(data):
         data["estimators"]["faukf"]["rmse_pos"] = None  # what a non-finite value is written as
@@ -209,6 +213,7 @@ def test_a_candidate_that_loses_the_metric_regresses(sweeps, tmp_path, capsys):
     (lambda d: d.update(optimal_path_m="abc"), "results.optimal_path_m: must be a number"),
     (lambda d: d.pop("estimators"), "results: has no field 'estimators'"),
 ])
+@pytest.mark.slow
 def test_a_run_file_that_is_not_a_run_s_results_is_one_line(sweeps, tmp_path, capsys, edit,
                                                             problem):
     def spoil_seed_3(data):
@@ -223,6 +228,7 @@ def test_a_run_file_that_is_not_a_run_s_results_is_one_line(sweeps, tmp_path, ca
     assert not (spoilt / "compare.json").exists()
 
 
+@pytest.mark.slow
 def test_the_gate_s_outputs_may_not_replace_a_run_s_results(sweeps, capsys):
     target = sweeps / "base" / "run-seed0.json"
     before = target.read_bytes()

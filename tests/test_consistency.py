@@ -82,6 +82,7 @@ ADAPTIVE = ("faukf", "aukf")  # they move R, so on a stream that never calls for
 
 @pytest.mark.parametrize("name", DEFAULT_ESTIMATORS)
 @pytest.mark.parametrize("dims", [2, 3])
+@pytest.mark.slow
 def test_every_filter_is_consistent_on_a_stream_drawn_from_its_own_models(runs, name, dims):
     """The ANEES (the NEES averaged over the 50 runs, then over the steps) inside the two-sided
     95% interval of 50 runs; for the filters with a fixed R, also on 90% of the steps."""

@@ -20,15 +20,16 @@ from testbed.models import RANGE_BEARING, Measurement
 from testbed.scenario.loading import find_scenario, load_scenario
 from testbed.sim.faults import kidnapped_pose, lidar_bias, spurious_returns, stalled_wheels
 
-from .conftest import DATA
+from .conftest import DATA, shipped_run
 
 SEEDS = (0, 1, 2, 3, 4)
 
 
 @pytest.fixture(scope="module")
 def faults_runs():
+    """The faults scenario at seed 0: the session's shipped run."""
     scenario = load_scenario(find_scenario("faults"))
-    return scenario, {seed: run_scenario(scenario, seed) for seed in SEEDS}
+    return scenario, {0: shipped_run("faults", 0)}
 
 
 def test_the_faults_scenario_has_one_fault_of_each_kind():
@@ -41,8 +42,9 @@ def test_the_faults_scenario_has_one_fault_of_each_kind():
     assert kidnap.offset[2] == pytest.approx(math.radians(45.0))  # degrees in the file
 
 
-def test_the_in_loop_filter_survives_every_fault_at_seeds_0_to_4(faults_runs):
-    _, runs = faults_runs
+@pytest.mark.slow
+def test_the_in_loop_filter_survives_every_fault_at_seeds_0_to_4():
+    runs = {seed: shipped_run("faults", seed) for seed in SEEDS}
     for seed, result in runs.items():
         summary = result.summary
         assert summary.goal_reached, seed
@@ -104,9 +106,9 @@ def test_a_stalled_motor_lets_its_wheel_fall_behind_its_command_in_a_turn():
     assert faulty > 0.1 and faulty > 3 * plain
 
 
-def test_a_run_without_faults_is_the_run_it_always_was(faults_runs):
+def test_a_run_without_faults_is_the_run_it_always_was():
     """No fault, no relocalisation, nothing judged lost in the quiet paper scenario."""
-    result = run_scenario(load_scenario(find_scenario("paper")), 0)
+    result = shipped_run("paper", 0)
     assert result.summary.faults == [] and result.summary.relocalisations == []
     assert not any(e.diverged for e in result.summary.estimators.values())
 

@@ -10,10 +10,10 @@ import pytest
 
 from testbed import models
 from testbed.loop.estimation import build_estimators
-from testbed.loop.run import run_scenario
 from testbed.scenario.loading import find_scenario, load_scenario
 from testbed.sensors.lidar import lidar_noise
 
+from .conftest import shipped_run
 from .test_estimators import DT, LANDMARKS, L, landmark_measurement
 
 
@@ -76,9 +76,9 @@ def test_updates_with_no_landmarks_change_nothing():
         assert e.innovation.shape == (0,)
 
 
-@pytest.fixture(scope="module", params=[0, 1])
+@pytest.fixture(params=[0, pytest.param(1, marks=pytest.mark.slow)])
 def paper_run(request):
-    return run_scenario(load_scenario(find_scenario("paper")), seed=request.param)
+    return shipped_run("paper", request.param)
 
 
 def test_filters_beat_dead_reckoning_on_the_paper_scenario(paper_run):

@@ -17,7 +17,7 @@ from testbed.loop.run import run_scenario
 from testbed.scenario.loading import find_scenario, load_scenario
 
 from .conftest import shipped_run
-from .golden import CHAOTIC, RTOL, cases, differences, golden_path, without_timing
+from .golden import CHAOTIC, RTOL, cases, differences, golden_path, tiered, without_timing
 
 
 def _golden(name: str, seed: int) -> dict:
@@ -34,7 +34,7 @@ def test_every_shipped_scenario_has_its_golden_files():
     assert not missing, f"run `python -m tests.golden` to write {missing}"
 
 
-@pytest.mark.parametrize("name, seed", cases())
+@pytest.mark.parametrize("name, seed", tiered(cases()))
 def test_results_match_the_golden_files(name, seed):
     found = differences(_results(shipped_run(name, seed)), _golden(name, seed),
                         chaotic=name in CHAOTIC)
@@ -100,6 +100,7 @@ def test_the_same_scenario_and_seed_give_identical_results_on_one_machine(name):
     np.testing.assert_array_equal(again.estimates["faukf"], first.estimates["faukf"])
 
 
+@pytest.mark.slow
 def test_a_sweep_s_worker_process_gives_the_identical_run(tmp_path):
     name = CHAOTIC[0]
     sweep(find_scenario(name), runs=1, out=tmp_path, jobs=1)

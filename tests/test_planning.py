@@ -25,6 +25,7 @@ from testbed.planning.visibility import shortest_path_length
 from testbed.scenario.loading import find_scenario, load_scenario
 from testbed.worlds.footprint import Circle, Footprint, Rectangle, world_footprint
 
+from .conftest import shipped_run
 from .test_cli import recording_entities
 
 ROBOT_RADIUS = 0.0427  # [m] what PyBullet reports for diffbot (tests/test_robot.py)
@@ -45,10 +46,10 @@ def _sample(path: np.ndarray, step: float = 0.001) -> np.ndarray:
 
 @pytest.mark.parametrize("name", resources.shipped_names("scenario"))
 def test_planned_paths_keep_out_of_the_inflated_footprint(name):
-    scenario = load_scenario(find_scenario(name))
-    cspace = configuration_space(scenario, ROBOT_RADIUS)
-    result = plan(cspace, scenario.start[:2], scenario.goal, scenario.planner.spec,
-                  plan_seed(0, 0))
+    run = shipped_run(name, 0)  # its first plan is the one the planner makes at the start
+    scenario, cspace, result = run.scenario, run.cspace, run.plans[0].plan
+    assert cspace is not None and cspace.inflation == pytest.approx(
+        ROBOT_RADIUS + scenario.planner.margin, abs=1e-4)
     assert result.exact
     np.testing.assert_allclose(result.path[0], scenario.start[:2])
     np.testing.assert_allclose(result.path[-1], scenario.goal)
@@ -60,6 +61,7 @@ def test_planned_paths_keep_out_of_the_inflated_footprint(name):
     assert len(result.tree) > 100
 
 
+@pytest.mark.slow
 def test_the_same_seed_gives_the_same_path_and_another_seed_another():
     scenario = load_scenario(find_scenario("paper"))
     cspace = configuration_space(scenario, ROBOT_RADIUS)
@@ -85,6 +87,7 @@ def test_every_shipped_planner_finds_a_clear_path(name):
     assert straight <= result.length < 2.0 * straight  # quality is benchmarks/planning.py's
 
 
+@pytest.mark.slow
 def test_rrtstar_comes_within_two_percent_of_the_shortest_path_on_the_hardest_route():
     # paper_route4 threads between poles; with 4000 iterations and OMPL's simplification only
     # (before the taut pass), RRT*'s paths at these seeds were 8.5% and 3.5% longer
@@ -97,6 +100,7 @@ def test_rrtstar_comes_within_two_percent_of_the_shortest_path_on_the_hardest_ro
         assert shortest <= result.length <= 1.02 * shortest
 
 
+@pytest.mark.slow
 def test_taut_false_leaves_the_path_as_ompl_simplified_it():
     scenario = load_scenario(find_scenario("paper_route2"))
     cspace = configuration_space(scenario, ROBOT_RADIUS)
@@ -189,6 +193,7 @@ def test_start_and_goal_problems_are_one_line_before_anything_moves(write, capsy
     assert not (scenario.parent / "r.json").exists()
 
 
+@pytest.mark.slow
 def test_a_planned_run_reports_the_plan_and_records_it(tmp_path):
     out = tmp_path
     done = subprocess.run([sys.executable, "-m", "testbed", "run", "paper_route3", "--quiet",
@@ -209,6 +214,7 @@ def test_a_planned_run_reports_the_plan_and_records_it(tmp_path):
     assert rows.get("/world/controller/target") == round(result["sim_s"] * 50) + 1
 
 
+@pytest.mark.slow
 def test_a_robot_thrown_off_its_path_replans_and_still_arrives():
     # on the wet corner the slip throws this run off its path; it replans from its estimate
     result = run_scenario(load_scenario(find_scenario("slippery")), seed=3)

@@ -96,6 +96,7 @@ def test_a_plug_in_estimator_can_be_the_one_in_the_loop(outside):
     assert s.goal_reached and s.collisions == 0
 
 
+@pytest.mark.slow
 def test_a_sweep_compares_the_plug_in_with_ours(outside, tmp_path):
     folder, _ = outside
     summary = sweep(folder / "plugins.toml", runs=2, out=tmp_path, jobs=2)

@@ -37,6 +37,15 @@ def outside(tmp_path_factory):
     return folder, done
 
 
+@pytest.fixture(scope="module")
+def in_python(outside):
+    """The example's run at seed 0 from Python, in the folder outside the repository."""
+    folder, _ = outside
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(folder)
+        return testbed.run("uwb.toml", seed=0)
+
+
 def test_the_example_runs_from_a_folder_outside_the_repository(outside):
     folder, done = outside
     assert done.returncode == 0, done.stderr
@@ -52,10 +61,8 @@ def test_the_example_runs_from_a_folder_outside_the_repository(outside):
     assert not estimators["ekf"]["diverged"]
 
 
-def test_the_shipped_filters_use_the_new_sensor_without_a_change(outside, monkeypatch):
-    folder, _ = outside
-    monkeypatch.chdir(folder)
-    result = testbed.run("uwb.toml", seed=0)
+def test_the_shipped_filters_use_the_new_sensor_without_a_change(in_python):
+    result = in_python
     uwb = result.readings["uwb"]
     # 10 Hz on a 50 Hz loop: every fifth tick from tick 0
     assert len(uwb) == len(result.times[::5])
@@ -68,17 +75,18 @@ def test_the_shipped_filters_use_the_new_sensor_without_a_change(outside, monkey
     assert 0 < uwb_only.rejected < 0.1 * ranges  # the ranges through an obstacle, gated
 
 
-def test_a_new_sensor_draws_from_a_stream_of_its_own(outside, monkeypatch):
-    folder, _ = outside
-    monkeypatch.chdir(folder)
-    result = testbed.run("uwb.toml", seed=0)
+def test_a_new_sensor_draws_from_a_stream_of_its_own(in_python, outside):
     paper = shipped_run("paper", 0)
     # the first scan is taken before anything moves: the lidar's draws are the same with or
     # without the UWB sensor beside it
-    first, alone = result.readings["lidar"][0].measurement, paper.readings["lidar"][0].measurement
+    first = in_python.readings["lidar"][0].measurement
+    alone = paper.readings["lidar"][0].measurement
     np.testing.assert_array_equal(first.z, alone.z)
-    np.testing.assert_array_equal(result.readings["uwb"][0].measurement.z,
-                                  testbed.run("uwb.toml", seed=0).readings["uwb"][0].measurement.z)
+    # and the UWB's are its own: the command line's run gave the same results as Python's
+    folder, _ = outside
+    results = json.loads((folder / "r.json").read_text())
+    assert results["estimators"]["uwb_only"]["rmse_pos"] == (
+        in_python.summary.estimators["uwb_only"].rmse_pos)
 
 
 SENSOR = """

@@ -13,6 +13,7 @@ from testbed.evaluation.expect import check
 from testbed.scenario.loading import find_scenario, load_scenario
 
 from .conftest import shipped_run
+from .golden import tiered
 
 
 @pytest.fixture(params=resources.shipped_names("scenario"))
@@ -45,6 +46,7 @@ def test_landmarks_are_seen_about_once_a_second(shipped):
 
 
 @pytest.mark.parametrize("name", resources.shipped_names("scenario"))
+@pytest.mark.slow
 def test_the_planned_route_passes_worlds_check(name):
     # the geometric prediction `testbed worlds check NAME` makes, before anything runs, with
     # the limits the runs above are held to (and no pole the robot may brush)
@@ -53,8 +55,9 @@ def test_the_planned_route_passes_worlds_check(name):
     assert checked.problems == [], checked.problems
 
 
-@pytest.mark.parametrize("name, seed", [(name, seed) for name in resources.shipped_names("scenario")
-                                        for seed in (0, 1)])
+@pytest.mark.parametrize("name, seed", tiered([(name, seed)
+                                               for name in resources.shipped_names("scenario")
+                                               for seed in (0, 1)]))
 def test_shipped_scenario_meets_its_expectations(name, seed):
     # what `testbed check scenarios/ --seeds 2` judges, on the runs the golden comparison reads
     result = shipped_run(name, seed)

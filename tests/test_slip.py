@@ -11,9 +11,9 @@ import pytest
 
 from testbed.experiments.manoeuvres import odometry_in_loop, route_error, spin_error
 from testbed.loop.run import run_scenario
-from testbed.scenario.loading import find_scenario, load_scenario
+from testbed.scenario.loading import load_scenario
 
-from .conftest import DATA
+from .conftest import DATA, shipped_run
 
 SEEDS = range(10)
 ROUTES = ("straight", "turns", "umbmark_ccw", "umbmark_cw", "wet_corner")
@@ -25,6 +25,7 @@ def route_errors(request):
     return request.param, [route_error(scenario, seed) for seed in SEEDS]
 
 
+@pytest.mark.slow
 def test_dead_reckoning_drifts_a_realistic_amount_that_differs_between_robots(route_errors):
     name, errors = route_errors
     drifts = [e.drift_pct for e in errors]
@@ -37,6 +38,7 @@ def test_dead_reckoning_drifts_a_realistic_amount_that_differs_between_robots(ro
     assert statistics.stdev(drifts) >= 0.1 * statistics.fmean(drifts), (name, drifts)
 
 
+@pytest.mark.slow
 def test_ten_turns_on_the_spot_leave_a_heading_error_that_differs_between_robots():
     """Borenstein and Feng's largest odometry error: the wheel base the software assumes is not
     the robot's, so every turn on the spot is off by the same share."""
@@ -63,7 +65,7 @@ def test_on_the_wet_patch_the_follower_asks_less_of_the_tyres():
 
 
 def test_true_speed_follows_the_commanded_speed_through_the_motors_lag():
-    r = run_scenario(load_scenario(find_scenario("paper")))
+    r = shipped_run("paper", 0)
     dt = float(np.diff(r.times)[0])
     tau = r.scenario.robot.motor_time_constant
     true_speed = np.linalg.norm(np.diff(r.truth[:, :2], axis=0), axis=1) / dt

@@ -14,6 +14,7 @@ from testbed.experiments import sweep as sweep_module
 from testbed.experiments.sweep import anees_test, sweep
 from testbed.scenario.loading import find_scenario
 
+from .conftest import shipped_run
 from .golden import without_timing
 
 TIMING = ("cpu_s_mean", "cpu_s_std")
@@ -82,6 +83,7 @@ def test_a_sweep_writes_every_run_and_a_summary(swept):
     assert 0.5 < ekf.nis_mean < 2.0 and summary.estimators["odometry"].nis_mean is None
 
 
+@pytest.mark.slow
 def test_the_same_sweep_twice_gives_the_same_summary_but_for_timing(swept, tmp_path):
     _, first = swept
     again = sweep(find_scenario("paper_route3"), runs=4, out=tmp_path, jobs=1)
@@ -108,6 +110,7 @@ def test_resume_runs_only_what_is_missing(swept, tmp_path):
     assert _without_timing(summary) == _without_timing(first)
 
 
+@pytest.mark.slow
 def test_a_run_that_crashes_is_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch):
     real = sweep_module.run_scenario
 
@@ -143,10 +146,7 @@ def test_sweep_arguments_are_checked(capsys, tmp_path):
 
 
 def test_the_faukf_r_follows_a_noise_burst_up_and_back_down():
-    from testbed.loop.run import run_scenario
-    from testbed.scenario.loading import load_scenario
-
-    result = run_scenario(load_scenario(find_scenario("noise_burst")), seed=0)
+    result = shipped_run("noise_burst", 0)
     trace = result.diagnostics["faukf"]["r_trace"]
     t, r = np.array(trace.times), np.array(trace.values)
     quiet = r[0]  # as configured
@@ -185,6 +185,7 @@ def test_twenty_runs_of_slippery_are_consistent_in_position(tmp_path):
         assert _gated_share(tmp_path, name) <= 0.005, name
 
 
+@pytest.mark.slow
 def test_a_sweep_can_write_each_run_s_trajectories(tmp_path):
     sweep(find_scenario("paper_route3"), runs=2, out=tmp_path / "runs", jobs=2,
           tum_dir=tmp_path / "tum")
@@ -228,6 +229,7 @@ def _documents(folder):
     return found
 
 
+@pytest.mark.slow
 def test_a_sweep_on_ray_gives_the_process_pool_s_runs_bit_for_bit(tmp_path):
     ray = pytest.importorskip("ray")  # in the test extra: CI runs it
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
@@ -256,6 +258,7 @@ def test_executor_options_that_do_not_go_together_are_one_line(tmp_path, capsys,
     assert len(err) == 1 and problem in err[0]
 
 
+@pytest.mark.slow
 def test_a_worker_that_dies_is_that_run_s_failure_and_the_sweep_goes_on(tmp_path, monkeypatch):
     import os
     import signal
@@ -273,6 +276,7 @@ def test_a_worker_that_dies_is_that_run_s_failure_and_the_sweep_goes_on(tmp_path
     assert "killed by SIGKILL" in summary.failed[0].error
 
 
+@pytest.mark.slow
 def test_resume_refuses_the_runs_of_another_scenario_and_reruns_an_empty_file(swept, tmp_path):
     out, first = swept
     _copy_runs(out, tmp_path, range(4))
@@ -317,6 +321,7 @@ def _children(pid: int) -> list[int]:
 
 @pytest.mark.skipif(not __import__("sys").platform.startswith("linux"), reason="/proc")
 @pytest.mark.parametrize("how", ["SIGKILL", "SIGINT"])
+@pytest.mark.slow
 def test_workers_end_with_the_driver_however_it_ends(tmp_path, how):
     import signal
     import subprocess

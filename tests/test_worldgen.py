@@ -47,6 +47,7 @@ def test_a_seed_draws_one_world_and_another_seed_another():
     assert generate("maze", 0, (6.0, 6.0)).size == pytest.approx((5.1, 5.1))  # whole cells
 
 
+@pytest.mark.slow
 def test_generate_writes_a_world_and_a_scenario_that_drives_to_the_goal(tmp_path, capsys):
     world, scenario = tmp_path / "w" / "rooms.toml", tmp_path / "s" / "across.toml"
     assert main(["worlds", "generate", "--kind", "rooms", "--seed", "1", "--out", str(world),
@@ -99,6 +100,7 @@ def test_a_bad_generated_world_is_one_line(tmp_path, capsys, world, extra, field
     assert problem in err[0]
 
 
+@pytest.mark.slow
 def test_a_sweep_can_draw_a_world_per_seed(tmp_path, capsys):
     path = tmp_path / "any.toml"
     path.write_text('name = "any"\nworld = { generate = "warehouse" }\nduration_s = 60\n')
