@@ -75,16 +75,19 @@ def shipped_run(name: str, seed: int = 0) -> RunResult:
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Every test that reads the session's shipped runs, itself or through a fixture, in one
-    group: run in parallel (``pytest -n 2``), one worker simulates them, not each."""
+    """Run in parallel (``pytest -n 2``, ``--dist loadgroup``), tests that share an expensive
+    set-up stay on one worker, so that one worker makes it, not each: every test that reads
+    the session's shipped runs, itself or through a fixture, in one group; the tests of a
+    module that share a module-scoped fixture (a run made once for the module) in another."""
     for item in items:
         definitions = getattr(getattr(item, "_fixtureinfo", None), "name2fixturedefs", {})
-        functions = [getattr(item, "function", None)]
-        functions += [d.func for name in getattr(item, "fixturenames", ())
-                      for d in definitions.get(name, ())]
+        used = [d for name in getattr(item, "fixturenames", ()) for d in definitions.get(name, ())]
+        functions = [getattr(item, "function", None), *(d.func for d in used)]
         if any("shipped_run" in getattr(f, "__code__", compile("", "", "exec")).co_names
                for f in functions if f is not None):
             item.add_marker(pytest.mark.xdist_group("shipped"))
+        elif any(d.scope == "module" for d in used):
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__))
 
 
 RERUN = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")

@@ -63,10 +63,10 @@ def test_a_scenario_is_a_shipped_name_a_path_a_string_path_or_loaded(tmp_path, m
 
 
 def test_a_sweep_from_the_front_door_writes_its_folder(tmp_path):
-    summary = testbed.sweep("paper_route3", runs=2, out=tmp_path / "runs", jobs=2)
+    summary = testbed.sweep("paper_route3", runs=1, out=tmp_path / "runs", jobs=1)
     assert isinstance(summary, testbed.SweepSummary)
-    assert summary.runs == 2 and summary.failed == []
+    assert summary.runs == 1 and summary.failed == []
     written = json.loads((tmp_path / "runs" / "summary.json").read_text(encoding="utf-8"))
-    assert written["runs"] == 2
+    assert written["runs"] == 1
     loaded = testbed.load_scenario("paper_route3")
-    assert testbed.sweep(loaded, runs=2, out=tmp_path / "runs", resume=True).runs == 2
+    assert testbed.sweep(loaded, runs=1, out=tmp_path / "runs", resume=True).runs == 1

@@ -39,6 +39,7 @@ def _skfuzzy_system(input_step: float):
 
 # scikit-fuzzy 0.5 calls np.maximum with an output as third positional argument
 @pytest.mark.filterwarnings("ignore:Passing more than 2 positional arguments:DeprecationWarning")
+@pytest.mark.slow
 def test_fuzzy_system_agrees_with_scikit_fuzzy_on_a_dense_grid():
     ours = fuzzy_system(FUZZY)
     theirs = _skfuzzy_system(0.01)

@@ -92,7 +92,7 @@ def test_a_one_line_change_to_a_filter_fails_the_comparison(monkeypatch):
     assert min(moved) > 10 * RTOL  # measured: 4.7e-5 and 6.8e-4
 
 
-@pytest.mark.parametrize("name", ["paper", *CHAOTIC])
+@pytest.mark.parametrize("name", [pytest.param("paper", marks=pytest.mark.slow), *CHAOTIC])
 def test_the_same_scenario_and_seed_give_identical_results_on_one_machine(name):
     again = run_scenario(load_scenario(find_scenario(name)), seed=0)
     first = shipped_run(name, 0)

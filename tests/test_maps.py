@@ -264,7 +264,8 @@ def _rooms_and_doors() -> np.ndarray:
 
 
 def test_the_example_map_is_the_drawing(tmp_path):
-    # the README's walkthrough imports worlds/maps/rooms.yaml: the map this module draws
+    # the ROS-map guide's walkthrough (docs/guides/ros-maps.md) imports worlds/maps/rooms.yaml:
+    # the map this module draws
     write_map(tmp_path, _rooms_and_doors(), name="rooms", origin=(-1.0, 0.5, 0.0))
     shipped = Path(__file__).resolve().parents[1] / "worlds" / "maps"
     for name in ("rooms.pgm", "rooms.yaml"):

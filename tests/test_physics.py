@@ -30,6 +30,7 @@ def _mean_errors(scenario, seeds) -> tuple[float, float]:
             statistics.fmean(abs(e.heading_error_deg) for e in errors))
 
 
+@pytest.mark.slow
 def test_the_default_physics_rate_agrees_with_its_double_on_a_short_route():
     """benchmarks/convergence.py chose the default; this holds it on one short route: the
     odometry drift and heading error at f and 2f within 10% or 0.02 (points, degrees)."""
@@ -147,7 +148,7 @@ def test_latency_delivers_observations_late_stamped_when_they_were_taken():
     assert update_ticks(delayed)[0] == first + 5  # 0.1 s at 50 Hz
 
 
-@pytest.mark.parametrize("friction", [0.4, 0.2])
+@pytest.mark.parametrize("friction", [0.4, pytest.param(0.2, marks=pytest.mark.slow)])
 def test_on_a_slippery_floor_the_robot_keeps_within_traction_and_does_not_spin(friction):
     scenario = odometry_in_loop(load_scenario(DATA / "straight.toml"))
     world = dataclasses.replace(scenario.world, floor_friction=friction, zones=())

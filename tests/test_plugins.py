@@ -402,7 +402,9 @@ PLUGIN_CASES = {
 def test_a_plug_in_that_is_not_there_or_does_not_fit_is_one_clear_line(case, write, capsys):
     extra, field, problem = PLUGIN_CASES[case]
     write("filters.py", NOT_A_FILTER)
-    scenario = write("scenario.toml", PLAIN.replace("waypoints = [[1.6, 0.4]]\n", "") + extra)
+    # a planner's case plans; the others drive the fixed route, which plans nothing
+    plain = PLAIN.replace("waypoints = [[1.6, 0.4]]\n", "") if "planner" in extra else PLAIN
+    scenario = write("scenario.toml", plain + extra)
     code = main(["run", str(scenario), "--quiet", "--json", str(scenario.parent / "r.json")])
     out, err = capsys.readouterr()
     assert code == 2 and out == ""

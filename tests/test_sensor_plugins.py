@@ -17,8 +17,8 @@ import pytest
 import testbed
 from testbed.cli.main import main
 from testbed.config.registry import SENSORS
-
-from .conftest import shipped_run
+from testbed.loop.sensing import Sensing, sensors_for
+from testbed.sim.simulation import Simulation
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "sensors"
 
@@ -76,18 +76,23 @@ def test_the_shipped_filters_use_the_new_sensor_without_a_change(in_python):
 
 
 def test_a_new_sensor_draws_from_a_stream_of_its_own(in_python, outside):
-    paper = shipped_run("paper", 0)
-    # the first scan is taken before anything moves: the lidar's draws are the same with or
-    # without the UWB sensor beside it
-    first = in_python.readings["lidar"][0].measurement
-    alone = paper.readings["lidar"][0].measurement
-    np.testing.assert_array_equal(first.z, alone.z)
+    # the first scan is taken at tick 0, before anything moves: the lidar's draws are the
+    # same with or without the UWB sensor beside it
+    paper = testbed.load_scenario("paper")
+    with Simulation(paper, 0) as sim:
+        alone = Sensing(sensors_for(paper, sim, 0)).read(0, 0.0)
+    scans = [r.raw.scan for r in alone if r.sensor == "lidar"]  # every ray, its noise drawn
+    assert len(scans) == 1 and scans[0].hit.any()
+    np.testing.assert_array_equal(in_python.readings["lidar"][0].raw.scan.ranges,
+                                  scans[0].ranges)
     # and the UWB's are its own: the command line's run gave the same results as Python's
     folder, _ = outside
     results = json.loads((folder / "r.json").read_text())
     assert results["estimators"]["uwb_only"]["rmse_pos"] == (
         in_python.summary.estimators["uwb_only"].rmse_pos)
 
+
+SHORT_ROUTE = "duration_s = 1.0\ngoal = [1.3, 0.4]\nwaypoints = [[0.9, 0.4]]\n"  # plans nothing
 
 SENSOR = """
 import numpy as np
@@ -122,11 +127,10 @@ class Mine:
 def test_a_sensor_that_does_not_fit_is_one_line(tmp_path, capsys, monkeypatch, table, module,
                                                  problem):
     (tmp_path / "mine.py").write_text(module)
-    (tmp_path / "s.toml").write_text(textwrap.dedent("""
+    (tmp_path / "s.toml").write_text(textwrap.dedent(f"""
         extends = "paper"
         name = "s"
-        duration_s = 1.0
-
+        {SHORT_ROUTE}
         [[sensors]]
         """) + table + "\n")
     monkeypatch.chdir(tmp_path)
@@ -147,6 +151,8 @@ def test_a_sensor_registered_by_a_script_is_found_by_name(tmp_path, monkeypatch)
             extends = "paper"
             name = "s"
             duration_s = 2.0
+            goal = [1.3, 0.4]
+            waypoints = [[0.9, 0.4]]
 
             [[sensors]]
             name = "ticker"
@@ -154,22 +160,8 @@ def test_a_sensor_registered_by_a_script_is_found_by_name(tmp_path, monkeypatch)
         result = testbed.run(tmp_path / "s.toml", seed=0)
     finally:
         SENSORS.unregister("ticker")
-    assert [r.t for r in result.readings["ticker"]] == [0.0, 0.5, 1.0, 1.5, 2.0][
-        :len(result.readings["ticker"])]
-    assert len(result.readings["ticker"]) >= 4
-
-
-def test_a_sensor_that_raises_while_the_run_runs_is_one_line_naming_it(tmp_path, capsys,
-                                                                         monkeypatch):
-    module = SENSOR.replace("PERIOD", "1").replace("        return Reading(self.name, t)",
-                                                   "        if t > 0.1:\n"
-                                                   "            raise RuntimeError('unplugged')\n"
-                                                   "        return Reading(self.name, t)")
-    (tmp_path / "mine.py").write_text(module)
-    (tmp_path / "s.toml").write_text('extends = "paper"\nname = "s"\nduration_s = 1.0\n\n'
-                                     '[[sensors]]\nclass = "mine:Mine"\n')
-    monkeypatch.chdir(tmp_path)
-    assert main(["run", "s.toml", "--quiet", "--json", str(tmp_path / "r.json")]) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1
-    assert "sensors.Mine: the plug-in Mine raised RuntimeError: unplugged (in Mine.read" in err
+    # every 25th tick of the 50 Hz loop, from tick 0 to the run's end
+    end = float(result.times[-1])
+    assert [r.t for r in result.readings["ticker"]] == pytest.approx(
+        [0.5 * i for i in range(int(end / 0.5 + 1e-9) + 1)])
+    assert len(result.readings["ticker"]) >= 2

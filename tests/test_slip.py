@@ -1,6 +1,6 @@
 """Odometry errors of realistic size from the physics: the robot drawn for each seed (its
 wheels, wheel base, tyres) and the slip of its tyres, on fixed routes with dead reckoning in
-the loop, over seeds 0-9 (README, "Where the odometry error comes from")."""
+the loop, over seeds 0-9 (docs/model/robot.md)."""
 
 from __future__ import annotations
 

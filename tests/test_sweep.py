@@ -35,6 +35,7 @@ def swept(tmp_path_factory):
     return out, summary
 
 
+@pytest.mark.slow
 def test_a_sweep_writes_every_run_and_a_summary(swept):
     out, summary = swept
     assert summary.runs == 4 and summary.failed == []
@@ -98,6 +99,7 @@ def _copy_runs(source, target, seeds) -> None:
                 (source / f"run-seed{seed}.{suffix}").read_bytes())
 
 
+@pytest.mark.slow
 def test_resume_runs_only_what_is_missing(swept, tmp_path):
     out, first = swept
     _copy_runs(out, tmp_path, range(3))
@@ -133,7 +135,8 @@ def test_anees_test_on_consistent_and_overconfident_errors():
     runs = [np.sum(rng.standard_normal((400, 2)) ** 2, axis=1) for _ in range(20)]
     good = anees_test(runs, 2)
     assert good["low"] == pytest.approx(1.22, abs=0.01)
-    assert good["high"] == pytest.approx(2.97, abs=0.01)  # METHOD.md: not the paper's [1.3, 2.79]
+    # docs/model/index.md: not the paper's [1.3, 2.79]
+    assert good["high"] == pytest.approx(2.97, abs=0.01)
     assert good["consistent"] and 1.8 < good["anees"] < 2.2
     bad = anees_test([4.0 * r for r in runs], 2)
     assert not bad["consistent"] and bad["in_bounds"] < 0.1
@@ -165,7 +168,7 @@ def _gated_share(folder, name: str) -> float:
 @pytest.mark.slow
 def test_through_a_noise_burst_only_the_faukf_stays_consistent(tmp_path):
     # calibrated, the fixed-R filters are told the lidar's usual noise; the burst makes them
-    # over-confident while the FAUKF raises its R (README, "Results")
+    # over-confident while the FAUKF raises its R (docs/results/index.md)
     summary = sweep(find_scenario("noise_burst"), runs=20, out=tmp_path, jobs=2)
     faukf, ukf = summary.estimators["faukf"], summary.estimators["ukf"]
     assert faukf.anees_consistent and faukf.anees3_consistent
@@ -200,11 +203,11 @@ def test_twenty_runs_of_the_paper_scenario(tmp_path):
     summary = sweep(find_scenario("paper"), runs=20, out=tmp_path, jobs=2)
     assert summary.runs == 20 and summary.goal_rate == 1.0 and summary.collisions == 0
     for name, e in summary.estimators.items():
-        # METHOD.md: the two-sided 95% interval for N = 20 is [1.22, 2.97] (the paper's
+        # docs/model/index.md: the two-sided 95% interval for N = 20 is [1.22, 2.97] (the paper's
         # [1.3, 2.79] is the 90% one); for the pose [2.02, 4.16]
         assert (round(e.anees_low, 2), round(e.anees_high, 2)) == (1.22, 2.97), name
         assert (round(e.anees3_low, 2), round(e.anees3_high, 2)) == (2.02, 4.16), name
-    # calibrated (README, "Calibration"), dead reckoning and the filters are consistent: the
+    # calibrated (docs/model/calibration.md), dead reckoning and the filters are consistent: the
     # plain filters in position and pose on 90% of the steps (issue 10's bound), none gating
     # more than 0.5% of the landmarks it truly saw
     assert summary.estimators["odometry"].anees_consistent
