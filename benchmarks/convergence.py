@@ -91,12 +91,21 @@ def _close(a: float, b: float, floor: float) -> bool:
     return abs(a - b) <= max(RELATIVE * abs(b), floor)
 
 
+def closed_loop_scenarios() -> list[str]:
+    """The shipped scenarios the closed-loop comparison drives: all but those with a kidnap,
+    whose fixed offset sets the robot down wherever it has got to, which moves with the
+    physics rate (at 500 Hz, faults' seed 0 would be set down inside a box)."""
+    return [name for name in resources.shipped_names("scenario")
+            if not any(f.kind == "kidnap" for f in load_scenario(find_scenario(name)).faults)]
+
+
 def closed_loop(pool: ProcessPoolExecutor, hz: int, n: int, seeds: range,
                 cache: dict[tuple[int, int], list[OdometryError]]) -> list[OdometryError]:
-    """Every shipped scenario closed loop at (hz, n): scenario by scenario, seed by seed."""
+    """Every scenario of :func:`closed_loop_scenarios` closed loop at (hz, n): scenario by
+    scenario, seed by seed."""
     if (hz, n) not in cache:
         jobs = [Job(str(find_scenario(name)), "closed", hz, n, s)
-                for name in resources.shipped_names("scenario") for s in seeds]
+                for name in closed_loop_scenarios() for s in seeds]
         cache[hz, n] = list(pool.map(run_job, jobs, chunksize=2))
     return cache[hz, n]
 
@@ -183,10 +192,10 @@ def main(argv: list[str] | None = None) -> int:
             off = table[name, default]
             print(f"{name:<15}{off[0]:>8.3f} /{off[1]:>7.3f}   {on[0]:>8.3f} /{on[1]:>7.3f}")
 
-        names = resources.shipped_names("scenario")
+        names = closed_loop_scenarios()
         print()
-        print(f"Shipped scenarios, closed loop, odometry beside the in-loop filter: "
-              f"{rate} Hz and {2 * rate} Hz, {iterations} iterations")
+        print(f"Shipped scenarios but those with a kidnap, closed loop, odometry beside the "
+              f"in-loop filter: {rate} Hz and {2 * rate} Hz, {iterations} iterations")
         runs = [closed_loop(pool, rate * k, iterations, seeds, closed) for k in (1, 2)]
         for i, name in enumerate(names):
             pair = [_means(errors[i * len(seeds):(i + 1) * len(seeds)]) for errors in runs]

@@ -1,4 +1,4 @@
-"""Draw the ANEES of a sweep over time, with its 95% interval: the README's figure.
+"""Draw the ANEES of a sweep over time, with its 95% interval (``docs/results/index.md``).
 
     python docs/plot_anees.py RUNS_DIR OUT.png
 

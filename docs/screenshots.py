@@ -1,4 +1,4 @@
-"""The README's screenshots, taken of the Rerun viewer itself, from the repository root:
+"""The docs' screenshots, taken of the Rerun viewer itself, from the repository root:
 
     python docs/screenshots.py
 
@@ -6,7 +6,7 @@ It runs ``paper`` and ``faults`` with their recordings and opens each in the vie
 rerun-sdk ships (``rerun FILE.rrd --screenshot-to PNG``) at 1280 x 800, the smallest window
 the layout is made for: ``paper`` with its world tab in front (``docs/paper.png``) and with
 its map tab (``docs/paper_map.png``, the layout sent beside the recording as a blueprint
-file), ``faults`` with its world tab (``docs/faults.png``), and the README's walkthrough, a
+file), ``faults`` with its world tab (``docs/faults.png``), and the ROS-map walkthrough, a
 world imported from ``worlds/maps/rooms.yaml`` and a run across it, on its map tab with the
 occupancy grid under it (``docs/imported_map.png``). The viewer needs a display; on a
 machine without one, ``xvfb-run -a python docs/screenshots.py`` (Xvfb and a software Vulkan
@@ -33,7 +33,8 @@ QUIET_VIEWER = {**os.environ, "RUST_LOG": "error"}
 SHOTS = (("paper", "world", "paper.png"), ("paper", "map", "paper_map.png"),
          ("faults", "world", "faults.png"), ("rooms_map", "map", "imported_map.png"))
 EXAMPLE_MAP = Path(__file__).resolve().parents[1] / "worlds" / "maps" / "rooms.yaml"
-# the README's walkthrough: a world imported from the example map, a run across it
+# the walkthrough of docs/guides/ros-maps.md: a world imported from the example map, a run
+# across it
 EXAMPLE_RUN = ('name = "rooms_map"\nworld = "rooms_map.toml"\nduration_s = 60.0\n'
                "start = [0.3, 3.6, -90.0]\ngoal = [4.5, 1.0]\n")
 

@@ -52,7 +52,8 @@ def circular_mean(angles: ArrayLike, weights: ArrayLike) -> Array:
 
 
 def motion(x: Array, u: Array, wheel_base: float) -> Array:
-    """The midpoint odometry model (METHOD.md eq. 10): the pose after rolling ``u``.
+    """The midpoint odometry model (the paper's eq. 10; docs/model/index.md): the pose after
+    rolling ``u``.
 
     ``ds = (ds_r + ds_l) / 2``, ``dtheta = (ds_r - ds_l) / L``; the robot moves ``ds`` along
     the heading halfway through the turn, ``theta + dtheta / 2``. (The paper's eq. 15, with
@@ -84,8 +85,8 @@ def motion_jacobians(x: Array, u: Array, wheel_base: float) -> tuple[Array, Arra
 def measure(x: Array, landmarks: Array) -> Array:
     """Range [m] and bearing [rad] from pose(s) ``x`` to each landmark (m, 2): shape (..., m, 2).
 
-    ``r = hypot(dx, dy)``, ``b = atan2(dy, dx) - theta`` wrapped to (-pi, pi] (METHOD.md 2; the
-    paper's swapped ``atan2`` arguments are an erratum).
+    ``r = hypot(dx, dy)``, ``b = atan2(dy, dx) - theta`` wrapped to (-pi, pi]
+    (docs/model/index.md; the paper's swapped ``atan2`` arguments are an erratum).
     """
     points = np.asarray(landmarks, dtype=float).reshape(-1, 2)
     d = points - x[..., None, :2]

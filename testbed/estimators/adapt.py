@@ -35,7 +35,7 @@ def clamp_diagonal(R: Array, low: Array, high: Array) -> Array:
 
 
 class FuzzyAdaptation:
-    """The FAUKF's adaptation of R (METHOD.md section 4).
+    """The FAUKF's adaptation of R (docs/model/index.md, the fuzzy adaptation of R).
 
     The last ``window`` landmark innovations ``e_j`` (2,) and their theoretical covariances
     ``S_j`` (2, 2) give ``C_A = mean(e e^T)`` and ``C_T = mean(S)``; the degree of match is
@@ -120,8 +120,8 @@ class FuzzyAdaptation:
 
 
 class SageHusaAdaptation:
-    """Covariance matching of R's diagonal with a fading memory (Sage-Husa; METHOD.md section
-    4b), as the AUKF uses it.
+    """Covariance matching of R's diagonal with a fading memory (Sage-Husa; docs/model/index.md,
+    the adaptive baseline), as the AUKF uses it.
 
     For each landmark innovation ``e`` with predicted-measurement covariance ``P_pred`` (R
     excluded), each variance's estimate moves ``r <- b r + (1 - b) (e_i^2 - P_pred_ii)``,

@@ -7,7 +7,7 @@ The output sets are sampled on a universe of given resolution; before aggregatin
 where each sampled set crosses its clip level are added to the universe, and the centroid of
 the piecewise-linear result is integrated exactly. This is what scikit-fuzzy's control API does
 (``tests/test_fuzzy.py`` checks the agreement), at about 5 ms an evaluation there
-(``../shared/MEASURED.md``). Here each sampled set is kept as its few breakpoints, the result
+(docs/model/filters.md). Here each sampled set is kept as its few breakpoints, the result
 is evaluated only where it can bend (the sets' breakpoints, and the samples on either side of
 a point where one set overtakes another), and integrated in plain floats: about 15
 microseconds an evaluation, and the same centroid to rounding (``tests/test_fuzzy.py`` checks

@@ -222,13 +222,13 @@ class UKF(EstimatorBase):
 
 class FAUKF(UKF):
     """The UKF with the paper's fuzzy adaptation of R (:class:`~testbed.estimators.adapt.
-    FuzzyAdaptation`, METHOD.md section 4)."""
+    FuzzyAdaptation`, docs/model/index.md)."""
 
     colour = palette.FAUKF
 
 
 class AUKF(UKF):
     """The UKF with Sage-Husa covariance matching of R (:class:`~testbed.estimators.adapt.
-    SageHusaAdaptation`, METHOD.md section 4b): the adaptive baseline the paper lacks."""
+    SageHusaAdaptation`, docs/model/index.md): the adaptive baseline the paper lacks."""
 
     colour = palette.AUKF

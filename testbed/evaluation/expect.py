@@ -98,8 +98,8 @@ def _unknown(path: str, estimators: list[str]) -> str:
     if parts[0] == "estimators" and len(parts) > 1 and parts[1] not in (*estimators, EVERY):
         return (f"no estimator {parts[1]!r} runs in this scenario (it runs "
                 f"{', '.join(estimators)}; '*' means each)")
-    return ("is not a field of a run's results nor of a sweep's summary (README, "
-            "\"Outputs\"), or not one that holds a number or a truth value")
+    return ("is not a field of a run's results nor of a sweep's summary (docs/reference/"
+            "results.md), or not one that holds a number or a truth value")
 
 
 def _comparison(f: Fields, path: str, value: Any, leaf: type) -> tuple[str, bool | float]:

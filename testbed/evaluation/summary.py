@@ -2,7 +2,8 @@
 
 :class:`RunSummary` is built once, by the run's trace (:mod:`testbed.loop.trace`), and read
 by the terminal report, the recording, the sweep and the tests through its fields;
-``to_json()`` gives the results document (README, "Outputs") and ``from_json()`` reads one back.
+``to_json()`` gives the results document (``docs/reference/results.md``) and ``from_json()``
+reads one back.
 :class:`SweepSummary` is the same for a sweep's ``summary.json``.
 """
 

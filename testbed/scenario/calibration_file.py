@@ -5,7 +5,7 @@ deviation and bias), ``[kinematics]`` (the wheel radii and wheel base of the odo
 robot really drives), ``[process_noise]`` (the wheel-slip model and its fitted parameters) and
 ``[fit]``: how the fit was made (scenario, routes, robots, residuals), which is for people and
 is not read. A scenario names one with ``estimators.calibration``; explicit keys in the
-scenario still override what it sets (README, "Calibration").
+scenario still override what it sets (``docs/model/calibration.md``).
 """
 
 from __future__ import annotations

@@ -50,7 +50,7 @@ class Physics:
     """Contact and solver settings shared by every simulation.
 
     Cone friction is off: with it on, PyBullet's small wheeled robots drift 6-16% on a straight
-    line (bullet3 issues 2851 and 2952; ``../shared/MEASURED.md``), which no real robot does.
+    line (bullet3 issues 2851 and 2952; ``docs/model/robot.md``), which no real robot does.
     """
 
     time_step: float  # [s]

@@ -3,7 +3,7 @@
 Obstacles and landmark poles become static compound bodies of at most 16 children each:
 ``createCollisionShapeArray`` silently keeps only the first 16 children of a compound, so rays
 would miss the rest. A few compound bodies step about as fast as the bare robot
-(``../shared/MEASURED.md``: four compounds 89 us a step against 82 us, 60 separate bodies 110 us).
+(four compounds 89 us a step against 82 us, 60 separate bodies 110 us: ``docs/development.md``).
 Rays that hit a landmark compound report the body, not the child, so a hit is matched to the
 landmark whose surface lies nearest the hit point.
 """

@@ -1,5 +1,5 @@
-"""World files: a documented TOML format (README, "Worlds"), loaded into a frozen, validated
-:class:`~testbed.config.types.World`. Its 2-D footprint is
+"""World files: a documented TOML format (``docs/guides/worlds.md``), loaded into a frozen,
+validated :class:`~testbed.config.types.World`. Its 2-D footprint is
 :func:`testbed.worlds.footprint.world_footprint`;
 turning it into PyBullet bodies is :mod:`testbed.sim.scene`'s job.
 """
