@@ -122,11 +122,24 @@ def range_bearing_mean(Z: Array, weights: Array) -> Array:
 class MeasurementModel:
     """What a filter needs to use one kind of measurement, each item ``dim`` values.
 
-    - ``h(x, args)``: the measurements (..., m, dim) predicted from state(s) x (3,) or (k, 3)
-      of m items described by ``args`` (m, ...) (for landmarks: their positions);
-    - ``jacobian(x, args)``: d h / d x at one state, flattened (m dim, 3);
-    - ``residual(a, b)``: ``a - b`` for (..., dim) arrays, angles wrapped;
-    - ``mean(Z, weights)``: the weighted mean (m, dim) of sigma measurements (k, m, dim).
+    Attributes
+    ----------
+    name : str
+        Its name: ``EstimatorSetup.noise`` and a sensor's ``noise`` give its R under it, and an
+        estimator tells the models it uses from the others by it (``"range_bearing"``).
+    dim : int
+        Values an item has (a landmark's range and bearing: 2).
+    h : callable
+        ``h(x, args)``: the items predicted from one pose x (3,) or a stack of them (k, 3)
+        (a UKF's sigma points), for m items described by ``args`` (m, ...) (for landmarks:
+        their positions): shape (..., m, dim).
+    jacobian : callable
+        ``jacobian(x, args)``: d h / d x at one pose, the items flattened: (m dim, 3).
+    residual : callable
+        ``residual(a, b)``: ``a - b`` for (..., dim) arrays, angles wrapped.
+    mean : callable
+        ``mean(Z, weights)``: the weighted mean (m, dim) of sigma points' measurements
+        (k, m, dim), angles by circular mean.
     """
 
     name: str
@@ -139,16 +152,31 @@ class MeasurementModel:
 
 @dataclass(frozen=True)
 class Measurement:
-    """One sensor reading as the filters receive it: ``z`` (m, dim) of m items with the
-    ``args`` (m, ...) the model needs, and ``R`` (dim, dim), the noise of each item as the
-    filters are told it (adaptive filters start from it and adapt their own copy)."""
+    """One sensor reading as the filters receive it.
+
+    Attributes
+    ----------
+    model : MeasurementModel
+        What predicts it, and how to subtract and average such values.
+    z : ndarray (m, dim)
+        The values of its m items (m may be 0: a scan that saw nothing).
+    args : ndarray (m, ...)
+        What the model needs to predict each item (a landmark's position [m]).
+    R : ndarray (dim, dim)
+        The noise of each item, as the filters are told it; an adaptive filter starts from
+        it and adapts its own copy.
+    ids : ndarray (m,) of int
+        Which item each row is (a landmark's id, an anchor's index).
+    t : float
+        [s] the sim time it describes (a scan's start, though it may arrive later).
+    """
 
     model: MeasurementModel
     z: Array
     args: Array
     R: Array
-    ids: NDArray[np.int64]  # (m,) which item each row is (a landmark's id)
-    t: float  # [s] sim time
+    ids: NDArray[np.int64]
+    t: float
 
     def __len__(self) -> int:
         return len(self.z)
