@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import importlib.util
 import re
 import shutil
 import subprocess
 import sys
 import textwrap
 from pathlib import Path
+from types import ModuleType
 
 import pytest
 
@@ -16,6 +18,16 @@ from testbed.loop.trace import RunResult
 from testbed.scenario.loading import Scenario, find_scenario, load_scenario
 
 DATA = Path(__file__).resolve().parent / "data"
+ROOT = DATA.parent.parent  # the repository
+
+
+def docs_script(name: str) -> ModuleType:
+    """One of the docs' scripts (``docs/NAME.py``), imported as a module under its own name."""
+    spec = importlib.util.spec_from_file_location(f"docs_{name}", ROOT / "docs" / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 OPEN_WORLD = """
 name = "open"

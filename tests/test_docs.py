@@ -3,23 +3,11 @@ from the code, key by key, so a default changed in the code and not in the docs 
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
+from .conftest import docs_script
 
-
-def _generator():
-    spec = importlib.util.spec_from_file_location("docs_generate", ROOT / "docs" / "generate.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-GENERATE = _generator()
+GENERATE = docs_script("generate")
 
 
 @pytest.mark.parametrize("page", sorted(GENERATE.PAGES))

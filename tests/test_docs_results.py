@@ -4,30 +4,17 @@ JSON), and the README stays a door: at most 300 lines, with a Python example tha
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import re
-from pathlib import Path
 
 import pytest
 
 import testbed
 
-from .conftest import shipped_run
+from .conftest import ROOT, docs_script, shipped_run
 
-ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
-
-
-def _results():
-    spec = importlib.util.spec_from_file_location("docs_results", ROOT / "docs" / "results.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-RESULTS = _results()
+RESULTS = docs_script("results")
 
 
 @pytest.mark.parametrize("page", RESULTS.PAGES, ids=lambda p: str(p.relative_to(ROOT)))
