@@ -34,6 +34,9 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+from testbed.config.types import ComponentSpec
+from testbed.core.errors import ConfigError
+
 Factory = Callable[..., Any]
 
 _REFERENCE = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*(\.[A-Za-z_]\w*)*$")
@@ -68,10 +71,19 @@ class Registry:
 
     @functools.cached_property
     def attributes(self) -> tuple[str, ...]:
-        """The data attributes the kind's protocol declares (``x`` and ``P``)."""
+        """The data attributes the kind's protocol declares: annotated (an estimator's ``x``
+        and ``P``) or as properties (a sensor's ``noise``)."""
         protocol = import_object(self.protocol, None)
-        return tuple(name for name in getattr(protocol, "__annotations__", {})
+        properties = [name for name, member in vars(protocol).items()
+                      if isinstance(member, property)]
+        return tuple(name for name in (*getattr(protocol, "__annotations__", {}), *properties)
                      if not name.startswith("_"))
+
+    def missing(self, component: Any) -> list[str]:
+        """The members of the kind's protocol that a built component lacks: the methods it
+        cannot call, then the attributes it does not have."""
+        return ([name for name in self.required if not callable(getattr(component, name, None))]
+                + [name for name in self.attributes if not hasattr(component, name)])
 
     def register(self, name: str, factory: Factory) -> None:
         """Make ``factory`` available under ``name`` in this process (a script's or a
@@ -258,6 +270,27 @@ def check_factory(factory: Any, required: tuple[str, ...], kind: str) -> type | 
 def build(factory: Factory, setup: Any, params: Any) -> Any:
     """Call a factory with what it takes: ``params`` is None for one that takes none."""
     return factory(setup) if params is None else factory(setup, params)
+
+
+def construct(registry: Registry, spec: ComponentSpec, setup: Any, file: Path,
+              field: str) -> Any:
+    """Build the component ``spec`` names with ``setup``, and check it has every member of
+    its kind's protocol. A plug-in whose factory raises, or whose product lacks a member, is a
+    one-line ConfigError naming ``file`` and ``field``; our own components' errors keep their
+    traceback, which is what mending them needs."""
+    try:
+        component = build(spec.factory, setup, spec.params)
+    except Exception as err:
+        if spec.source == "testbed":
+            raise
+        raise ConfigError(file, field, f"building {spec.name} ({spec.source}) failed: "
+                          f"{type(err).__name__}: {err}") from None
+    missing = registry.missing(component)
+    if missing:
+        article = "an" if registry.kind[0] in "aeiou" else "a"
+        raise ConfigError(file, field, f"{spec.name} ({spec.source}) is not {article} "
+                          f"{registry.kind}: it has no {', '.join(missing)}")
+    return component
 
 
 ESTIMATORS = Registry("estimator", "testbed.estimators", {

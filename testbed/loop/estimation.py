@@ -76,17 +76,7 @@ def build_estimator(spec: ComponentSpec, setup: EstimatorSetup, file: Path) -> E
     """Build one estimator through its factory and check that it meets the protocol; a
     plug-in that does not is a one-line ConfigError naming the scenario and the field."""
     where = f"estimators.{spec.name}"
-    try:
-        estimator = registry.build(spec.factory, setup, spec.params)
-    except Exception as err:
-        raise ConfigError(file, where, f"building {spec.name} ({spec.source}) failed: "
-                          f"{type(err).__name__}: {err}") from None
-    missing = [name for name in registry.ESTIMATORS.required
-               if not callable(getattr(estimator, name, None))]
-    missing += [name for name in registry.ESTIMATORS.attributes if not hasattr(estimator, name)]
-    if missing:
-        raise ConfigError(file, where, f"{spec.name} ({spec.source}) is not an estimator: it "
-                          f"has no {', '.join(missing)}")
+    estimator: Estimator = registry.construct(registry.ESTIMATORS, spec, setup, file, where)
     for name, shape in (("x", (3,)), ("P", (3, 3))):
         if np.shape(getattr(estimator, name)) != shape:
             raise ConfigError(file, where, f"{spec.name} ({spec.source}): its {name} must "

@@ -79,21 +79,15 @@ def build_controller(scenario: Scenario, wheel_base: float, dt: float) -> Contro
     spec = scenario.controller.spec
     setup = ControllerSetup(wheel_base, dt, scenario.goal, scenario.controller.goal_tolerance,
                             scenario.friction_at)
-    try:
-        controller: Controller = registry.build(spec.factory, setup, spec.params)
-    except Exception as err:
-        raise ConfigError(scenario.path, "controller", f"building {spec.name} ({spec.source}) "
-                          f"failed: {type(err).__name__}: {err}") from None
+    controller: Controller = registry.construct(registry.CONTROLLERS, spec, setup,
+                                                scenario.path, "controller")
     return controller
 
 
 def build_planner(scenario: Scenario, cspace: ConfigurationSpace) -> Planner:
     spec = scenario.planner.spec
-    try:
-        planner: Planner = registry.build(spec.factory, PlannerSetup(cspace), spec.params)
-    except Exception as err:
-        raise ConfigError(scenario.path, "planner", f"building {spec.name} ({spec.source}) "
-                          f"failed: {type(err).__name__}: {err}") from None
+    planner: Planner = registry.construct(registry.PLANNERS, spec, PlannerSetup(cspace),
+                                          scenario.path, "planner")
     return planner
 
 

@@ -30,20 +30,7 @@ def build_sensor(spec: ComponentSpec, setup: SensorSetup, file: Path) -> Sensor:
     """One sensor through its factory, checked against the protocol: a plug-in that does not
     meet it is a one-line ConfigError naming the scenario and the field."""
     where = f"sensors.{spec.name}"
-    try:
-        sensor = registry.build(spec.factory, setup, spec.params)
-    except Exception as err:
-        if spec.source == "testbed":
-            raise
-        raise ConfigError(file, where, f"building {spec.name} ({spec.source}) failed: "
-                          f"{type(err).__name__}: {err}") from None
-    missing = [name for name in registry.SENSORS.required
-               if not callable(getattr(sensor, name, None))]
-    missing += [name for name in (*registry.SENSORS.attributes, "noise")
-                if not hasattr(sensor, name)]
-    if missing:
-        raise ConfigError(file, where, f"{spec.name} ({spec.source}) is not a sensor: it has "
-                          f"no {', '.join(missing)}")
+    sensor: Sensor = registry.construct(registry.SENSORS, spec, setup, file, where)
     period = getattr(sensor, "period", None)
     if not (isinstance(period, int) and not isinstance(period, bool) and period >= 1):
         raise ConfigError(file, where, f"{spec.name} ({spec.source}): its period must be a "
