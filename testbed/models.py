@@ -105,6 +105,31 @@ def measure_jacobian(x: Array, landmarks: Array) -> Array:
     return H.reshape(-1, 3)
 
 
+def poles_reported(pole: NDArray[np.int64], hit: NDArray[np.bool_], ranges: Array,
+                   min_hits: int) -> list[int]:
+    """The poles a fan of lidar rays reports, by index, in increasing order: for each ray, the
+    pole it stops on (-1: none), whether it stops on anything, and where [m]. A pole is
+    reported only when its whole outline is in view: at least ``min_hits`` rays on it, no
+    return from anything else between them (a ray that returned nothing may), not touching
+    the edge of the field of view, and neither neighbouring ray stopped by something nearer.
+    The lidar's observations (:meth:`testbed.sensors.lidar.Lidar.observe`) and the coverage
+    a route is predicted to have (:mod:`testbed.evaluation.coverage`) both follow it."""
+    found = []
+    last = len(pole) - 1
+    for index in np.unique(pole[pole >= 0]).tolist():
+        hits = np.flatnonzero(pole == index)
+        first, end = int(hits[0]), int(hits[-1])
+        if len(hits) < min_hits or hit[first:end + 1].sum() != len(hits):
+            continue  # too few rays, or split by something else
+        if first == 0 or end == last:
+            continue  # cut by the edge of the field of view
+        near = float(np.min(ranges[hits]))
+        if any(hit[i] and ranges[i] < near for i in (first - 1, end + 1)):
+            continue  # partly hidden behind something nearer
+        found.append(int(index))
+    return found
+
+
 def range_bearing_residual(z: Array, predicted: Array) -> Array:
     """``z - predicted`` for (..., 2) range-bearing arrays, bearings wrapped."""
     e = np.asarray(z, dtype=float) - predicted

@@ -41,6 +41,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from testbed.config.types import Box, Landmark, LidarConfig, Wall, World
 from testbed.core.geometry import path_length
+from testbed.models import poles_reported
 from testbed.worlds.footprint import rectangle_of
 
 Array = NDArray[np.float64]
@@ -279,27 +280,6 @@ def _rectangle_hits(origin: Array, directions: Array, centres: Array, half: Arra
     return np.where(leave >= np.maximum(enter, 0.0), np.maximum(enter, 0.0), np.inf)
 
 
-def observed(pole: NDArray[np.int64], hit: NDArray[np.bool_], ranges: Array,
-             min_hits: int) -> list[int]:
-    """Which poles one fan of rays observes, by the lidar's rule
-    (:meth:`testbed.sensors.lidar.Lidar.observe`): for each ray, the pole it stops on (-1:
-    none), whether it stops on anything, and where [m]."""
-    found = []
-    last = len(pole) - 1
-    for index in np.unique(pole[pole >= 0]).tolist():
-        hits = np.flatnonzero(pole == index)
-        first, end = int(hits[0]), int(hits[-1])
-        if len(hits) < min_hits or hit[first:end + 1].sum() != len(hits):
-            continue  # too few rays, or split by something else
-        if first == 0 or end == last:
-            continue  # cut by the edge of the field of view
-        near = float(np.min(ranges[hits]))
-        if any(hit[i] and ranges[i] < near for i in (first - 1, end + 1)):
-            continue  # partly hidden behind something nearer
-        found.append(int(index))
-    return found
-
-
 def poles_in_view(world: World, lidar: LidarConfig, origins: ArrayLike, headings: ArrayLike,
                   height: float = 0.0) -> NDArray[np.bool_]:
     """Which of the world's poles (in its order) the lidar would observe (n, poles) from each
@@ -337,7 +317,7 @@ def poles_in_view(world: World, lidar: LidarConfig, origins: ArrayLike, headings
             ranges = np.minimum(ranges, t)
         hit = ranges <= reach
         pole = np.where(hit, pole, -1)
-        seen[i, observed(pole, hit, np.where(hit, ranges, reach), lidar.min_hits)] = True
+        seen[i, poles_reported(pole, hit, np.where(hit, ranges, reach), lidar.min_hits)] = True
     return seen
 
 

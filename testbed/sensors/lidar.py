@@ -38,7 +38,13 @@ from numpy.typing import NDArray
 from testbed.config.types import Fault, Landmark, LidarConfig, Scenario
 from testbed.core.geometry import yaw_from_quaternion
 from testbed.core.streams import stream
-from testbed.models import RANGE_BEARING, Measurement, range_bearing_residual, wrap_angle
+from testbed.models import (
+    RANGE_BEARING,
+    Measurement,
+    poles_reported,
+    range_bearing_residual,
+    wrap_angle,
+)
 from testbed.sensors.base import Reading, SensorSetup
 from testbed.sim import faults as fault_effects
 from testbed.sim.physics import pybullet
@@ -173,23 +179,10 @@ class Lidar:
     def observe(self, scan: Scan) -> Observations:
         """The landmark observations made from a scan's rays, from the base frame as the
         robot's software knows the lidar's mount (nominal)."""
-        seen = np.unique(scan.landmark[scan.landmark >= 0])
         ids, ranges, bearings = [], [], []
         ox, oy, _ = self.robot.nominal.lidar_offset
-        last = len(scan.angles) - 1
-        for index in seen:
+        for index in poles_reported(scan.landmark, scan.hit, scan.ranges, self.min_hits):
             rays = scan.landmark == index
-            hits = np.flatnonzero(rays)
-            first, end = int(hits[0]), int(hits[-1])
-            if len(hits) < self.min_hits:
-                continue  # too few rays
-            if scan.hit[first:end + 1].sum() != len(hits):
-                continue  # split by a return from something else (a gap of no return is not)
-            if first == 0 or end == last:
-                continue  # cut by the edge of the field of view
-            near = float(np.min(scan.ranges[rays]))
-            if any(scan.hit[i] and scan.ranges[i] < near for i in (first - 1, end + 1)):
-                continue  # partly hidden behind something nearer
             bearing = float(np.mean(scan.angles[rays]))
             distance = centre_distance(scan.ranges[rays], scan.angles[rays] - bearing,
                                        float(self.scene.landmark_radius[index]))
