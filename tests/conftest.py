@@ -95,8 +95,8 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         definitions = getattr(getattr(item, "_fixtureinfo", None), "name2fixturedefs", {})
         used = [d for name in getattr(item, "fixturenames", ()) for d in definitions.get(name, ())]
         functions = [getattr(item, "function", None), *(d.func for d in used)]
-        if any("shipped_run" in getattr(f, "__code__", compile("", "", "exec")).co_names
-               for f in functions if f is not None):
+        codes = [getattr(f, "__code__", None) for f in functions]
+        if any(code is not None and "shipped_run" in code.co_names for code in codes):
             item.add_marker(pytest.mark.xdist_group("shipped"))
         elif any(d.scope == "module" for d in used):
             item.add_marker(pytest.mark.xdist_group(item.module.__name__))

@@ -117,8 +117,7 @@ def run_job(scenario: str | None, seed: int | None = None, record: Path | None =
     CSV. The recording (to the file ``record``, to the viewer at the gRPC URL ``viewer``, or
     both) streams while the run runs; a run that fails or is interrupted leaves it valid up
     to that point. Returns the result and where the JSON went."""
-    if seed is not None and not 0 <= seed < INTEGER_LIMIT:
-        raise TestbedError(f"--seed: must be a non-negative integer below 2^63, not {seed}")
+    _check_seed(seed)
     loaded = load_scenario(find_scenario(scenario))
     json_path = json_path or default_json_path(loaded.name,
                                                loaded.seed if seed is None else seed)
@@ -452,8 +451,7 @@ def generate_world_job(kind: str, seed: int, size: tuple[float, float] | None, o
 
     if kind not in KINDS:
         raise TestbedError(f"--kind: must be one of {', '.join(KINDS)}, not {kind!r}")
-    if not 0 <= seed < INTEGER_LIMIT:
-        raise TestbedError(f"--seed: must be a non-negative integer below 2^63, not {seed}")
+    _check_seed(seed)
     if size is not None:
         for value in size:
             if not (math.isfinite(value) and MIN_SIZE <= value <= MAX_SIZE):
@@ -567,6 +565,7 @@ def _positive(value: Any) -> float | None:
 
 
 def _check_seed(seed: int | None) -> None:
+    """A --seed, if given, is an integer from 0 to 2^63 - 1: one line if not."""
     if seed is not None and not 0 <= seed < INTEGER_LIMIT:
         raise TestbedError(f"--seed: must be a non-negative integer below 2^63, not {seed}")
 

@@ -297,8 +297,7 @@ def _read_typed(f: Fields, key: str, hint: Any, default: Any, meta: dict[str, An
     if sub is not None:
         if isinstance(f.data.get(key), str):
             return f.string(key, choices=meta.get("choices"))
-        value = _read_typed(f, key, sub, _REQUIRED if default is _REQUIRED else {}, meta, kind)
-        return value if f.has(key) or not isinstance(default, str) else default
+        return _read_typed(f, key, sub, default, meta, kind)
     if is_table(hint):
         return read_params(f.table(key, required=default is _REQUIRED), hint)
     element = array_of_tables(hint)
