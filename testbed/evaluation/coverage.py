@@ -144,10 +144,16 @@ class Coverage:
         return np.asarray(self.seen.any(axis=1))
 
     @property
+    def seen_anywhere(self) -> NDArray[np.bool_]:
+        """(m,) whether each pole is seen from somewhere along the route, in the world's
+        order."""
+        return np.asarray(self.seen.any(axis=0), dtype=bool)
+
+    @property
     def poles_seen(self) -> tuple[int, ...]:
         """The ids of the poles seen from somewhere along the route, in the world's order."""
-        ever = np.asarray(self.seen.any(axis=0), dtype=bool)
-        return tuple(i for i, s in zip(self.landmark_ids, ever.tolist(), strict=True) if s)
+        return tuple(i for i, s in zip(self.landmark_ids, self.seen_anywhere.tolist(),
+                                       strict=True) if s)
 
 
 def _wrap(angle: float) -> float:

@@ -750,7 +750,7 @@ def log_coverage(rec: rr.RecordingStream, scenario: Scenario, coverage: Coverage
     rec.log("world/goal", rr.Points3D(np.array([[*scenario.goal, FLOOR_Z]]),
                                       radii=scenario.controller.goal_tolerance,
                                       colors=[palette.ROUTE], labels=["goal"]), static=True)
-    ever = np.asarray(coverage.seen.any(axis=0), dtype=bool)
+    ever = coverage.seen_anywhere
     brush = {pole.id: pole for pole in coverage.near}
     if len(ever):
         rec.log("world/coverage/poles", rr.Points3D(
@@ -823,8 +823,8 @@ def write_scenario_recording(target: Path, scenario: Scenario, coverage: Coverag
     """Write a recording of a scenario's world, start, goal and route, and which poles are
     seen from where along it (:func:`log_coverage`; the poles seen from nowhere in grey), with
     ``report`` (lines of text) beside it (``testbed worlds show --scenario``)."""
-    seen = np.asarray(coverage.seen.any(axis=0), dtype=bool)
-    colours = [palette.LANDMARK if s else POLE_UNSEEN for s in seen.tolist()]
+    colours = [palette.LANDMARK if s else POLE_UNSEEN
+               for s in coverage.seen_anywhere.tolist()]
 
     def fill(rec: rr.RecordingStream) -> None:
         log_world(rec, scenario.world, colours)
