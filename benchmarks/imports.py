@@ -38,8 +38,9 @@ def main() -> None:
         print(f"{label:24s} {seconds * 1e3:8.1f} ms   {seconds / bare:5.2f} x bare")
     extra = times["import testbed"] - bare
     full = times["testbed.run resolved"] - bare
-    print(f"import testbed adds {extra * 1e3:.1f} ms; resolving testbed.run adds "
-          f"{full * 1e3:.0f} ms ({full / max(extra, 1e-6):.0f} x as much)")
+    added = (f"adds {extra * 1e3:.1f} ms" if extra > 0
+             else "adds nothing beyond the noise of a bare interpreter")
+    print(f"import testbed {added}; resolving testbed.run adds {full * 1e3:.0f} ms")
 
 
 if __name__ == "__main__":
