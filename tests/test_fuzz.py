@@ -186,22 +186,57 @@ def test_the_fuzzer_writes_toml_the_loader_reads_back(tmp_path):
 MAP_KEYS = ["image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh", "mode"]
 MAP_BASE = {"image": "m.pgm", "resolution": 0.05, "origin": [0.0, 0.0, 0.0], "negate": 0,
             "occupied_thresh": 0.65, "free_thresh": 0.196}
+BOMB_LEVELS = 7
+
+
+def _alias_bomb(levels: int) -> str:
+    """YAML anchors each naming nine of the one before: a few hundred bytes that stand for
+    9 ** levels strings, if anything writes them out."""
+    lines = ["b1: &b1 [lol, lol, lol, lol, lol, lol, lol, lol, lol]"]
+    lines += [f"b{i}: &b{i} [{', '.join([f'*b{i - 1}'] * 9)}]" for i in range(2, levels + 1)]
+    return "\n".join(lines) + "\n"
+
+
+HOSTILE_YAML = st.one_of(  # a value as YAML text that no dumper writes
+    st.sampled_from([".nan", ".inf", "-.inf", "1e400", "-1e-400", "1" + "0" * 400,
+                     "-" + "9" * 401, "9" * 5000, "!!int abc", "!!float x", "2001-13-45",
+                     "!!binary '!!!'", "!!python/object/apply:os.system ['true']", "*nowhere",
+                     "~", "0x1F", "1_000", "[[[[0.0]]], 0.0, 0.0]", "[.nan, .inf, 1e400]",
+                     "{a: [1, {b: 2}]}", "[" * 3000 + "]" * 3000, "!!set {a, b}"]),
+    st.integers(1_000, 300_000).map(lambda n: "x" * n),
+    st.integers(min_value=-(10**450), max_value=10**450).map(str),
+    st.integers(2, BOMB_LEVELS).map(lambda level: f"*b{level}"),
+)
 
 
 @st.composite
-def maps(draw) -> tuple[dict[str, Any], bytes]:
+def maps(draw) -> tuple[dict[str, Any], str, bytes]:
     """A map_server YAML document that starts from a valid one and has a few keys set to
-    anything, and the bytes of its image: a valid PGM, a hostile header, or anything."""
+    anything; a few more values (or keys) as YAML text that no dumper writes: alias bombs,
+    strings of hundreds of kilobytes, integers of hundreds of digits, NaN and infinities, lists
+    nested deep; and the bytes of its image: a valid PGM, a hostile header, or anything."""
     document = dict(MAP_BASE)
     for _ in range(draw(st.integers(0, 3))):
         key = draw(st.one_of(st.sampled_from(MAP_KEYS), st.text(max_size=8)))
         document[key] = draw(VALUES)
+    lines = []
+    for _ in range(draw(st.integers(0, 2))):
+        value = draw(HOSTILE_YAML)
+        if draw(st.integers(0, 3)):  # a key's value
+            key = draw(st.sampled_from(MAP_KEYS))
+            document.pop(key, None)
+            lines.append(f"{key}: {value}\n")
+        else:  # a key
+            lines.append(f"? {value}\n: 1\n")
+    hostile = "".join(lines)
+    if "*b" in hostile:
+        hostile = _alias_bomb(BOMB_LEVELS) + hostile
     width, height = draw(st.integers(0, 40)), draw(st.integers(0, 40))
     maxval = draw(st.sampled_from([0, 1, 255, 256, 65535, 70000]))
     header = draw(st.sampled_from([b"P5", b"P2", b"P6", b"\x89PNG\r\n\x1a\n", b""]))
     body = draw(st.binary(max_size=2000))
     image = header + f"\n{width} {height}\n{maxval}\n".encode() + body
-    return document, image
+    return document, hostile, image
 
 
 @SETTINGS
@@ -211,16 +246,18 @@ def test_any_map_imports_or_fails_with_one_line(tmp_path_factory, case):
 
     from testbed.cli.jobs import import_map_job
 
-    document, image = case
+    document, hostile, image = case
     folder = tmp_path_factory.mktemp("map")
     (folder / "m.pgm").write_bytes(image)
     try:
         text = yaml.safe_dump(document, allow_unicode=True)
     except yaml.YAMLError:
         return
-    (folder / "m.yaml").write_text(text, encoding="utf-8")
+    (folder / "m.yaml").write_text(text + hostile, encoding="utf-8")
     try:
-        import_map_job(folder / "m.yaml", folder / "w.toml")
+        import_map_job(folder / "m.yaml", folder / "out" / "w.toml")
     except TestbedError as err:
         message = str(err)
-        assert message and "\n" not in message, message
+        assert message and "\n" not in message, message[:500]  # one line
+        assert len(message) < 2 * len(str(folder)) + 600, message[:500]  # that quotes little
+        assert not (folder / "out").exists()  # nothing written, no folder left

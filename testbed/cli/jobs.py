@@ -381,6 +381,8 @@ def import_map_job(map_yaml: Path, out: Path, landmarks: str = "skeleton",
                    friction: float = 0.8) -> World:
     """Make the world file ``out`` from a ROS map_server map (``testbed worlds import``):
     checked by loading it before it replaces anything at ``out``."""
+    import contextlib
+
     from testbed import __version__
     from testbed.outputs.export import atomic_path
     from testbed.worlds.from_map import (
@@ -388,6 +390,7 @@ def import_map_job(map_yaml: Path, out: Path, landmarks: str = "skeleton",
         UNKNOWN_AS,
         GridError,
         grid_world,
+        map_reference,
         world_text,
     )
     from testbed.worlds.occupancy import read_map
@@ -408,8 +411,8 @@ def import_map_job(map_yaml: Path, out: Path, landmarks: str = "skeleton",
         grid = grid_world(occupancy.cells, occupancy.resolution, occupancy.origin, landmarks,
                           spacing, clearance, unknown)
     except GridError as err:
-        raise TestbedError(f"{map_yaml}: {err}") from None
-    source = Path(os.path.relpath(map_yaml.resolve(), out.resolve().parent))
+        raise ConfigError(map_yaml, err.key, str(err)) from None
+    source = map_reference(map_yaml, out)
     rows, cols = occupancy.cells.shape
     comment = (f"Imported from {map_yaml.name} ({cols} x {rows} cells of "
                f"{occupancy.resolution:g} m, mode {occupancy.mode}) by `testbed worlds import` "
@@ -421,10 +424,23 @@ def import_map_job(map_yaml: Path, out: Path, landmarks: str = "skeleton",
     def write() -> World:
         with atomic_path(out) as tmp:
             tmp.write_text(text, encoding="utf-8")
-            world = load_world(tmp)  # a world it makes is a world the testbed loads
+            try:
+                world = load_world(tmp)  # a world it makes is a world the testbed loads
+            except ConfigError as err:  # a check of the loader's that grid_world does not make
+                raise ConfigError(map_yaml, "", f"makes a world that does not load "
+                                  f"({err.field}: {err.problem})") from None
         return world
 
-    return _writing(out, write)
+    # the folders atomic_path makes for ``out`` (where each will be), removed if it fails
+    made = {Path(os.path.realpath(folder)) for folder in (out.parent, *out.parent.parents)
+            if folder.name != ".." and not os.path.lexists(os.path.realpath(folder))}
+    try:
+        return _writing(out, write)
+    except BaseException:
+        for folder in sorted(made, key=lambda folder: len(folder.parts), reverse=True):
+            with contextlib.suppress(OSError):
+                folder.rmdir()  # only an empty one
+        raise
 
 
 def _world_name(out: Path) -> str:

@@ -18,20 +18,26 @@ import typing
 from pathlib import Path
 from typing import Any
 
-from testbed.core.errors import ConfigError
+from testbed.core.errors import ConfigError, printable, quoted
+from testbed.core.files import UnreadableFile, read_text_bounded
 
 _REQUIRED: Any = object()
 INTEGER_LIMIT = 2**63  # every integer of a file lies within +/- this
+MAX_TOML_BYTES = 64_000_000  # a world imported from a 5000 x 5000 map is a few MB
 
 
 def load_toml(path: Path) -> dict[str, Any]:
     """Parse a TOML file, turning a missing file or a syntax error into a ConfigError."""
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_text_bounded(path, MAX_TOML_BYTES)
     except FileNotFoundError:
         raise ConfigError(path, "", "no such file") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise ConfigError(path, "", f"cannot read: {err}") from None
+    except UnreadableFile as err:
+        raise ConfigError(path, "", err.problem) from None
+    except OSError as err:
+        raise ConfigError(path, "", f"cannot read: {err.strerror or err}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(path, "", "cannot read: not UTF-8 text") from None
     if not text.strip():
         raise ConfigError(path, "", "the file is empty")
     try:
@@ -45,6 +51,11 @@ def load_toml(path: Path) -> dict[str, Any]:
             from None
     except RecursionError:
         raise ConfigError(path, "", "not usable TOML: arrays or tables nested too deeply") from None
+
+
+def _digits(value: int) -> str:
+    """How many digits an integer has, without writing it out (more than 4300 cannot be)."""
+    return f"about {int(abs(value).bit_length() * math.log10(2)) + 1}"
 
 
 def _type_name(value: object) -> str:
@@ -96,15 +107,19 @@ class Fields:
                       minimum: float | None = None, maximum: float | None = None) -> float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise self.error(key, f"must be a number, not {_type_name(value)}")
-        number = float(value)
+        try:
+            number = float(value)
+        except OverflowError:  # an integer beyond a float's range
+            raise self.error(key, f"must be a finite number, not an integer of "
+                             f"{_digits(int(value))} digits") from None
         if not math.isfinite(number):
             raise self.error(key, f"must be finite, not {number}")
         if positive and number <= 0:
-            raise self.error(key, f"must be positive, not {value}")
+            raise self.error(key, f"must be positive, not {quoted(value)}")
         if minimum is not None and number < minimum:
-            raise self.error(key, f"must be at least {minimum:g}, not {value}")
+            raise self.error(key, f"must be at least {minimum:g}, not {quoted(value)}")
         if maximum is not None and number > maximum:
-            raise self.error(key, f"must be at most {maximum:g}, not {value}")
+            raise self.error(key, f"must be at most {maximum:g}, not {quoted(value)}")
         return number
 
     def integer(self, key: str, default: Any = _REQUIRED, *, minimum: int | None = None,
@@ -116,11 +131,11 @@ class Fields:
             raise self.error(key, f"must be an integer, not {_type_name(value)}")
         if not -INTEGER_LIMIT <= value < INTEGER_LIMIT:
             raise self.error(key, f"must lie within +/-2^63, not an integer of "
-                             f"{len(str(abs(value)))} digits")
+                             f"{_digits(value)} digits")
         if minimum is not None and value < minimum:
-            raise self.error(key, f"must be at least {minimum}, not {value}")
+            raise self.error(key, f"must be at least {minimum}, not {quoted(value)}")
         if maximum is not None and value > maximum:
-            raise self.error(key, f"must be at most {maximum}, not {value}")
+            raise self.error(key, f"must be at most {maximum}, not {quoted(value)}")
         return value
 
     def string(self, key: str, default: Any = _REQUIRED, *,
@@ -129,7 +144,7 @@ class Fields:
         if not isinstance(value, str):
             raise self.error(key, f"must be a string, not {_type_name(value)}")
         if choices is not None and value not in choices:
-            raise self.error(key, f"must be one of {', '.join(choices)}, not {value!r}")
+            raise self.error(key, f"must be one of {', '.join(choices)}, not {quoted(value)}")
         return value
 
     def boolean(self, key: str, default: Any = _REQUIRED) -> bool:
@@ -145,7 +160,7 @@ class Fields:
 
     def _check_vector(self, key: str, value: Any, length: int) -> tuple[float, ...]:
         if not isinstance(value, list) or len(value) != length:
-            raise self.error(key, f"must be an array of {length} numbers, not {value!r}")
+            raise self.error(key, f"must be an array of {length} numbers, not {quoted(value)}")
         return tuple(self._check_number(f"{key}[{i}]", item) for i, item in enumerate(value))
 
     def points(self, key: str, default: Any = _REQUIRED) -> tuple[tuple[float, float], ...]:
@@ -161,13 +176,13 @@ class Fields:
         """A non-empty array of distinct strings, each one of ``choices`` if given."""
         value = self._raw(key, default)
         if not isinstance(value, list) or not value:
-            raise self.error(key, f"must be a non-empty array of names, not {value!r}")
+            raise self.error(key, f"must be a non-empty array of names, not {quoted(value)}")
         for i, item in enumerate(value):
             if not isinstance(item, str):
                 raise self.error(f"{key}[{i}]", f"must be a string, not {_type_name(item)}")
             if choices is not None and item not in choices:
                 raise self.error(f"{key}[{i}]", f"must be one of {', '.join(choices)}, "
-                                 f"not {item!r}")
+                                 f"not {quoted(item)}")
         if len(set(value)) != len(value):
             raise self.error(key, "names the same entry twice")
         return list(value)
@@ -193,7 +208,8 @@ class Fields:
                 close = difflib.get_close_matches(key, sorted(self._taken), n=1)
                 hint = f" (did you mean {close[0]!r}?)" if close else ""
                 known = ", ".join(sorted(self._taken)) or "none"
-                raise self.error(key, f"unknown key{hint}; known keys here: {known}")
+                raise ConfigError(self.file, self.name(printable(key, 80)),
+                                  f"unknown key{hint}; known keys here: {known}")
 
 
 def read_params(f: Fields, kind: type | None, skip: tuple[str, ...] = (),
@@ -336,12 +352,12 @@ def _read_typed(f: Fields, key: str, hint: Any, default: Any, meta: dict[str, An
         if items == (str, Ellipsis):
             value = f._raw(key, listed)
             if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-                raise f.error(key, f"must be an array of strings, not {value!r}")
+                raise f.error(key, f"must be an array of strings, not {quoted(value)}")
             choices = meta.get("choices")
             for i, v in enumerate(value):
                 if choices is not None and v not in choices:
                     raise f.error(f"{key}[{i}]", f"must be one of {', '.join(choices)}, "
-                                  f"not {v!r}")
+                                  f"not {quoted(v)}")
             return tuple(value)
         if items == (tuple[float, float], Ellipsis):
             points = f.points(key, listed)

@@ -10,7 +10,8 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
-from testbed.core.errors import ConfigError, TestbedError
+from testbed.core.errors import ConfigError, TestbedError, printable, quoted
+from testbed.core.files import file_kind
 
 _KINDS = {"urdf": ("assets/urdf", ".urdf"), "world": ("worlds", ".toml"),
           "scenario": ("scenarios", ".toml"), "calibration": ("scenarios/calibration", ".toml")}
@@ -49,13 +50,25 @@ def resolve(kind: str, name_or_path: str, relative_to: Path | None = None,
             path = relative_to / path
     else:
         path = data_dir(kind) / f"{name_or_path}{suffix}"
-    if path.is_file():
-        return path
+    try:
+        if path.is_file():
+            return path
+        kind_of = file_kind(path.stat().st_mode) if path.exists() else None
+    except OSError as err:  # a name too long to look up, or one the system refuses
+        problem = f"cannot look up the {kind} {quoted(name_or_path)}: {err.strerror or err}"
+        if referenced_from is not None:
+            raise ConfigError(referenced_from[0], referenced_from[1], problem) from None
+        raise TestbedError(problem) from None
+    if kind_of is not None:  # a named pipe, a device: never opened, which could block
+        if referenced_from is not None:
+            raise ConfigError(referenced_from[0], referenced_from[1],
+                              f"{printable(str(path), 200)} is {kind_of}, not a file")
+        raise ConfigError(printable(str(path), 200), "", f"is {kind_of}, not a file")
     known = ", ".join(shipped_names(kind)) or "none"
-    problem = (f"no such {kind} file: {path}" if looks_like_path
-               else f"no shipped {kind} named {name_or_path!r} (shipped: {known})")
+    problem = (f"no such {kind} file: {printable(str(path), 200)}" if looks_like_path
+               else f"no shipped {kind} named {quoted(name_or_path)} (shipped: {known})")
     if referenced_from is not None:
         raise ConfigError(referenced_from[0], referenced_from[1], problem)
     if looks_like_path:
-        raise ConfigError(path, "", f"no such {kind} file")
+        raise ConfigError(printable(str(path), 200), "", f"no such {kind} file")
     raise TestbedError(problem)

@@ -2,7 +2,35 @@
 
 from __future__ import annotations
 
+import reprlib
 from pathlib import Path
+from typing import Any
+
+QUOTE_LIMIT = 80  # characters of a value an error message quotes, at most
+
+
+def quoted(value: Any, limit: int = QUOTE_LIMIT) -> str:
+    """``repr(value)`` for an error message, never longer than about ``limit`` characters and
+    never built whole: a value nested a billion times over (a YAML alias bomb) or a string of
+    a megabyte costs only what is shown. Control characters are escaped, as repr escapes them."""
+    shorter = reprlib.Repr()  # Python 3.11's takes no arguments
+    shorter.maxlevel = 3
+    shorter.maxtuple = shorter.maxlist = shorter.maxarray = shorter.maxdict = 4
+    shorter.maxset = shorter.maxfrozenset = shorter.maxdeque = 4
+    shorter.maxstring = shorter.maxother = limit
+    shorter.maxlong = 40
+    try:
+        text = shorter.repr(value)
+    except ValueError:  # an integer of more digits than Python writes out
+        text = "an integer of more than 4300 digits"
+    return text if len(text) <= limit else f"{text[:limit - 3]}..."
+
+
+def printable(text: str, limit: int = 400) -> str:
+    """``text`` for a terminal or an XML file: newlines, escapes, NUL and other control
+    characters written as ``\\n``, ``\\x1b``, ``\\x00``, and cut at ``limit`` characters."""
+    shown = "".join(c if c.isprintable() else repr(c)[1:-1] for c in text[:limit + 1])
+    return shown if len(shown) <= limit else f"{shown[:limit - 3]}..."
 
 
 class TestbedError(Exception):
@@ -11,7 +39,12 @@ class TestbedError(Exception):
     __test__ = False  # not a pytest test class, whatever its name
 
 
-class Interrupted(KeyboardInterrupt):
+class Signalled(KeyboardInterrupt):
+    """The user's interrupt: a Ctrl-C (SIGINT) or SIGTERM the command line received. Plug-in
+    code that raises KeyboardInterrupt itself is not one (:mod:`testbed.core.guard`)."""
+
+
+class Interrupted(Signalled):
     """An interrupt (Ctrl-C) that says what it left behind (``kept``, for example "3 of 20 runs
     are in runs/"); the command line prints ``testbed: interrupted; <kept>`` and exits with
     130."""

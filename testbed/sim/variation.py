@@ -17,7 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from testbed.config.types import RobotDeviation, RobotVariation
+from testbed.core.files import read_bounded
 
+MAX_URDF_BYTES = 16_000_000  # a robot's URDF, at most (PyBullet reads it whole)
 CLIP_SD = 3.0  # draws are clipped to this many standard deviations: no robot is built absurd
 
 
@@ -67,8 +69,7 @@ def varied_urdf(urdf: Path, deviation: RobotDeviation, wheel_joints: tuple[str, 
 
     Raises ValueError naming what it cannot find.
     """
-    tree = ET.parse(urdf)
-    root = tree.getroot()
+    root = ET.fromstring(read_bounded(urdf, MAX_URDF_BYTES))
     for mesh in root.iter("mesh"):
         name = mesh.get("filename", "")
         if name and "://" not in name and not Path(name).is_absolute():

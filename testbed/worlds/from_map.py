@@ -5,9 +5,11 @@ the free space by rule (``testbed worlds import``; the generated worlds too).
   never drives where the map thinks there may be something), and unknown ones unless
   ``unknown = "free"``.
 - **Boxes**: each row's runs of blocked cells, merged with the runs of the rows above that span
-  the same columns, then side by side where two have the same rows: at most one box per run
-  of the map, far fewer on walls and blocks. More than :data:`MAX_BOXES` is an error.
-- **Bounds**: the map's extent.
+  the same columns: at most one box per run of the map, far fewer on walls and blocks. More
+  than :data:`MAX_BOXES` is an error, and so is a box or a map too small for a world file's
+  metres (6 decimals).
+- **Bounds**: the map's extent, which must lie within a world's
+  (:data:`~testbed.worlds.loading.MAX_COORDINATE_M`).
 - **Poles**: in free cells at least ``clearance_m`` from anything blocked and from the edge of
   the map (so that a robot passes a pole with room on its other side), ``spacing_m`` apart at
   least: with ``landmarks = "skeleton"`` along the medial axis of the free space (the ridge of
@@ -18,6 +20,7 @@ the free space by rule (``testbed worlds import``; the generated worlds too).
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -27,6 +30,7 @@ from numpy.typing import NDArray
 from scipy.ndimage import distance_transform_edt
 
 from testbed.config.toml_writer import toml_text
+from testbed.worlds.loading import MAX_COORDINATE_M
 from testbed.worlds.occupancy import FREE, UNKNOWN
 
 LANDMARK_RULES = ("skeleton", "grid", "none")
@@ -36,6 +40,7 @@ MAX_LANDMARKS = 5000
 MAX_GRID_POINTS = 1_000_000  # the grid rule's candidate places, most of them in the free space
 POLE_RADIUS = 0.02  # [m] the shipped worlds' poles
 BOX_HEIGHT = 0.3  # [m]
+DECIMALS = 6  # a world file's metres: to the micrometre
 
 
 @dataclass(frozen=True)
@@ -50,7 +55,12 @@ class GridWorld:
 
 
 class GridError(ValueError):
-    """A grid that makes no world (no free cell, too many boxes); the message says why."""
+    """A grid that makes no world (no free cell, too many boxes); the message says why, and
+    ``key`` which of the map's keys is to blame, if one is ("resolution")."""
+
+    def __init__(self, problem: str, key: str = "") -> None:
+        super().__init__(problem)
+        self.key = key
 
 
 def blocked_cells(cells: NDArray[np.int8], unknown: str = "occupied") -> NDArray[np.bool_]:
@@ -63,38 +73,31 @@ def blocked_cells(cells: NDArray[np.int8], unknown: str = "occupied") -> NDArray
 
 def rectangles(blocked: NDArray[np.bool_]) -> list[tuple[int, int, int, int]]:
     """Rectangles (row0, col0, rows, cols) covering exactly the True cells of ``blocked``:
-    runs along each row, merged upwards where the next row has the same run, then merged
-    sideways where two rectangles share their rows and touch."""
-    open_runs: dict[tuple[int, int], int] = {}  # (col0, col1) -> the row it began on
-    done: list[tuple[int, int, int, int]] = []
-    rows = blocked.shape[0]
-    for r in range(rows + 1):
-        runs: set[tuple[int, int]] = set()
-        if r < rows:
-            line = np.concatenate([[False], blocked[r], [False]])
-            edges = np.flatnonzero(line[1:] != line[:-1])
-            runs = {(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2], strict=True)}
-        for run in [run for run in open_runs if run not in runs]:
-            began = open_runs.pop(run)
-            done.append((began, run[0], r - began, run[1] - run[0]))
-        for run in runs:
-            open_runs.setdefault(run, r)
-    # sideways: the same rows, touching columns
-    by_rows: dict[tuple[int, int], list[tuple[int, int]]] = {}
-    for row0, col0, n_rows, n_cols in done:
-        by_rows.setdefault((row0, n_rows), []).append((col0, n_cols))
-    merged = []
-    for (row0, n_rows), spans in by_rows.items():
-        spans.sort()
-        col0, width = spans[0]
-        for c, w in spans[1:]:
-            if c == col0 + width:
-                width += w
-            else:
-                merged.append((row0, col0, n_rows, width))
-                col0, width = c, w
-        merged.append((row0, col0, n_rows, width))
-    return sorted(merged)
+    runs along each row, merged upwards where the next row has the same run (two rectangles
+    of the same rows never touch: their rows would have one run there), in that order."""
+    return [(r, c, h, w) for r, c, h, w in _rectangles(blocked).tolist()]
+
+
+def _rectangles(blocked: NDArray[np.bool_]) -> NDArray[np.int64]:
+    """:func:`rectangles` as an array (n, 4), found for the whole grid at once: the time goes
+    with the runs, not the rows."""
+    rows, cols = blocked.shape
+    padded = np.zeros((rows, cols + 2), np.int8)
+    padded[:, 1:-1] = blocked
+    step = np.diff(padded, axis=1)  # +1 where a run begins, -1 just past its end
+    row, col0 = np.nonzero(step == 1)  # row by row, left to right, as are the ends
+    col1 = np.nonzero(step == -1)[1]
+    del padded, step
+    # a rectangle: the same run (col0, col1) on consecutive rows
+    order = np.lexsort((row, col1, col0))
+    row, col0, col1 = row[order], col0[order], col1[order]
+    first = np.ones(len(row), bool)
+    first[1:] = (col0[1:] != col0[:-1]) | (col1[1:] != col1[:-1]) | (row[1:] != row[:-1] + 1)
+    begins = np.flatnonzero(first)
+    found = (row[begins], col0[begins], np.diff(np.append(begins, len(row))),
+             col1[begins] - col0[begins])
+    in_order = np.lexsort(found[::-1])
+    return np.stack([column[in_order] for column in found], axis=1).astype(np.int64, copy=False)
 
 
 def clearance_map(blocked: NDArray[np.bool_], resolution: float) -> NDArray[np.float64]:
@@ -160,38 +163,67 @@ def grid_world(cells: NDArray[np.int8], resolution: float, origin: tuple[float, 
                                                       "occupied" and np.any(cells == UNKNOWN)
                                                       else ""))
     x0, y0 = origin
-    boxes = [(x0 + (c + 0.5 * w) * resolution, y0 + (r + 0.5 * h) * resolution,
-              w * resolution, h * resolution) for r, c, h, w in rectangles(blocked)]
-    if len(boxes) > MAX_BOXES:
-        raise GridError(f"the map makes {len(boxes)} boxes, more than {MAX_BOXES}: a map that "
+    rows, cols = cells.shape
+    x1, y1 = x0 + cols * resolution, y0 + rows * resolution
+    far = max(abs(_metres(v)) for v in (x0, y0, x1, y1))
+    if far > MAX_COORDINATE_M:
+        raise GridError(f"the map reaches {far:g} m from the origin: a world lies within "
+                        f"+/-{MAX_COORDINATE_M:g} m of it (is the resolution, "
+                        f"{resolution:g} m, or the origin wrong?)")
+    found = _rectangles(blocked)
+    if len(found) > MAX_BOXES:
+        raise GridError(f"the map makes {len(found)} boxes, more than {MAX_BOXES}: a map that "
                         "ragged would load and cast rays slowly (clean it, or save it coarser)")
+    boxes = [(x0 + (c + 0.5 * w) * resolution, y0 + (r + 0.5 * h) * resolution,
+              w * resolution, h * resolution) for r, c, h, w in found.tolist()]
+    if _metres(x1) <= _metres(x0) or _metres(y1) <= _metres(y0) or \
+            any(_metres(side) <= 0.0 for box in boxes for side in box[2:]):
+        raise GridError(f"cells of {resolution:g} m are too small for a world, whose metres "
+                        f"have {DECIMALS} decimals: a map for one needs cells of "
+                        f"{10.0 ** -DECIMALS:g} m or more", "resolution")
     poles = place_landmarks(blocked, resolution, landmarks, spacing_m, clearance_m)
     if len(poles) > MAX_LANDMARKS:
         raise GridError(f"more than {MAX_LANDMARKS} landmarks at that spacing: choose a "
                         "larger --spacing")
-    rows, cols = cells.shape
-    return GridWorld((x0, y0), (x0 + cols * resolution, y0 + rows * resolution), boxes,
+    return GridWorld((x0, y0), (x1, y1), boxes,
                      [(x0 + (c + 0.5) * resolution, y0 + (r + 0.5) * resolution)
                       for r, c in poles], free)
+
+
+def _metres(value: float) -> float:
+    """``value`` [m] as a world file gives it."""
+    return round(value, DECIMALS)
 
 
 def world_text(world: GridWorld, name: str, description: str, comment: str,
                friction: float = 0.8, source_map: Path | None = None) -> str:
     """The world file of a :class:`GridWorld`: its bounds, floor, boxes and poles (and, with
     ``source_map``, the map it came from, as a path relative to the world file)."""
-    def metres(value: float) -> float:
-        return round(value, 6)
-
     root: dict[str, Any] = {"name": name, "description": description}
     tables: dict[str, dict[str, Any]] = {
-        "bounds": {"min": [metres(v) for v in world.bounds_min],
-                   "max": [metres(v) for v in world.bounds_max]},
+        "bounds": {"min": [_metres(v) for v in world.bounds_min],
+                   "max": [_metres(v) for v in world.bounds_max]},
         "floor": {"friction": float(friction)}}
     if source_map is not None:
         tables["map"] = {"yaml": source_map.as_posix()}
     arrays = {
-        "boxes": [{"center": [metres(cx), metres(cy)], "size": [metres(sx), metres(sy)],
+        "boxes": [{"center": [_metres(cx), _metres(cy)], "size": [_metres(sx), _metres(sy)],
                    "height": BOX_HEIGHT} for cx, cy, sx, sy in world.boxes],
-        "landmarks": [{"id": i, "position": [metres(x), metres(y)], "radius": POLE_RADIUS}
+        "landmarks": [{"id": i, "position": [_metres(x), _metres(y)], "radius": POLE_RADIUS}
                       for i, (x, y) in enumerate(world.landmarks, start=1)]}
     return toml_text(comment, root, tables, arrays)
+
+
+def map_reference(map_yaml: Path, world: Path) -> Path:
+    """How the world file ``world`` names the map ``map_yaml`` it is imported from: relative
+    to its folder, as the world's loader takes it (``world.parent / reference``, which the
+    system resolves from the folder's real place, through any symlink to it). The path as the
+    user sees it (``../maps/floor.yaml``) where it leads to the map from there, else the one
+    between the folders' real places."""
+    home = os.path.realpath(world.parent)
+    target = (os.path.realpath(map_yaml.parent), map_yaml.name)  # not the YAML's own link
+    seen = os.path.relpath(os.path.abspath(map_yaml), os.path.abspath(world.parent))
+    reached = os.path.join(home, seen)
+    if (os.path.realpath(os.path.dirname(reached)), os.path.basename(reached)) == target:
+        return Path(seen)
+    return Path(os.path.relpath(os.path.join(*target), home))

@@ -23,12 +23,18 @@ threshold-straddling pixels see: a Rec. 601 luma instead of the channel mean, co
 that include the thresholds, and any pixel that is not opaque unknown in ``trinary`` too.
 
 PGM (P2 and P5, 8 or 16 bits, any ``maxval``) is read by this module's own few lines, so that
-its scaling is exactly map_io's whatever the Pillow version; PNG by Pillow.
+its scaling is exactly map_io's whatever the Pillow version; PNG by Pillow. Neither file is
+read if it is not a regular file (a named pipe, a device) or is larger than it could be (the
+YAML 1 MB, the image :data:`MAX_IMAGE_BYTES`), and an image of more than
+:data:`MAX_MAP_CELLS` pixels is refused before its pixels are.
 """
 
 from __future__ import annotations
 
+import io
 import math
+import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -37,12 +43,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from testbed.config.fields import Fields
-from testbed.core.errors import ConfigError
+from testbed.core.errors import QUOTE_LIMIT, ConfigError, quoted
+from testbed.core.files import UnreadableFile, read_bounded
 
 FREE, OCCUPIED, UNKNOWN = 0, 100, -1
 MODES = ("trinary", "scale", "raw")
 MAX_MAP_CELLS = 25_000_000  # a 5000 x 5000 image: 50 m at 1 cm, 250 m at 5 cm
+MAX_YAML_BYTES = 1_000_000
+MAX_IMAGE_BYTES = 256_000_000  # that many cells of 16 bits are 50 MB, written out (P2) 150 MB
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+PGM_GAP = re.compile(rb"\s*+(?:#[^\r\n]*+\s*+)*+")  # whitespace and comments to the line's end
+PGM_WORD = re.compile(rb"[^\s#]*+")
 
 
 @dataclass(frozen=True)
@@ -75,7 +86,7 @@ def read_map(path: Path) -> OccupancyMap:
         raise fields.error("image", "is empty")
     if not image_name.isprintable() or len(image_name) > 4096:
         raise fields.error("image", "must be a file name of printable characters (at most 4096)")
-    image = Path(image_name) if image_name.startswith("/") else path.parent / image_name
+    image = _image_path(path, image_name)
     resolution = fields.number("resolution", positive=True, maximum=1000.0)
     x, y, yaw = fields.vector("origin", 3)
     for i, value in enumerate((x, y)):
@@ -94,7 +105,7 @@ def read_map(path: Path) -> OccupancyMap:
                            f"not {free:g}")
     mode = fields.string("mode", "trinary").lower()
     if mode not in MODES:
-        raise fields.error("mode", f"must be one of {', '.join(MODES)}, not {mode!r}")
+        raise fields.error("mode", f"must be one of {', '.join(MODES)}, not {quoted(mode)}")
     shade, alpha = read_image(image, (path, "image"))
     return OccupancyMap(path, image, classify(shade, alpha, mode, negate, occupied, free),
                         resolution, (x, y), mode)
@@ -129,22 +140,21 @@ def _negate(fields: Fields) -> bool:
         return value
     if isinstance(value, int):
         return value != 0
-    raise fields.error("negate", f"must be 0, 1, true or false, not {_shown(value)}")
+    raise fields.error("negate", f"must be 0, 1, true or false, not {quoted(value)}")
 
 
-def _shown(value: Any) -> str:
-    """A YAML value in an error, never more than a short number or word."""
-    if isinstance(value, bool | int | float) and len(repr(value)) <= 24:
-        return repr(value)
-    return f"a {type(value).__name__}"
+def _shown(path: Path) -> str:
+    """A path in an error: whole, or its end if it is long (an image's name in the YAML may
+    be 4096 characters)."""
+    text = str(path)
+    return text if len(text) <= 2 * QUOTE_LIMIT else f"...{text[-QUOTE_LIMIT:]}"
 
 
 def _yaml_loader() -> Any:
     """PyYAML's safe loader as map_server's yaml-cpp reads a map file: YAML 1.2's numbers
     (``1e-3`` is a number, not the string YAML 1.1 makes of it), and a key given twice is an
-    error rather than the last one winning."""
-    import re
-
+    error rather than the last one winning; so are a key that is not a name and a value that
+    its tag or form cannot make (``!!int abc``, ``2001-13-45``)."""
     import yaml
 
     class Loader(yaml.SafeLoader):
@@ -152,11 +162,25 @@ def _yaml_loader() -> Any:
             seen = set()
             for key_node, _ in node.value:
                 key = self.construct_object(key_node, deep=deep)
-                if key in seen:
-                    raise yaml.constructor.ConstructorError(None, None, f"the key {key!r} is "
-                                                            "given twice", key_node.start_mark)
+                try:
+                    given_twice = key in seen
+                except TypeError:  # a list or a mapping as a key
+                    raise yaml.constructor.ConstructorError(
+                        None, None, "a key that is not a name", key_node.start_mark) from None
+                if given_twice:
+                    raise yaml.constructor.ConstructorError(
+                        None, None, f"the key {quoted(key)} is given twice", key_node.start_mark)
                 seen.add(key)
             return super().construct_mapping(node, deep)
+
+        def construct_object(self, node: Any, deep: bool = False) -> Any:
+            try:
+                return super().construct_object(node, deep)
+            except ValueError:  # "!!int abc", "2001-13-45", an integer of 5000 digits
+                kind = {"int": "an integer", "float": "a number", "timestamp": "a date"}.get(
+                    str(node.tag).rpartition(":")[2], "a value")
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"{kind} that cannot be read", node.start_mark) from None
 
     Loader.add_implicit_resolver("tag:yaml.org,2002:float", re.compile(
         r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"), list("-+0123456789."))
@@ -167,13 +191,13 @@ def _yaml_document(path: Path) -> dict[str, Any]:
     import yaml
 
     try:
-        text = path.read_bytes()
+        text = read_bounded(path, MAX_YAML_BYTES)
     except FileNotFoundError:
         raise ConfigError(path, "", "no such map file") from None
+    except UnreadableFile as err:
+        raise ConfigError(path, "", err.problem) from None
     except OSError as err:
         raise ConfigError(path, "", f"cannot read: {err.strerror or err}") from None
-    if len(text) > 1_000_000:
-        raise ConfigError(path, "", "is not a map_server YAML file: larger than 1 MB")
     try:
         document = yaml.load(text.decode("utf-8"), Loader=_yaml_loader())
     except UnicodeDecodeError:
@@ -182,7 +206,7 @@ def _yaml_document(path: Path) -> dict[str, Any]:
         mark = getattr(err, "problem_mark", None)
         where = f" (line {mark.line + 1})" if mark is not None else ""
         problem = str(getattr(err, "problem", ""))
-        if problem.endswith("is given twice"):
+        if problem.endswith(("is given twice", "is not a name", "cannot be read")):
             raise ConfigError(path, "", f"{problem}{where}") from None
         raise ConfigError(path, "", f"is not valid YAML{where}") from None
     except RecursionError:
@@ -200,48 +224,43 @@ def read_image(image: Path, named_by: tuple[Path, str]) -> tuple[NDArray[np.floa
     and its alpha 0-1 (None if it has none). ``named_by``: the file and key that named it, for
     the errors."""
     source, key = named_by
+    shown = _shown(image)
     try:
-        with image.open("rb") as handle:
-            head = handle.read(8)
+        data = read_bounded(image, MAX_IMAGE_BYTES)
     except FileNotFoundError:
-        raise ConfigError(source, key, f"no such image file: {image}") from None
+        raise ConfigError(source, key, f"no such image file: {shown}") from None
+    except UnreadableFile as err:
+        raise ConfigError(source, key, f"{shown} {err.problem}") from None
     except OSError as err:
-        raise ConfigError(source, key, f"cannot read {image}: {err.strerror or err}") from None
-    if head[:2] in (b"P2", b"P5"):
-        shade, alpha = _read_pgm(image, source, key), None
-    elif head == PNG_SIGNATURE:
-        shade, alpha = _read_png(image, source, key)
+        raise ConfigError(source, key, f"cannot read {shown}: {err.strerror or err}") from None
+    if data[:2] in (b"P2", b"P5"):
+        shade, alpha = _read_pgm(data, shown, source, key), None
+    elif data[:8] == PNG_SIGNATURE:
+        shade, alpha = _read_png(data, shown, source, key)
     else:
-        raise ConfigError(source, key, f"{image} is not a PGM (P2 or P5) or PNG image")
+        raise ConfigError(source, key, f"{shown} is not a PGM (P2 or P5) or PNG image")
     if shade.size == 0:
-        raise ConfigError(source, key, f"{image} has no pixels")
+        raise ConfigError(source, key, f"{shown} has no pixels")
     return shade, alpha
 
 
-def _read_pgm(image: Path, source: Path, key: str) -> NDArray[np.float64]:
-    data = image.read_bytes()
+def _read_pgm(data: bytes, image: str, source: Path, key: str) -> NDArray[np.float64]:
     fields: list[bytes] = []
     at = 0
     while len(fields) < 4:  # magic, width, height, maxval; comments run to the line's end
-        while at < len(data) and data[at:at + 1].isspace():
-            at += 1
-        if at < len(data) and data[at:at + 1] == b"#":
-            while at < len(data) and data[at:at + 1] not in (b"\n", b"\r"):
-                at += 1
-            continue
-        start = at
-        while at < len(data) and not data[at:at + 1].isspace() and data[at:at + 1] != b"#":
-            at += 1
-        if start == at:
+        at = _match_end(PGM_GAP, data, at)
+        end = _match_end(PGM_WORD, data, at)
+        if end == at:
             raise ConfigError(source, key, f"{image}: a PGM header that ends early")
-        fields.append(data[start:at])
+        fields.append(data[at:end])
+        at = end
     try:
         width, height, maxval = (int(f) for f in fields[1:])
     except ValueError:
         raise ConfigError(source, key, f"{image}: a PGM header that is not numbers") from None
     if not (width > 0 and height > 0 and 0 < maxval <= 65535):
-        raise ConfigError(source, key, f"{image}: a PGM of {width} x {height} pixels with "
-                          f"maxval {maxval}")
+        raise ConfigError(source, key, f"{image}: a PGM of {quoted(width)} x {quoted(height)} "
+                          f"pixels with maxval {quoted(maxval)}")
     _check_size(width, height, image, source, key)
     if fields[0] == b"P5":
         at += 1  # the one whitespace character after maxval
@@ -251,32 +270,52 @@ def _read_pgm(image: Path, source: Path, key: str) -> NDArray[np.float64]:
             raise ConfigError(source, key, f"{image}: the PGM's pixels end early")
         values = np.frombuffer(raw, dtype=">u2" if size == 2 else np.uint8).astype(float)
     else:
-        words = data[at:].split()
-        if len(words) < width * height:
-            raise ConfigError(source, key, f"{image}: the PGM's pixels end early")
-        try:
-            values = np.array([int(w) for w in words[:width * height]], dtype=float)
-        except ValueError:
-            raise ConfigError(source, key, f"{image}: a P2 pixel that is not a number") from None
+        values = _plain_pixels(data[at:], width * height, image, source, key)
     if np.any(values > maxval):
         raise ConfigError(source, key, f"{image}: a pixel above the PGM's maxval {maxval}")
     # GraphicsMagick (map_io's reader) scales every depth to 16 bits, rounding
     return np.rint(values * 65535.0 / maxval).reshape(height, width) / 65535.0
 
 
-def _read_png(image: Path, source: Path, key: str) -> tuple[NDArray[np.float64],
-                                                            NDArray[np.float64] | None]:
+def _match_end(pattern: re.Pattern[bytes], data: bytes, at: int) -> int:
+    match = pattern.match(data, at)
+    return match.end() if match is not None else at
+
+
+def _plain_pixels(data: bytes, count: int, image: str, source: Path,
+                  key: str) -> NDArray[np.float64]:
+    """The first ``count`` pixels of a plain (P2) PGM: decimal numbers apart by whitespace."""
+    words = data.split(None, count)[:count]
+    if len(words) < count:
+        raise ConfigError(source, key, f"{image}: the PGM's pixels end early")
+    if not b"".join(words).isdigit():
+        word = next(w for w in words if not w.isdigit())
+        negative = word.startswith(b"-") and word[1:].isdigit()
+        raise ConfigError(source, key, f"{image}: a P2 pixel that is "
+                          f"{'negative' if negative else 'not a number'}: "
+                          f"{quoted(word.decode('latin-1'))}")
+    try:
+        return np.array([int(w) for w in words], dtype=float)
+    except (ValueError, OverflowError):  # more digits than Python converts, or a float holds
+        raise ConfigError(source, key, f"{image}: a P2 pixel of more digits than any "
+                          "maxval") from None
+
+
+def _read_png(data: bytes, image: str, source: Path, key: str) -> tuple[
+        NDArray[np.float64], NDArray[np.float64] | None]:
     from PIL import Image
 
     Image.MAX_IMAGE_PIXELS = MAX_MAP_CELLS
     try:
-        with Image.open(image) as picture:
-            _check_size(picture.width, picture.height, image, source, key)
-            picture.load()
-            return _png_channels(picture)
-    except (Image.DecompressionBombError, Image.DecompressionBombWarning):
+        with warnings.catch_warnings():  # DecompressionBombWarning: _check_size says it
+            warnings.simplefilter("ignore")
+            with Image.open(io.BytesIO(data)) as picture:
+                _check_size(picture.width, picture.height, image, source, key)
+                picture.load()
+                return _png_channels(picture)
+    except Image.DecompressionBombError:
         raise ConfigError(source, key, f"{image}: more than {MAX_MAP_CELLS} pixels") from None
-    except (OSError, SyntaxError, ValueError) as err:
+    except (OSError, SyntaxError, ValueError, EOFError) as err:
         raise ConfigError(source, key, f"{image}: not a PNG image Pillow can read "
                           f"({type(err).__name__})") from None
 
@@ -302,8 +341,26 @@ def _png_channels(picture: Any) -> tuple[NDArray[np.float64], NDArray[np.float64
     return shade, (pixels[..., 3] if mode == "RGBA" else None)
 
 
-def _check_size(width: int, height: int, image: Path, source: Path, key: str) -> None:
+def _check_size(width: int, height: int, image: str, source: Path, key: str) -> None:
     if width * height > MAX_MAP_CELLS:
-        raise ConfigError(source, key, f"{image}: {width} x {height} pixels is more than "
-                          f"{MAX_MAP_CELLS} (a map of {math.isqrt(MAX_MAP_CELLS)} pixels "
-                          "square)")
+        raise ConfigError(source, key, f"{image}: {quoted(width)} x {quoted(height)} pixels is "
+                          f"more than {MAX_MAP_CELLS} (a map of {math.isqrt(MAX_MAP_CELLS)} "
+                          "pixels square)")
+
+
+def map_image(path: Path) -> Path | None:
+    """The image the map_server YAML file ``path`` names, where :func:`read_map` looks for it;
+    None if the YAML cannot be read or names none (:func:`read_map` says why)."""
+    try:
+        image_name = _yaml_document(path).get("image")
+    except ConfigError:
+        return None
+    if not isinstance(image_name, str) or not image_name:
+        return None
+    return _image_path(path, image_name)
+
+
+def _image_path(path: Path, image_name: str) -> Path:
+    """Where the image that the map YAML ``path`` names ``image_name`` is: absolute, or
+    relative to the YAML's folder, as map_io takes it."""
+    return Path(image_name) if image_name.startswith("/") else path.parent / image_name
