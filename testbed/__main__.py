@@ -1,7 +1,5 @@
 """``python -m testbed`` is the ``testbed`` command."""
 
-import sys
+from testbed.cli.main import entry
 
-from testbed.cli.main import main
-
-sys.exit(main())
+entry()

@@ -50,12 +50,14 @@ def run(scenario: ScenarioSource = "paper", seed: int | None = None,
 
 
 def sweep(scenario: ScenarioSource, runs: int, out: str | os.PathLike[str],
-          jobs: int | None = None, seed0: int = 0, resume: bool = False) -> SweepSummary:
+          jobs: int | None = None, seed0: int = 0, resume: bool = False,
+          keep_errors: bool = False) -> SweepSummary:
     """Runs of seeds ``seed0`` .. ``seed0 + runs - 1`` in ``jobs`` worker processes (default:
     one a core), each run's results written to the folder ``out`` as it finishes, then the
-    sweep's ``summary.json``; with ``resume``, the runs already in ``out`` are kept. A loaded
+    sweep's ``summary.json``; with ``resume``, the runs already in ``out`` are kept, but those
+    that ended in an error are run again (unless ``keep_errors``). A loaded
     scenario is run from its file (each worker reads it again). Returns the summary: per
     estimator its errors' means, ANEES and its 95% interval, and the paired comparisons of
     the in-loop estimator with each other one."""
     return sweeps.sweep(_scenario_path(scenario), runs, Path(out), jobs=jobs, seed0=seed0,
-                        resume=resume)
+                        resume=resume, keep_errors=keep_errors)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
+import warnings
 
 import numpy as np
 import pytest
@@ -12,7 +14,7 @@ from testbed.cli.main import main
 from testbed.core.errors import TestbedError
 from testbed.experiments import sweep as sweep_module
 from testbed.experiments.sweep import anees_test, sweep
-from testbed.scenario.loading import find_scenario
+from testbed.scenario.loading import find_scenario, load_scenario
 
 from .conftest import shipped_run
 from .golden import without_timing
@@ -301,6 +303,108 @@ def test_resume_refuses_the_runs_of_another_scenario_and_reruns_an_empty_file(sw
                     progress=lambda done, total: ran.append(done))
     assert ran == [2, 3, 4]  # seeds 1 and 2 again
     assert _without_timing(summary) == _without_timing(first)
+
+
+def _fake_run(scenario_path, seed, tum=None, vary_world=False):
+    """A run in no time: a golden run's results (timing put back) and a flat NEES."""
+    from .golden import ESTIMATOR_TIMING_FIELDS, TIMING_FIELDS, golden_path
+
+    results = json.loads(golden_path("paper_route3", 0).read_text())
+    results.update({key: 1.0 for key in TIMING_FIELDS}, seed=seed)
+    arrays = {"times": np.arange(5.0)}
+    for name, row in results["estimators"].items():
+        row.update({key: 0.01 for key in ESTIMATOR_TIMING_FIELDS})
+        arrays[f"{name}.nees"], arrays[f"{name}.nees3"] = np.full(5, 2.0), np.full(5, 3.0)
+    return sweep_module.RunRecord(seed, results, arrays)
+
+
+def _made_by(name: str) -> str:
+    path = find_scenario(name)
+    return sweep_module.fingerprint(path, load_scenario(path))
+
+
+def _an_error(folder, seed: int) -> None:  # as a killed worker's run is recorded
+    (folder / f"run-seed{seed}.json").write_text(json.dumps(
+        {"seed": seed, "error": "its worker process was killed by SIGKILL",
+         "fingerprint": _made_by("paper_route3")}))
+    (folder / f"run-seed{seed}.npz").unlink(missing_ok=True)
+
+
+def _spoilt_npz(folder, seed: int, keep) -> None:
+    with np.load(folder / f"run-seed{seed}.npz") as arrays:
+        kept = {key: arrays[key] for key in arrays.files if keep(key)}
+    with (folder / f"run-seed{seed}.npz").open("wb") as handle:
+        np.savez(handle, **kept)
+
+
+def _fifo(folder, seed: int) -> None:
+    (folder / f"run-seed{seed}.json").unlink()
+    os.mkfifo(folder / f"run-seed{seed}.json")
+
+
+@pytest.mark.parametrize("spoil, keep_errors, again", [
+    pytest.param(_an_error, False, True, id="an error record (a worker killed)"),
+    pytest.param(_an_error, True, False, id="an error record, with keep_errors"),
+    pytest.param(lambda f, s: (f / f"run-seed{s}.json").write_text("[" * 200_000), False, True,
+                 id="a run file of 200,000 nested ["),
+    pytest.param(lambda f, s: (f / f"run-seed{s}.json").write_bytes(b"\xff\xfe"), False, True,
+                 id="a run file of garbage bytes"),
+    pytest.param(lambda f, s: _spoilt_npz(f, s, lambda key: not key.startswith("ekf.")), False,
+                 True, id="a NEES file without an estimator's"),
+    pytest.param(lambda f, s: (f / f"run-seed{s}.npz").write_bytes(b""), False, True,
+                 id="an empty NEES file"),
+    pytest.param(lambda f, s: None, False, False, id="a finished run"),
+])
+def test_what_resume_runs_again(tmp_path, monkeypatch, spoil, keep_errors, again):
+    monkeypatch.setattr(sweep_module, "run_one", _fake_run)  # forked workers inherit it
+    scenario = find_scenario("paper_route3")
+    first = sweep(scenario, runs=3, out=tmp_path, jobs=1)
+    spoil(tmp_path, 1)
+    ran = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        summary = sweep(scenario, runs=3, out=tmp_path, jobs=1, resume=True,
+                        progress=lambda done, total: ran.append(done), keep_errors=keep_errors)
+    assert ran[0] == (2 if again else 3)  # the runs kept
+    if again or not keep_errors:
+        assert _without_timing(summary) == _without_timing(first)
+        assert "error" not in json.loads((tmp_path / "run-seed1.json").read_text())
+    else:
+        assert [f.seed for f in summary.failed] == [1] and summary.runs == 2
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="named pipes")
+def test_resume_over_a_run_file_that_is_a_named_pipe_is_one_line(tmp_path, monkeypatch,
+                                                                 capsys):
+    monkeypatch.setattr(sweep_module, "run_one", _fake_run)
+    argv = ["sweep", "paper_route3", "--runs", "2", "--out", str(tmp_path), "--jobs", "1"]
+    assert main(argv) == 0
+    _fifo(tmp_path, 1)  # read without blocking, so run again, and never written over
+    capsys.readouterr()
+    assert main([*argv, "--resume"]) == 2
+    assert capsys.readouterr().err == (f"testbed: error: {tmp_path / 'run-seed1.json'}: cannot "
+                                       "write: it is a named pipe, not a file\n")
+
+
+def test_keep_errors_is_for_resume(tmp_path, capsys):
+    assert main(["sweep", "paper_route3", "--runs", "1", "--out", str(tmp_path),
+                 "--keep-errors"]) == 2
+    assert capsys.readouterr().err == ("testbed: error: --keep-errors: is for --resume (it keeps "
+                                       "the runs that ended in an error)\n")
+
+
+def test_resume_from_the_command_line_runs_a_killed_worker_s_seed_again(tmp_path, monkeypatch,
+                                                                        capsys):
+    monkeypatch.setattr(sweep_module, "run_one", _fake_run)
+    argv = ["sweep", "paper_route3", "--runs", "2", "--out", str(tmp_path), "--jobs", "1"]
+    main(argv)
+    _an_error(tmp_path, 0)
+    main([*argv, "--resume", "--keep-errors"])
+    assert "killed by SIGKILL" in json.loads((tmp_path / "summary.json").read_text())[
+        "failed"][0]["error"]
+    main([*argv, "--resume"])
+    assert json.loads((tmp_path / "summary.json").read_text())["failed"] == []
+    capsys.readouterr()
 
 
 def test_a_sweep_whose_runs_all_fail_exits_1(tmp_path, monkeypatch, capsys):

@@ -6,6 +6,7 @@ from __future__ import annotations
 import functools
 import math
 import os
+import re
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,6 +19,7 @@ from testbed.config import resources
 from testbed.config.fields import INTEGER_LIMIT
 from testbed.config.types import FollowerParams, Scenario, World
 from testbed.core.errors import ConfigError, Interrupted, TestbedError
+from testbed.core.files import file_kind
 from testbed.evaluation.coverage import (
     Coverage,
     CoverageLimits,
@@ -29,10 +31,11 @@ from testbed.evaluation.coverage import (
 from testbed.evaluation.summary import SweepSummary
 from testbed.experiments.sweep import sweep
 from testbed.loop.estimation import PluginStateError
+from testbed.loop.failures import plugin_failure
 from testbed.loop.navigation import Navigation
 from testbed.loop.run import ClosedLoop, Progress, RunResult
 from testbed.outputs.export import TEMPORARY_NAME_EXTRA, write_json, write_trajectories
-from testbed.scenario.loading import find_scenario, load_scenario, run_name_problem
+from testbed.scenario.loading import files_read, find_scenario, load_scenario, run_name_problem
 from testbed.sim.robot import RobotGeometry
 from testbed.sim.simulation import Simulation
 from testbed.worlds.loading import MAX_NAME, load_world
@@ -75,18 +78,43 @@ def check_writable(path: Path, folder: bool = False) -> None:
 
 def check_distinct(outputs: dict[str, Path | None],
                    inputs: Iterable[tuple[str, Path | None]] = ()) -> None:
-    """Before anything runs: that no two outputs (by flag) are one file and that no output is
-    one of the ``inputs`` (what each is, and its path), so that no file is lost to another. A
-    one-line TestbedError if one is."""
+    """:func:`check_outputs` for files only, given by flag."""
+    check_outputs([(flag, path, False) for flag, path in outputs.items() if path is not None],
+                  inputs)
+
+
+Output = tuple[str, Path, bool]  # the flag that names it, its path, and whether a folder
+
+
+def check_outputs(outputs: Iterable[Output],
+                  inputs: Iterable[tuple[str, Path | None]] = ()) -> None:
+    """Before anything runs, the one check of what a command will write: that each output
+    could be written (:func:`check_writable`), is a regular file (a folder, for a folder) or
+    absent, never a device, a named pipe or a socket, which an atomic write would replace by a
+    file; that no two are one file; and that none is one of the ``inputs`` (what each is, and
+    its path: every file the command reads). A one-line TestbedError if not."""
     taken = {os.path.realpath(path): what for what, path in inputs if path is not None}
-    for flag, path in outputs.items():
-        if path is None:
-            continue
+    for flag, path, folder in outputs:
+        check_writable(path, folder)
+        kind = _kind(path)
+        if kind is not None:
+            raise TestbedError(f"{flag} {path}: is {kind}, not a "
+                               f"{'folder' if folder else 'file'}; name a file to write")
         key = os.path.realpath(path)
         if key in taken:
             raise TestbedError(f"{flag} {path}: is {taken[key]}; each output needs a file of "
                                "its own")
-        taken[key] = f"also {flag}'s file"
+        taken[key] = f"also {flag}'s {'folder' if folder else 'file'}"
+
+
+def _kind(path: Path) -> str | None:
+    """What ``path`` is if it is there and neither a regular file nor a folder (a device, a
+    named pipe, a socket), else None."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return None
+    return file_kind(mode)
 
 
 NAME_MAX = 255  # bytes in a file name, on Linux, macOS and Windows file systems alike
@@ -121,14 +149,14 @@ def run_job(scenario: str | None, seed: int | None = None, record: Path | None =
     loaded = load_scenario(find_scenario(scenario))
     json_path = json_path or default_json_path(loaded.name,
                                                loaded.seed if seed is None else seed)
-    for path, folder in ((json_path, False), (record, False), (csv_path, False),
-                         (tum_dir, True)):
-        if path is not None:
-            check_writable(path, folder)
-    check_distinct({"--json": json_path, "--record": record, "--csv": csv_path,
-                    "--tum": tum_dir},
-                   [("the scenario file", loaded.path), ("the world file", loaded.world.path),
-                    ("the calibration file", loaded.estimators.calibration)])
+    outputs: list[Output] = [("--json", json_path, False)]
+    outputs += [(flag, path, False) for flag, path in (("--record", record), ("--csv", csv_path))
+                if path is not None]
+    if tum_dir is not None:
+        outputs.append(("--tum", tum_dir, True))
+        outputs += [("--tum", tum_dir / f"{name}.tum", False)
+                    for name in ("truth", *(spec.name for spec in loaded.estimators.run))]
+    check_outputs(outputs, files_read(loaded))
     try:
         with ClosedLoop(loaded, seed, progress=progress) as loop:
             recorder = None
@@ -145,8 +173,12 @@ def run_job(scenario: str | None, seed: int | None = None, record: Path | None =
                     if isinstance(err, KeyboardInterrupt) and record is not None:
                         raise Interrupted(f"the recording up to then is in {record}") from None
                 raise
+            unrecorded = None  # the recording's own failure: the results are written first
             if recorder is not None:
-                _writing(record or json_path, lambda: recorder.finish(result))
+                try:
+                    _writing(record or json_path, lambda: recorder.finish(result))
+                except TestbedError as err:
+                    unrecorded = err
     except PluginStateError as err:
         raise ConfigError(loaded.path, f"estimators.{err.estimator}", f"the plug-in "
                           f"{err.estimator}: {err.problem}") from None
@@ -158,59 +190,26 @@ def run_job(scenario: str | None, seed: int | None = None, record: Path | None =
     _writing(json_path, lambda: write_json(json_path, result.summary.to_json()))
     _writing(tum_dir or csv_path or json_path,
              lambda: write_trajectories(result, tum_dir, csv_path))
+    if unrecorded is not None:
+        raise TestbedError(f"{unrecorded}; the results are in {json_path}")
     return result, json_path
 
 
-def plugin_failure(scenario: Scenario, err: BaseException) -> TestbedError | None:
-    """A one-line error naming the plug-in in whose own code ``err`` was raised (its field,
-    its name, the exception and where), or None if it was raised elsewhere: the testbed's own
-    errors keep their traceback, which is what mending them needs."""
-    import inspect
-
-    specs = [(f"estimators.{spec.name}", spec) for spec in scenario.estimators.run]
-    specs += [("planner", scenario.planner.spec), ("controller", scenario.controller.spec)]
-    specs += [(f"sensors.{spec.name}", spec) for spec in scenario.sensors]
-    by_file: dict[str, list[tuple[str, str, str]]] = {}  # file: (qualname, field, name)
-    for field, spec in specs:
-        if spec.source == "testbed":
-            continue
-        try:
-            source = inspect.getsourcefile(spec.factory)
-        except TypeError:
-            continue
-        if source is not None:
-            by_file.setdefault(os.path.realpath(source), []).append(
-                (getattr(spec.factory, "__qualname__", ""), field, spec.name))
-    frames = []
-    tb = err.__traceback__
-    while tb is not None:
-        frames.append((tb.tb_frame.f_code, tb.tb_lineno))
-        tb = tb.tb_next
-    for code, line in reversed(frames):  # the innermost frame in a plug-in's file
-        candidates = by_file.get(os.path.realpath(code.co_filename))
-        if not candidates:
-            continue
-        qualname = code.co_qualname
-        field, name = next(((f, n) for q, f, n in candidates
-                            if qualname == q or qualname.startswith(f"{q}.")),
-                           candidates[0][1:])
-        return ConfigError(scenario.path, field, f"the plug-in {name} raised "
-                           f"{type(err).__name__}: {err} (in {qualname}, {code.co_filename}:"
-                           f"{line})")
-    return None
-
-
 MAX_SWEEP_RUNS = 1_000_000
+SWEEP_FILES = r"summary\.json|anees\.csv|run-seed\d+\.(json|npz)"  # what a sweep writes in --out
+SWEEP_TUM = r"seed\d+/[^/]+\.(tum|csv)"  # and in --tum
 
 
 def sweep_job(scenario: str | None, runs: int, out: Path, jobs: int | None = None,
               seed0: int = 0, resume: bool = False,
               progress: Callable[[int, int], None] | None = None,
               tum_dir: Path | None = None, executor: str = "local",
-              address: str | None = None, vary: tuple[str, ...] = ()) -> SweepSummary:
+              address: str | None = None, vary: tuple[str, ...] = (),
+              keep_errors: bool = False) -> SweepSummary:
     """Run a Monte Carlo sweep of a scenario (shipped name or path) into ``out``, in local
     worker processes or as Ray tasks (``executor = "ray"``, on the cluster at ``address``);
-    ``vary = ("world",)`` draws a generated world per seed."""
+    ``vary = ("world",)`` draws a generated world per seed. With ``resume``, the runs that
+    ended in an error run again unless ``keep_errors``."""
     if not 1 <= runs <= MAX_SWEEP_RUNS:
         raise TestbedError(f"--runs: must be from 1 to {MAX_SWEEP_RUNS}, not {runs}")
     if jobs is not None and jobs < 1:
@@ -221,14 +220,25 @@ def sweep_job(scenario: str | None, runs: int, out: Path, jobs: int | None = Non
     if executor == "ray" and jobs is not None:
         raise TestbedError("--jobs: is for --executor local; Ray runs a task on each CPU of "
                            "its cluster")
-    if tum_dir is not None:
-        check_writable(tum_dir, folder=True)
     path = find_scenario(scenario)
+    outputs: list[Output] = [("--out", out, True)]
+    if tum_dir is not None:
+        outputs.append(("--tum", tum_dir, True))
+    inputs = files_read(load_scenario(path))
+    check_outputs(outputs, inputs)
+    for flag, folder, written in (("--out", out, SWEEP_FILES), ("--tum", tum_dir, SWEEP_TUM)):
+        if folder is None:
+            continue
+        for what, file in inputs:  # a file it reads, where it will write one of its own
+            inside = os.path.relpath(os.path.realpath(file), os.path.realpath(folder))
+            if re.fullmatch(written, Path(inside).as_posix()):
+                raise TestbedError(f"{flag} {folder}: the sweep writes {inside} there, which "
+                                   f"is {what}; each output needs a file of its own")
     try:
         return sweep(path, runs, out, jobs, seed0, resume, progress, tum_dir, executor,
-                     address, vary)
-    except OSError as err:
-        raise TestbedError(f"{out}: cannot write: {err.strerror or err}") from None
+                     address, vary, keep_errors)
+    except OSError as err:  # named: a run's file there that is a named pipe, say
+        raise TestbedError(f"{err.filename or out}: cannot write: {err.strerror or err}") from None
 
 
 def sweep_failures(scenario: str | None, out: Path, summary: SweepSummary) -> list[str]:
@@ -260,16 +270,29 @@ def check_job(paths: list[str], seeds: int, jobs: int | None = None,
     by its expectations, and write the JUnit report (``junit``)."""
     import time
 
-    from testbed.experiments.suite import run_suite, write_junit
+    from testbed.experiments.suite import Case, load_entries, run_suite, write_junit
 
     if not 1 <= seeds <= MAX_CHECK_SEEDS:
         raise TestbedError(f"--seeds: must be from 1 to {MAX_CHECK_SEEDS}, not {seeds}")
     if jobs is not None and jobs < 1:
         raise TestbedError(f"--jobs: must be at least 1, not {jobs}")
+    began = time.perf_counter()
     if junit is not None:
         check_writable(junit)
-    began = time.perf_counter()
-    cases = run_suite(paths, seeds, jobs, progress)
+    entries = load_entries(paths)
+    if junit is not None:
+        check_distinct({"--junit": junit},
+                       [(what, path) for entry in entries
+                        for what, path in (("a scenario file", entry.path), *entry.files)])
+    cases: list[Case] = []
+    try:
+        run_suite(entries, seeds, jobs, progress, cases)
+    except KeyboardInterrupt:
+        if junit is None:
+            raise
+        _writing(junit, lambda: write_junit(junit, cases, time.perf_counter() - began))
+        raise Interrupted(f"the JUnit report of the {sum(c.ran for c in cases)} cases run is "
+                          f"in {junit}") from None
     if junit is not None:
         _writing(junit, lambda: write_junit(junit, cases, time.perf_counter() - began))
     return cases, junit
@@ -277,26 +300,13 @@ def check_job(paths: list[str], seeds: int, jobs: int | None = None,
 
 def compare_job(baseline: Path, candidate: Path, metric: str = "rmse_pos",
                 alpha: float = 0.05, margin: float = 0.05, markdown_path: Path | None = None,
-                json_path: Path | None = None) -> tuple[list[Any], Path, Path]:
+                json_path: Path | None = None) -> tuple[Any, Path, Path]:
     """``testbed compare``: the regression gate between two sweep folders; writes its Markdown
-    and JSON (default: ``compare.md`` and ``compare.json`` in the candidate's folder)."""
-    import dataclasses
+    and JSON (default: ``compare.md`` and ``compare.json`` in the candidate's folder) and
+    returns its :class:`testbed.evaluation.compare.Outcome` with their paths."""
+    from testbed.evaluation.compare import check_arguments, compare, document, markdown
 
-    from testbed.evaluation.compare import (
-        LOWER_IS_BETTER,
-        check_comparable,
-        compare_runs,
-        markdown,
-        read_runs,
-    )
-
-    if metric not in LOWER_IS_BETTER:
-        raise TestbedError(f"--metric: must be one of {', '.join(LOWER_IS_BETTER)} (lower is "
-                           f"better), not {metric!r}")
-    if not (math.isfinite(alpha) and 0.0 < alpha < 1.0):
-        raise TestbedError(f"--alpha: must lie between 0 and 1, not {alpha}")
-    if not (math.isfinite(margin) and 0.0 <= margin <= 10.0):
-        raise TestbedError(f"--margin: must be from 0 to 10 (a share: 0.05 is 5%), not {margin}")
+    check_arguments(metric, alpha, margin)
     markdown_path = markdown_path or candidate / "compare.md"
     json_path = json_path or candidate / "compare.json"
     for path in (markdown_path, json_path):
@@ -304,23 +314,18 @@ def compare_job(baseline: Path, candidate: Path, metric: str = "rmse_pos",
     check_distinct({"--markdown": markdown_path, "--json": json_path},
                    [(f"a run's results in {folder}", path) for folder in (baseline, candidate)
                     if folder.is_dir() for path in folder.glob("run-seed*")])
-    base, cand = read_runs(baseline), read_runs(candidate)
-    check_comparable(base, cand, (baseline, candidate))
-    verdicts = compare_runs(base, cand, metric, alpha, margin)
-    text = markdown(verdicts, metric, alpha, margin, (baseline, candidate))
-    document = {"baseline": str(baseline), "candidate": str(candidate), "metric": metric,
-                "alpha": alpha, "margin": margin, "seeds": sorted(base),
-                "regressed": any(v.regressed for v in verdicts),
-                "estimators": {v.estimator: dataclasses.asdict(v) for v in verdicts}}
+    outcome = compare(baseline, candidate, metric, alpha, margin)
+    text = markdown(outcome, metric, alpha, margin, (baseline, candidate))
+    results = document(outcome, metric, alpha, margin, (baseline, candidate))
     from testbed.outputs.export import atomic_text
 
     def write() -> None:
         with atomic_text(markdown_path) as handle:
             handle.write(text)
-        write_json(json_path, document)
+        write_json(json_path, results)
 
     _writing(markdown_path, write)
-    return verdicts, markdown_path, json_path
+    return outcome, markdown_path, json_path
 
 
 MAX_CALIBRATION_RUNS = 1000
@@ -341,7 +346,10 @@ def calibrate_job(scenario: str | None, out: Path, runs: int, jobs: int | None =
     _check_calibration_counts(runs, jobs)
     if out.is_dir():
         raise TestbedError(f"--out: {out} is a folder; name the calibration file to write")
-    found = calibrate(find_scenario(scenario), runs, jobs, progress)
+    path = find_scenario(scenario)
+    # the calibration the scenario names is what this makes: the one file it may replace
+    check_distinct({"--out": out}, files_read(load_scenario(path, calibrated=False)))
+    found = calibrate(path, runs, jobs, progress)
     _writing(out, lambda: write_calibration(found, out))
     return out
 
@@ -473,9 +481,6 @@ def generate_world_job(kind: str, seed: int, size: tuple[float, float] | None, o
             if not (math.isfinite(value) and MIN_SIZE <= value <= MAX_SIZE):
                 raise TestbedError(f"--size: each side must be from {MIN_SIZE:g} to "
                                    f"{MAX_SIZE:g} m, not {value:g}")
-    for path in (out, scenario_out):
-        if path is not None:
-            check_writable(path)
     check_distinct({"--out": out, "--scenario": scenario_out})
     problem = None if scenario_out is None else run_name_problem(scenario_out.stem)
     if problem is not None:  # the scenario is named after its file: before anything is written
@@ -506,9 +511,14 @@ def generate_world_job(kind: str, seed: int, size: tuple[float, float] | None, o
 
 def show_world(file: str, record: Path) -> World:
     """Write a recording of one world's geometry (path or shipped name)."""
-    check_writable(record)
     world = load_world(resources.resolve("world", file, Path.cwd()))
-    check_distinct({"--record": record}, [("the world file", world.path)])
+    inputs: list[tuple[str, Path | None]] = [("the world file", world.path)]
+    if world.source_map is not None:
+        from testbed.worlds.occupancy import map_image
+
+        inputs += [("the world's map", world.source_map),
+                   ("the world's map image", map_image(world.source_map))]
+    check_distinct({"--record": record}, inputs)
     from testbed.outputs.recording import write_world_recording
 
     _writing(record, lambda: write_world_recording(record, world))
@@ -612,11 +622,8 @@ def show_scenario(scenario: str, record: Path, seed: int | None = None) -> Route
     goal and first route, and which poles are seen from where along it (:func:`route_check`,
     judged by the default limits)."""
     _check_seed(seed)
-    check_writable(record)
     loaded = load_scenario(find_scenario(scenario))
-    check_distinct({"--record": record},
-                   [("the scenario file", loaded.path), ("the world file", loaded.world.path),
-                    ("the calibration file", loaded.estimators.calibration)])
+    check_distinct({"--record": record}, files_read(loaded))
     checked = route_check(loaded, seed)
     from testbed.outputs.recording import write_scenario_recording
 

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, NoReturn
 
 from testbed import __version__
 from testbed.config import resources
-from testbed.core.errors import Interrupted, TestbedError
+from testbed.core.errors import Interrupted, Signalled, TestbedError
 from testbed.core.network import host_and_port, rerun_viewer_url, unreachable
 
 if TYPE_CHECKING:  # the simulation's modules load inside main(), so a Ctrl-C while they load
@@ -133,7 +133,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     try:
         summary = sweep_job(args.scenario, args.runs, args.out, args.jobs, args.seed0,
                             args.resume, progress, args.tum, args.executor, args.address,
-                            tuple(args.vary or ()))
+                            tuple(args.vary or ()), args.keep_errors)
     finally:
         if progress is not None:
             _clear_progress()
@@ -150,18 +150,16 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from testbed.cli.jobs import compare_job
-    from testbed.evaluation.compare import verdict_line
+    from testbed.evaluation.compare import outcome_lines, regression_line
 
-    verdicts, markdown_path, json_path = compare_job(
+    outcome, markdown_path, json_path = compare_job(
         args.baseline, args.candidate, args.metric, args.alpha, args.margin, args.markdown,
         args.json)
-    for verdict in verdicts:
-        print(verdict_line(verdict, args.metric))
+    for line in outcome_lines(outcome, args.metric):
+        print(line)
     print(f"wrote {markdown_path}, {json_path}")
-    regressed = [v.estimator for v in verdicts if v.regressed]
-    if regressed:
-        print(f"testbed: the candidate regressed: {', '.join(regressed)} ({args.metric} worse "
-              f"by more than {args.margin:.0%}, p < {args.alpha:g}, or missing on a seed)",
+    if outcome.regressed:
+        print(f"testbed: {regression_line(outcome, args.metric, args.alpha, args.margin)}",
               file=sys.stderr)
         return EXIT_FAILED
     return 0
@@ -183,14 +181,23 @@ def _cmd_check(args: argparse.Namespace) -> int:
     return 0 if all(case.passed for case in cases) else EXIT_FAILED
 
 
-def _run_progress() -> Callable[[int, int], None] | None:
+def _run_progress(unit: str = "runs", before: str | None = None,
+                  after: str | None = None) -> Callable[[int, int], None] | None:
+    """A progress bar on stderr, when it is a terminal: ``before`` shown at once (what happens
+    until the first count), ``after`` once every one is done (what happens then)."""
     if not sys.stderr.isatty():
         return None
+    if before is not None:
+        sys.stderr.write(before)
+        sys.stderr.flush()
 
     def progress(done: int, total: int) -> None:
         width = 30
         filled = width * done // max(total, 1)
-        sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} runs")
+        line = f"[{'#' * filled}{'.' * (width - filled)}] {done}/{total} {unit}"
+        if after is not None and done == total:
+            line += f"; {after}"
+        sys.stderr.write(f"\r\033[K{line}")
         sys.stderr.flush()
 
     return progress
@@ -206,7 +213,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
                            "scenario with it")
     if not args.shipped and args.scenario is None:
         raise TestbedError("calibrate: name a scenario (with --out FILE.toml), or --shipped")
-    progress = _run_progress()
+    progress = _run_progress("drives", "planning the calibration routes",
+                             "fitting the noise and the kinematics")
     try:
         if args.shipped:
             if args.out is not None:
@@ -363,7 +371,12 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--jobs", type=int, metavar="J", help="worker processes (default: cores)")
     sweep.add_argument("--seed0", type=int, default=0, metavar="S", help="first seed (default 0)")
     sweep.add_argument("--out", type=Path, required=True, metavar="DIR")
-    sweep.add_argument("--resume", action="store_true", help="skip the runs already in DIR")
+    sweep.add_argument("--resume", action="store_true",
+                       help="skip the runs already in DIR; those that ended in an error (a "
+                            "crash, a worker killed) run again")
+    sweep.add_argument("--keep-errors", action="store_true",
+                       help="with --resume: keep the runs that ended in an error, not run them "
+                            "again")
     sweep.add_argument("--tum", type=Path, metavar="DIR",
                        help="each run's TUM trajectories and steps.csv in DIR/seedN/")
     sweep.add_argument("--executor", choices=("local", "ray"), default="local",
@@ -506,7 +519,7 @@ def _interrupted_once() -> Iterator[list[int]]:
         received.append(signum)
         for each in INTERRUPTS:
             signal.signal(each, signal.SIG_IGN)
-        raise KeyboardInterrupt
+        raise Signalled
 
     before = {each: signal.signal(each, interrupt) for each in INTERRUPTS}
     try:
@@ -534,5 +547,25 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_FAILED
 
 
+def entry() -> NoReturn:
+    """The ``testbed`` command: :func:`main`, and then an exit that no thread keeps waiting. A
+    plug-in that started a thread and left it running (not a daemon) would keep the process
+    alive after its results are written; such threads are named on stderr and the process
+    ends with the command's exit code all the same."""
+    code = main()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):
+            stream.flush()
+    left = [t.name for t in threading.enumerate()
+            if t is not threading.main_thread() and t.is_alive() and not t.daemon]
+    if not left:
+        sys.exit(code)
+    with contextlib.suppress(OSError, ValueError):
+        print(f"testbed: warning: threads a plug-in started were still running when the "
+              f"command ended ({', '.join(left[:5])}); they were stopped", file=sys.stderr)
+        sys.stderr.flush()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

@@ -27,6 +27,7 @@ from testbed.config.types import (
     GENERATED_SIZE,
     MAX_GENERATED_SIZE,
     MIN_GENERATED_SIZE,
+    PLUGIN_TIME_LIMIT_S,
     WHEELS,
     LidarConfig,
     RobotConfig,
@@ -587,6 +588,10 @@ class ScenarioKeys:
     goal: tuple[float, float] | None = param(None, doc="[m] x, y; required, as start is")
     waypoints: tuple[tuple[float, float], ...] = param(
         (), doc="[m] a fixed route through these to the goal instead of a plan")
+    plugin_timeout_s: float = param(
+        PLUGIN_TIME_LIMIT_S, positive=True, maximum=86_400.0,
+        doc="[s] the longest one call of a plug-in's code (its factory, a method) may take "
+            "before the run fails naming it; the testbed's own components are not timed")
 
 
 # Every table of a scenario file with fixed keys, where it sits, in the reference's order.

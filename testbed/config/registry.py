@@ -34,8 +34,11 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-from testbed.config.types import ComponentSpec
-from testbed.core.errors import ConfigError
+from testbed.config.types import PLUGIN_TIME_LIMIT_S, ComponentSpec
+from testbed.core.errors import ConfigError, printable
+from testbed.core.guard import PluginError, guard_methods, plugin_code
+
+NO_PLACE = (Path(), "")  # an import's errors are placed by the scenario reader that asked
 
 Factory = Callable[..., Any]
 
@@ -111,7 +114,9 @@ class Registry:
         if entry is None:
             return None
         try:
-            factory = entry.load()
+            with plugin_code(NO_PLACE, f"package {entry.value}", "its import",
+                             PLUGIN_TIME_LIMIT_S):
+                factory = entry.load()
         except Exception as err:  # a broken plug-in package: say which, in one line
             raise ComponentError(f"the entry point {name} = {entry.value} (group {self.group}) "
                                  f"cannot be loaded: {type(err).__name__}: {err}") from None
@@ -203,6 +208,14 @@ def _load_file(module_name: str, file: Path) -> Any:
 
 
 def _import_module(module_name: str, folder: Path | None) -> Any:
+    try:
+        with plugin_code(NO_PLACE, f"module {module_name}", "its import", PLUGIN_TIME_LIMIT_S):
+            return _import_module_unguarded(module_name, folder)
+    except PluginError as err:
+        raise ComponentError(err.problem) from None
+
+
+def _import_module_unguarded(module_name: str, folder: Path | None) -> Any:
     local = _local_module(folder, module_name) if folder is not None else None
     try:
         if local is not None and "." not in module_name and local.name != "__init__.py":
@@ -221,7 +234,7 @@ def _import_module(module_name: str, folder: Path | None) -> Any:
         raise
     except Exception as err:
         raise ComponentError(f"importing {module_name} failed: {type(err).__name__}: "
-                             f"{err}") from None
+                             f"{printable(str(err))}") from None
 
 
 def params_type(factory: Factory) -> type | None:
@@ -278,13 +291,18 @@ def construct(registry: Registry, spec: ComponentSpec, setup: Any, file: Path,
     its kind's protocol. A plug-in whose factory raises, or whose product lacks a member, is a
     one-line ConfigError naming ``file`` and ``field``; our own components' errors keep their
     traceback, which is what mending them needs."""
-    try:
+    if spec.source == "testbed":
         component = build(spec.factory, setup, spec.params)
-    except Exception as err:
-        if spec.source == "testbed":
+    else:
+        try:
+            with plugin_code((file, field), spec.name, "its factory", spec.time_limit_s):
+                component = build(spec.factory, setup, spec.params)
+        except PluginError:
             raise
-        raise ConfigError(file, field, f"building {spec.name} ({spec.source}) failed: "
-                          f"{type(err).__name__}: {err}") from None
+        except Exception as err:
+            raise ConfigError(file, field, f"building {spec.name} ({spec.source}) failed: "
+                              f"{type(err).__name__}: {printable(str(err))}") from None
+        guard_methods(component, (file, field), spec.name, spec.time_limit_s)
     missing = registry.missing(component)
     if missing:
         article = "an" if registry.kind[0] in "aeiou" else "a"

@@ -24,6 +24,8 @@ from numpy.typing import NDArray
 
 # -- component parameters -------------------------------------------------------------------
 
+PLUGIN_TIME_LIMIT_S = 60.0  # [s] a call of a plug-in's code, at most, unless a scenario says
+
 
 def param(default: Any = dataclasses.MISSING, *, doc: str = "", positive: bool = False,
           minimum: float | None = None, maximum: float | None = None,
@@ -58,6 +60,8 @@ class ComponentSpec:
     factory: Callable[..., Any]  # called with (setup) or (setup, params)
     params: Any  # an instance of the factory's parameter dataclass, or None
     source: str  # where the factory came from, for messages: "testbed", a module path, ...
+    time_limit_s: float = PLUGIN_TIME_LIMIT_S  # [s] a call of a plug-in's code, at most
+    # (the scenario's plugin_timeout_s; testbed.core.guard); the testbed's own are not timed
 
 
 # -- worlds -----------------------------------------------------------------------------------
@@ -645,6 +649,7 @@ class Scenario:
     expect: tuple[Expectation, ...] = ()  # what its results must show (testbed.evaluation.expect)
     sensors: tuple[ComponentSpec, ...] = ()  # [[sensors]]: beside the robot's own encoders and
     # lidar, in the file's order
+    extends: tuple[Path, ...] = ()  # the scenario files it extends, nearest first
 
     @property
     def route(self) -> tuple[tuple[float, float], ...]:

@@ -46,7 +46,7 @@ import dataclasses
 import math
 import multiprocessing
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -223,19 +223,25 @@ def drive_all(scenario_path: Path, waypoints: Waypoints, runs: int, jobs: int | 
              for i in range(runs) for route in calibration_routes(scenario, waypoints)]
     drives: list[Drive] = []
     if jobs == 1:
+        if progress is not None:
+            progress(0, len(tasks))
         for task in tasks:
             drives.append(_drive_task(task))
             if progress is not None:
                 progress(len(drives), len(tasks))
         return drives
+    if progress is not None:
+        progress(0, len(tasks))
     context = multiprocessing.get_context("fork")
+    by_task: dict[int, Drive] = {}
     with ProcessPoolExecutor(max_workers=jobs or multiprocessing.cpu_count(),
                              mp_context=context) as pool:
-        for drive in pool.map(_drive_task, tasks):
-            drives.append(drive)
+        futures = {pool.submit(_drive_task, task): i for i, task in enumerate(tasks)}
+        for future in as_completed(futures):  # shown as each ends, kept in the tasks' order
+            by_task[futures[future]] = future.result()
             if progress is not None:
-                progress(len(drives), len(tasks))
-    return drives
+                progress(len(by_task), len(tasks))
+    return [by_task[i] for i in range(len(tasks))]
 
 
 # -- the fits ---------------------------------------------------------------------------------

@@ -5,13 +5,14 @@ run's results JSON (``run-seedN.json``) and its per-step NEES (``run-seedN.npz``
 to the output folder as soon as it finishes, atomically; a run that fails is recorded with its
 error (``{"seed": N, "error": "..."}``, a worker that dies included) and the sweep carries on;
 ``resume`` skips the runs already there, of the same scenario and version (each run file keeps
-the sweep's :func:`fingerprint`). ``summary.json`` then holds, per estimator, the mean and
-spread of its errors and the ANEES consistency test (Bar-Shalom, Li & Kirubarajan 2001, section
-5.4): at each time step the NEES averaged over the N runs, over the steps all runs share,
-against the two-sided 95% chi-square interval ``chi2.ppf([0.025, 0.975], n N) / N`` for state
-dimension n; the estimator counts as consistent when at least 90% of the steps lie inside. The
-in-loop estimator is compared with every other on the same seeds (the share of seeds on which
-its position RMSE is the lower, and the Wilcoxon signed-rank test of the paired differences).
+the sweep's :func:`fingerprint`), and runs again those that ended in an error unless
+``keep_errors``. ``summary.json`` then holds, per estimator, the mean and spread of its errors
+and the ANEES consistency test (Bar-Shalom, Li & Kirubarajan 2001, section 5.4): at each time
+step the NEES averaged over the N runs, over the steps all runs share, against the two-sided
+95% chi-square interval ``chi2.ppf([0.025, 0.975], n N) / N`` for state dimension n; the
+estimator counts as consistent when at least 90% of the steps lie inside. The in-loop estimator
+is compared with every other on the same seeds (the share of seeds on which its position RMSE
+is the lower, and the Wilcoxon signed-rank test of the paired differences).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import hashlib
 import json
 import multiprocessing
 import multiprocessing.process
+import os
 import signal
 import traceback
 import zipfile
@@ -34,7 +36,8 @@ from scipy.stats import chi2, wilcoxon
 
 from testbed import __version__
 from testbed.config.types import Scenario
-from testbed.core.errors import Interrupted, TestbedError
+from testbed.core.errors import Interrupted, TestbedError, printable
+from testbed.core.files import MEGABYTE, read_text_bounded
 from testbed.core.network import unreachable
 from testbed.core.processes import end_with_parent
 from testbed.evaluation.metrics import nees
@@ -46,11 +49,13 @@ from testbed.evaluation.summary import (
     SweepEstimatorSummary,
     SweepSummary,
 )
+from testbed.loop.failures import plugin_failure
 from testbed.loop.run import run_scenario
 from testbed.outputs.export import atomic_path, write_json, write_trajectories
 from testbed.scenario.loading import load_scenario, scenario_document
 
 CONSISTENT_SHARE = 0.9  # share of steps inside the interval for a verdict of consistent
+RUN_FILE_LIMIT = 64 * MEGABYTE  # a run's results are a few kilobytes
 SweepProgress = Callable[[int, int], None]  # (runs done, runs in all)
 
 
@@ -73,6 +78,7 @@ def run_one(scenario_path: str, seed: int, tum: str | None = None,
     """Run one seed (a worker's task, in a local process or on a Ray node); with ``tum``, also
     write its trajectories and per-step CSV in ``tum/seedN/``; with ``vary_world``, in a world
     generated from the seed. A failure is recorded, not raised: the sweep goes on."""
+    scenario = None
     try:
         scenario = load_scenario(Path(scenario_path), world_seed=seed if vary_world else None)
         result = run_scenario(scenario, seed=seed)
@@ -86,7 +92,10 @@ def run_one(scenario_path: str, seed: int, tum: str | None = None,
             arrays[f"{name}.nees3"] = nees(result.truth, estimate, P, 3)
         return RunRecord(seed, result.summary.to_json(), arrays)
     except Exception as err:  # recorded, and the sweep goes on
-        detail = "".join(traceback.format_exception_only(type(err), err)).strip()
+        failure = None if scenario is None or isinstance(err, TestbedError) else \
+            plugin_failure(scenario, err)  # a plug-in's error: one line that names it
+        detail = (str(failure) if failure is not None else printable(
+            "".join(traceback.format_exception_only(type(err), err)).strip(), 2000))
         return RunRecord(seed, {"seed": seed, "error": detail}, None)
 
 
@@ -117,17 +126,18 @@ def write_run(out: Path, record: RunRecord) -> None:
     write_json(json_path, record.results)
 
 
-def _done(out: Path, seed: int, made_by: str) -> bool:
+def _done(out: Path, seed: int, made_by: str, keep_errors: bool = False) -> bool:
     """Whether a resumed sweep has this seed's run already: its file there, readable, of this
     scenario and version (a file of another is a one-line error: nothing is mixed), with its
-    NEES beside it unless it failed. An empty or unreadable file, or one that is not a
-    run's results, is run again."""
+    NEES beside it, every estimator's. An empty or unreadable file (a FIFO, too large, nested
+    too deep), or one that is not a run's results, is run again; so is a run that ended in an
+    error (a worker killed, say), unless ``keep_errors``."""
     json_path, npz_path = run_files(out, seed)
     if not json_path.is_file():
         return False
     try:
-        data = json.loads(json_path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        data = json.loads(read_text_bounded(json_path, RUN_FILE_LIMIT))
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError):
         return False
     if not isinstance(data, dict):
         return False
@@ -136,13 +146,19 @@ def _done(out: Path, seed: int, made_by: str) -> bool:
                            f"testbed version (its fingerprint differs); resume into the folder "
                            f"it came from, or use a fresh --out")
     if "error" in data:
-        return True
+        return keep_errors
     try:
-        RunSummary.from_json(data)  # its fingerprint is no field: left alone
+        results = RunSummary.from_json(data)  # its fingerprint is no field: left alone
+        if not npz_path.is_file():  # a FIFO would block np.load
+            return False
         with np.load(npz_path) as arrays:
-            for name in arrays.files:
-                arrays[name]
-    except (ResultsFormatError, OSError, ValueError, zipfile.BadZipFile):
+            for key in arrays.files:
+                arrays[key]
+            needed = {"times", *(f"{name}.{field}" for name in results.estimators
+                                 for field in ("nees", "nees3"))}
+            if not needed <= set(arrays.files):
+                return False
+    except (ResultsFormatError, OSError, ValueError, EOFError, zipfile.BadZipFile):
         return False  # half a run, or not one: it runs again
     return True
 
@@ -156,6 +172,7 @@ def _worker(connection: Connection, task: Task) -> None:
     end_with_parent()
     connection.send(run_one(*task))
     connection.close()
+    os._exit(0)  # now: a thread a plug-in left running does not keep the worker, nor its driver
 
 
 def _death(process: multiprocessing.process.BaseProcess) -> str:
@@ -270,17 +287,23 @@ def _fixes_the_route(scenario_path: Path) -> bool:
 def sweep(scenario_path: Path, runs: int, out: Path, jobs: int | None = None, seed0: int = 0,
           resume: bool = False, progress: SweepProgress | None = None,
           tum_dir: Path | None = None, executor: str = "local",
-          address: str | None = None, vary: tuple[str, ...] = ()) -> SweepSummary:
+          address: str | None = None, vary: tuple[str, ...] = (),
+          keep_errors: bool = False) -> SweepSummary:
     """Run the sweep and write ``summary.json``; returns the summary. ``executor`` is
     ``"local"`` (``jobs`` worker processes) or ``"ray"`` (a task per run on the Ray cluster at
     ``address``); the runs' results are the same either way. ``vary`` names what each seed
-    draws anew besides the noise and the robot: ``("world",)``, a generated world per seed."""
+    draws anew besides the noise and the robot: ``("world",)``, a generated world per seed.
+    ``resume`` keeps the runs already in ``out`` and runs again those that ended in an error,
+    unless ``keep_errors``."""
     if executor not in EXECUTORS:
         raise TestbedError(f"--executor: must be one of {', '.join(EXECUTORS)}, not {executor!r}")
     if executor == "ray" and tum_dir is not None:
         raise TestbedError("--tum: writes on the workers' disks; use it with --executor local")
     if executor == "local" and address is not None:
         raise TestbedError("--address: is for --executor ray")
+    if keep_errors and not resume:
+        raise TestbedError("--keep-errors: is for --resume (it keeps the runs that ended in an "
+                           "error)")
     for thing in vary:
         if thing not in VARIES:
             raise TestbedError(f"--vary: must be one of {', '.join(VARIES)}, not {thing!r}")
@@ -293,7 +316,7 @@ def sweep(scenario_path: Path, runs: int, out: Path, jobs: int | None = None, se
     made_by = fingerprint(scenario_path, loaded, vary)
     out.mkdir(parents=True, exist_ok=True)
     seeds = list(range(seed0, seed0 + runs))
-    todo = [s for s in seeds if not (resume and _done(out, s, made_by))]
+    todo = [s for s in seeds if not (resume and _done(out, s, made_by, keep_errors))]
     finished = len(seeds) - len(todo)
     if progress is not None:
         progress(finished, len(seeds))
@@ -356,7 +379,7 @@ def summarize(out: Path, seeds: list[int]) -> SweepSummary:
     nees_runs: list[dict[str, np.ndarray]] = []
     for seed in seeds:
         json_path, npz_path = run_files(out, seed)
-        data = json.loads(json_path.read_text(encoding="utf-8"))
+        data = json.loads(read_text_bounded(json_path, RUN_FILE_LIMIT))
         data.pop("fingerprint", None)
         if "error" in data:
             failed.append(FailedRun(seed, data["error"]))

@@ -8,9 +8,11 @@ A file is written to a temporary name beside its target and renamed into place, 
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import math
 import os
+import stat
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -19,6 +21,7 @@ from typing import IO, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from testbed.core.files import file_kind
 from testbed.core.geometry import quaternion_from_yaw
 from testbed.loop.trace import RunResult
 from testbed.models import wrap_angle
@@ -29,9 +32,11 @@ TEMPORARY_NAME_EXTRA = 14  # bytes a file's temporary name adds: ".NAME.", 8 ran
 @contextlib.contextmanager
 def atomic_path(target: Path) -> Iterator[Path]:
     """A temporary path beside ``target``; renamed onto it when the block ends without error."""
+    refuse_special(target)
     tmp = temporary_beside(target)
     try:
         yield tmp
+        refuse_special(target)  # it may have become one while the file was written
         try:
             os.replace(tmp, target)
         except OSError as err:
@@ -39,6 +44,18 @@ def atomic_path(target: Path) -> Iterator[Path]:
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+
+
+def refuse_special(target: Path) -> None:
+    """An OSError if ``target`` is there and is a device, a named pipe or a socket: renaming a
+    file onto it would replace it (``/dev/full`` a regular file, as root)."""
+    try:
+        mode = os.lstat(target).st_mode
+    except OSError:
+        return
+    kind = None if stat.S_ISLNK(mode) else file_kind(mode)
+    if kind is not None and not stat.S_ISDIR(mode):
+        raise OSError(errno.EEXIST, f"it is {kind}, not a file", str(target))
 
 
 def temporary_beside(target: Path) -> Path:

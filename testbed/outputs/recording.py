@@ -21,14 +21,21 @@ leaves the recording of what happened until then.
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import math
 import os
+import shutil
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+# Rerun's own log lines (a full disk's, coloured, several) would reach the user beside the
+# testbed's one line about it; RUST_LOG set by the user still holds
+os.environ.setdefault("RUST_LOG", "off")
 import rerun as rr
 import rerun.blueprint as rrb
 
@@ -505,11 +512,28 @@ class RunRecorder:
         self._close()
 
     def _close(self) -> None:
-        self.rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+        """Flush and close the recording, and put the file in place; if it could not be
+        written whole (a full disk), remove what there is of it and raise an OSError naming
+        the target."""
+        try:
+            self.rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+            failure = None
+        except RuntimeError as err:  # Rerun's file writer stopped: its write failed
+            failure = err
         self.rec.disconnect()
-        if self._tmp is not None and self.target is not None:
-            os.replace(self._tmp, self.target)
-            self._tmp = None
+        if self._tmp is None or self.target is None:
+            return
+        tmp, self._tmp = self._tmp, None
+        if failure is None:
+            os.replace(tmp, self.target)
+            return
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        if shutil.disk_usage(tmp.parent).free < 1_000_000:
+            raise OSError(errno.ENOSPC, "no space left on the disk: the partial recording was "
+                                        "removed", str(self.target))
+        raise OSError(errno.EIO, f"Rerun could not write it ({failure}): the partial recording "
+                                 "was removed", str(self.target))
 
 
 def summary_markdown(summary: RunSummary) -> str:

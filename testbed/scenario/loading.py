@@ -9,6 +9,7 @@ and their own tables are read into their parameter dataclasses.
 
 from __future__ import annotations
 
+import inspect
 import math
 import os
 import re
@@ -75,9 +76,11 @@ from testbed.config.types import (
     WatchdogConfig,
     World,
 )
-from testbed.core.errors import ConfigError
+from testbed.core.errors import ConfigError, quoted
+from testbed.core.files import MEGABYTE
 from testbed.evaluation.expect import read_expectations
 from testbed.scenario.calibration_file import read_calibration
+from testbed.sim.variation import MAX_URDF_BYTES
 from testbed.worlds.footprint import Footprint, placement_problem, world_footprint
 from testbed.worlds.loading import load_world, world_from_document
 
@@ -118,9 +121,10 @@ def _run_name(f: Fields, name: str) -> str:
 
 
 def _component(registry: Registry, f: Fields, name: str, folder: Path, name_field: str,
-               shared: tuple[str, ...] = ()) -> ComponentSpec:
+               limit_s: float, shared: tuple[str, ...] = ()) -> ComponentSpec:
     """A component named ``name`` (or given by the table's ``class``), its parameters read
-    from the rest of the table ``f`` (but the keys in ``shared``, which the caller reads)."""
+    from the rest of the table ``f`` (but the keys in ``shared``, which the caller reads); a
+    plug-in's calls are limited to ``limit_s`` each (``plugin_timeout_s``)."""
     reference = f.string("class") if f.has("class") else None
     try:
         found = registry.resolve(name, reference, folder)
@@ -130,7 +134,7 @@ def _component(registry: Registry, f: Fields, name: str, folder: Path, name_fiel
         hint = f'; for a plug-in, set {f.path}.class = "module:Class"'
         raise ConfigError(f.file, name_field, f"{err}{hint}") from None
     params = read_params(f, found.params, (*shared, "class"))
-    return ComponentSpec(name, found.factory, params, found.source)
+    return ComponentSpec(name, found.factory, params, found.source, limit_s)
 
 
 def _read_rates(f: Fields) -> Rates:
@@ -167,6 +171,8 @@ def _read_robot(f: Fields, here: Path) -> RobotConfig:
                       f"not {str(raw)[:40]!r}")
     k: RobotKeys = read_params(f, RobotKeys)
     urdf = resources.resolve("urdf", k.urdf, here, (f.file, f.name("urdf")))
+    if urdf.stat().st_size > MAX_URDF_BYTES:  # PyBullet reads it whole
+        raise f.error("urdf", f"{urdf} is larger than {MAX_URDF_BYTES // MEGABYTE} MB")
     return RobotConfig(
         urdf=urdf, wheel_friction=k.wheel_friction, max_wheel_speed=k.max_wheel_speed_m_s,
         motor_time_constant=k.motor_time_constant_s, stall_torque=k.stall_torque_nm,
@@ -218,7 +224,7 @@ def _within(f: Fields, key: str, value: float, low: float, high: float) -> float
     return value
 
 
-def _read_estimators(f: Fields, lidar: LidarConfig, folder: Path,
+def _read_estimators(f: Fields, lidar: LidarConfig, folder: Path, limit_s: float,
                      calibrated: bool = True) -> EstimatorsConfig:
     components = _component_tables(f, f.data.get("run", list(DEFAULT_ESTIMATORS)))
     k: EstimatorsKeys = read_params(f, EstimatorsKeys, skip=components)
@@ -254,14 +260,15 @@ def _read_estimators(f: Fields, lidar: LidarConfig, folder: Path,
     range_bias = k.range_bias_m if k.range_bias_m is not None else bias[0]
     bearing_bias = math.radians(k.bearing_bias_deg if k.bearing_bias_deg is not None
                                 else math.degrees(bias[1]))
-    specs = tuple(_component(ESTIMATORS, f.table(name), name, folder, f.name(f"run[{i}]"))
-                  for i, name in enumerate(names))
+    specs = tuple(_component(ESTIMATORS, f.table(name), name, folder, f.name(f"run[{i}]"),
+                             limit_s) for i, name in enumerate(names))
     if k.in_loop not in names:
         raise f.error("in_loop", f"{k.in_loop!r} must be one of the estimators that run "
                       f"({', '.join(names)})")
     for key in components:  # the table of an estimator that does not run this time
         if key not in names:
-            _component(ESTIMATORS, f.table(key), _check_name(f, key, key), folder, f.name(key))
+            _component(ESTIMATORS, f.table(key), _check_name(f, key, key), folder, f.name(key),
+                       limit_s)
     return EstimatorsConfig(
         run=specs, in_loop=k.in_loop,
         initial_sigma=(k.initial_sigma[0], k.initial_sigma[1], math.radians(k.initial_sigma[2])),
@@ -372,7 +379,8 @@ def _own_keys(kind: type) -> tuple[str, ...]:
     return tuple(file_key(spec) for spec, _ in table_fields(kind))
 
 
-def _read_planner(f: Fields, world: World, folder: Path) -> tuple[PlanningConfig, ReplanConfig]:
+def _read_planner(f: Fields, world: World, folder: Path,
+                  limit_s: float) -> tuple[PlanningConfig, ReplanConfig]:
     k: PlannerKeys = read_params(f, PlannerKeys, finish=False)
     name = _default_name(f, k.name, DEFAULT_PLANNER)
     width = world.bounds_max[0] - world.bounds_min[0]
@@ -383,18 +391,20 @@ def _read_planner(f: Fields, world: World, folder: Path) -> tuple[PlanningConfig
                       f"over this world, more than {MAX_GRID_CELLS:.3g}: choose a coarser one")
     replan = ReplanConfig(stray=k.replan_stray_m, stall_s=k.replan_stall_s,
                           progress=k.replan_progress_m, max_replans=k.max_replans)
-    spec = _component(PLANNERS, f, name, folder, f.name("name"), _own_keys(PlannerKeys))
+    spec = _component(PLANNERS, f, name, folder, f.name("name"), limit_s,
+                      _own_keys(PlannerKeys))
     return PlanningConfig(spec, k.margin_m, k.resolution_m), replan
 
 
-def _read_controller(f: Fields, folder: Path) -> ControllerConfig:
+def _read_controller(f: Fields, folder: Path, limit_s: float) -> ControllerConfig:
     k: ControllerKeys = read_params(f, ControllerKeys, finish=False)
     name = _default_name(f, k.name, DEFAULT_CONTROLLER)
-    spec = _component(CONTROLLERS, f, name, folder, f.name("name"), _own_keys(ControllerKeys))
+    spec = _component(CONTROLLERS, f, name, folder, f.name("name"), limit_s,
+                      _own_keys(ControllerKeys))
     return ControllerConfig(spec, k.goal_tolerance_m)
 
 
-def _read_sensors(root: Fields, folder: Path) -> tuple[ComponentSpec, ...]:
+def _read_sensors(root: Fields, folder: Path, limit_s: float) -> tuple[ComponentSpec, ...]:
     """``[[sensors]]``: each a sensor by registered name or import path, with its settings;
     every name once, and none of the robot's own."""
     specs: list[ComponentSpec] = []
@@ -407,7 +417,7 @@ def _read_sensors(root: Fields, folder: Path) -> tuple[ComponentSpec, ...]:
         if name in ROBOT_SENSORS or name in (spec.name for spec in specs):
             raise f.error("name", f"{name!r} is already a sensor of the run (the robot's own: "
                           f"{', '.join(ROBOT_SENSORS)}); give it another name")
-        specs.append(_component(SENSORS, f, name, folder, f.name("name"),
+        specs.append(_component(SENSORS, f, name, folder, f.name("name"), limit_s,
                                 _own_keys(SensorKeys)))
     return tuple(specs)
 
@@ -469,18 +479,22 @@ def _merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
     return merged
 
 
-def _scenario_data(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
-    """A scenario file's table, with the scenario it ``extends`` (if any) laid under it."""
+def _scenario_data(path: Path, seen: tuple[Path, ...] = (),
+                   chain: list[Path] | None = None) -> dict[str, Any]:
+    """A scenario file's table, with the scenario it ``extends`` (if any) laid under it; each
+    file it extends is appended to ``chain``, nearest first."""
     data = load_toml(path)
     if "extends" not in data:
         return data
     parent = data.pop("extends")
     if not isinstance(parent, str):
-        raise ConfigError(path, "extends", f"must be a scenario name or path, not {parent!r}")
+        raise ConfigError(path, "extends", f"must be a scenario name or path, not {quoted(parent)}")
     base = resources.resolve("scenario", parent, path.parent, (path, "extends"))
     if base.resolve() in seen or base.resolve() == path.resolve():
-        raise ConfigError(path, "extends", f"{parent!r} extends this file again (a cycle)")
-    inherited = _scenario_data(base, (*seen, path.resolve()))
+        raise ConfigError(path, "extends", f"{quoted(parent)} extends this file again (a cycle)")
+    if chain is not None:
+        chain.append(base)
+    inherited = _scenario_data(base, (*seen, path.resolve()), chain)
     for own in ("name", "description", "expect"):  # each scenario says what it is for
         inherited.pop(own, None)
     return _merge(inherited, data)
@@ -504,7 +518,8 @@ def load_scenario(source: str | os.PathLike[str], calibrated: bool = True,
     generate = ... }``) is drawn from ``world_seed`` when given (``testbed sweep --vary
     world``), else from its own ``seed``."""
     path = find_scenario(source) if isinstance(source, str) else Path(source)
-    root = Fields(_scenario_data(path), path)
+    extends: list[Path] = []
+    root = Fields(_scenario_data(path, chain=extends), path)
     here = path.parent
     k: ScenarioKeys = read_params(root, ScenarioKeys, finish=False)
     name = _run_name(root, k.name if k.name is not None else path.stem)
@@ -533,10 +548,11 @@ def load_scenario(source: str | os.PathLike[str], calibrated: bool = True,
     rates = _read_rates(root.table("rates"))
     lidar = _read_lidar(root.table("lidar"), rates)
     reference, reference_source = _read_reference(root.table("reference"))
-    planner, replan = _read_planner(root.table("planner"), world, here)
+    limit_s = k.plugin_timeout_s
+    planner, replan = _read_planner(root.table("planner"), world, here, limit_s)
     robot = _read_robot(root.table("robot"), here)
-    controller = _read_controller(root.table("controller"), here)
-    estimators = _read_estimators(root.table("estimators"), lidar, here, calibrated)
+    controller = _read_controller(root.table("controller"), here, limit_s)
+    estimators = _read_estimators(root.table("estimators"), lidar, here, limit_s, calibrated)
     _check_run_size(root, duration_s, rates.control_hz, len(estimators.run))
     scenario = Scenario(
         name=name, description=k.description, path=path, world=world, seed=k.seed,
@@ -544,8 +560,9 @@ def load_scenario(source: str | os.PathLike[str], calibrated: bool = True,
         waypoints=waypoints, rates=rates, robot=robot, lidar=lidar, controller=controller,
         estimators=estimators, planner=planner, replan=replan,
         reference=reference, reference_source=reference_source,
-        faults=_read_faults(root, duration_s), sensors=_read_sensors(root, here),
+        faults=_read_faults(root, duration_s), sensors=_read_sensors(root, here, limit_s),
         expect=read_expectations(root.table("expect"), [spec.name for spec in estimators.run]),
+        extends=tuple(extends),
     )
     root.finish()
     return scenario
@@ -569,6 +586,37 @@ def calibration_named(path: Path) -> str | None:
     estimators = _scenario_data(path).get("estimators", {})
     value = estimators.get("calibration") if isinstance(estimators, dict) else None
     return value if isinstance(value, str) else None
+
+
+def files_read(scenario: Scenario) -> list[tuple[str, Path]]:
+    """Every file a run of ``scenario`` reads, what each is and its path: the scenario file and
+    those it extends, its world's file and the map (YAML and image) it was imported from, its
+    calibration, its robot's URDF, and each plug-in's module. No command writes onto one."""
+    from testbed.worlds.occupancy import map_image
+
+    files = [("the scenario file", scenario.path)]
+    files += [("a scenario file it extends", path) for path in scenario.extends]
+    files.append(("the world file", scenario.world.path))
+    if scenario.world.source_map is not None:
+        files.append(("the world's map", scenario.world.source_map))
+        image = map_image(scenario.world.source_map)
+        if image is not None:
+            files.append(("the world's map image", image))
+    if scenario.estimators.calibration is not None:
+        files.append(("the calibration file", scenario.estimators.calibration))
+    files.append(("the robot's URDF", scenario.robot.urdf))
+    specs = [*scenario.estimators.run, scenario.planner.spec, scenario.controller.spec,
+             *scenario.sensors]
+    for spec in specs:
+        if spec.source == "testbed":
+            continue
+        try:
+            module = inspect.getsourcefile(spec.factory)
+        except TypeError:  # built in: no file
+            continue
+        if module is not None:
+            files.append((f"the module of the plug-in {spec.name}", Path(module)))
+    return files
 
 
 def find_scenario(name_or_path: str | None) -> Path:
