@@ -266,6 +266,7 @@ HOSTILE_MAP_YAML = {  # what the YAML holds -> (how it is written, the error's w
         ["origin: must be an array of 3 numbers, not 'xxxxxxxx"]),
     "a mode of 900 kB": (lambda t: t.replace("mode: trinary", "mode: " + "x" * 900_000),
                          ["mode: must be one of trinary, scale, raw, not 'xxxxxxxx"]),
+    "a set as a key": (lambda t: t + "? !!set {a, b}\n: 1\n", ["a key that is not a name"]),
     "a key of 400 kB given twice": (
         lambda t: t + f"? {'k' * 400_000}\n: 1\n? {'k' * 400_000}\n: 2\n",
         ["the key 'kkkkkkk", "is given twice (line 10)"]),

@@ -163,8 +163,9 @@ def _yaml_loader() -> Any:
             for key_node, _ in node.value:
                 key = self.construct_object(key_node, deep=deep)
                 try:
+                    hash(key)  # a set passes "in" (as a frozenset) but cannot be added
                     given_twice = key in seen
-                except TypeError:  # a list or a mapping as a key
+                except TypeError:  # a list, a mapping or a set as a key
                     raise yaml.constructor.ConstructorError(
                         None, None, "a key that is not a name", key_node.start_mark) from None
                 if given_twice:
