@@ -88,6 +88,27 @@ def test_urdf_inertias_are_those_of_the_link_geometry():
     assert checked == 6
 
 
+def test_pybullet_holds_every_contact_setting_the_robot_makes(make_scenario):
+    """Read back from PyBullet: the wheels' contacts neither bounce nor resist rolling or
+    spinning, the ball casters have no friction, the chassis 0.3. (One changeDynamics call
+    given maxJointVelocity drops its other arguments: the wheels' settings have a call of
+    their own.)"""
+    p = pybullet()
+    with Simulation(make_scenario(extra='[robot]\nvariation = "none"\n')) as sim:
+        body, c = sim.robot.body, sim.client
+        links = {p.getJointInfo(body, j, physicsClientId=c)[12].decode(): j
+                 for j in range(p.getNumJoints(body, physicsClientId=c))}
+        for name in ("left_wheel", "right_wheel"):
+            info = p.getDynamicsInfo(body, links[name], physicsClientId=c)
+            assert (info[5], info[6], info[7]) == (0.0, 0.0, 0.0), name  # restitution,
+            # rolling and spinning friction
+        for name in ("front_caster", "rear_caster"):
+            info = p.getDynamicsInfo(body, links[name], physicsClientId=c)
+            assert (info[1], info[5], info[6], info[7]) == (0.0, 0.0, 0.0, 0.0), name
+        chassis = p.getDynamicsInfo(body, -1, physicsClientId=c)
+        assert chassis[1] == pytest.approx(0.3) and chassis[5] == 0.0
+
+
 def _drive(sim: Simulation, v_left: float, v_right: float, seconds: float) -> tuple[float, float]:
     """Command rim speeds for a while; returns the largest tilt [rad] and height excursion [m]."""
     robot = sim.robot

@@ -170,11 +170,14 @@ class Robot:
                              com_offset=(float(com[0]), float(com[1])))
 
     def _set_dynamics(self, joints: dict[str, int]) -> None:
+        """The contact settings the model needs. ``maxJointVelocity`` has a call of its own:
+        given it, PyBullet ignores every other argument of the same call."""
         p = pybullet()
         c = self.client
         for link in self.wheels:
             p.changeDynamics(self.body, link, spinningFriction=0.0, rollingFriction=0.0,
-                             restitution=0.0, maxJointVelocity=1000.0, physicsClientId=c)
+                             restitution=0.0, physicsClientId=c)
+            p.changeDynamics(self.body, link, maxJointVelocity=1000.0, physicsClientId=c)
         for name in CASTERS:  # ball casters roll freely in every direction
             p.changeDynamics(self.body, joints[name], lateralFriction=0.0,
                              spinningFriction=0.0, rollingFriction=0.0, restitution=0.0,
