@@ -117,8 +117,7 @@ def _socket(path: Path) -> Path:
     return path
 
 
-# (what is fed, the command's arguments in the folder, the problem's words); {short} is the
-# test scenario, each path relative to the test's folder
+# (what is fed: the command's arguments in the test's folder, and the problem's words)
 OUTPUT_CASES = {
     "check --junit onto the scenario it checks": (
         ["check", "mine.toml", "--junit", "mine.toml"], "--junit mine.toml: is the scenario file"),
@@ -266,7 +265,7 @@ def test_a_plug_in_that_exits_interrupts_or_hangs_is_one_line(mode, tmp_path, ca
 
 CHECK_CASES = {
     "exit on import": "the plug-in module hostile exited (SystemExit(0)) in its import",
-    "_exit on import": "loading it ended its process with exit code 3",
+    "_exit on import": "loading it failed: its worker process ended with exit code 3",
     "exit in predict": "the plug-in mine exited (SystemExit(0)) in predict()",
     "_exit in predict": "its worker process ended with exit code 3",
     "control characters in its error": "bad\\nline\\x1b[31m red\\x00",
@@ -285,9 +284,7 @@ def test_check_fails_a_plug_in_s_case_and_writes_its_junit_report(mode, tmp_path
     assert "1 of 2 cases passed" in out
     cases = {c.get("classname"): c for c in ET.parse(report).getroot().iter("testcase")}
     assert cases["fine"].find("error") is None
-    error = cases.get("plug", cases.get("plug.toml"))
-    if error is None:  # it did not load: named by its file
-        error = next(c for name, c in cases.items() if name != "fine")
+    error = cases["plug"]  # its name, or its file's when it did not load: the same here
     found = error.find("error")
     assert found is not None and CHECK_CASES[mode] in found.get("message", "") + (
         found.text or ""), ET.tostring(error)

@@ -38,7 +38,7 @@ from testbed.outputs.export import TEMPORARY_NAME_EXTRA, write_json, write_traje
 from testbed.scenario.loading import files_read, find_scenario, load_scenario, run_name_problem
 from testbed.sim.robot import RobotGeometry
 from testbed.sim.simulation import Simulation
-from testbed.worlds.loading import MAX_NAME, load_world
+from testbed.worlds.loading import MAX_NAME, load_world, world_files_read
 
 T = TypeVar("T")
 
@@ -309,8 +309,6 @@ def compare_job(baseline: Path, candidate: Path, metric: str = "rmse_pos",
     check_arguments(metric, alpha, margin)
     markdown_path = markdown_path or candidate / "compare.md"
     json_path = json_path or candidate / "compare.json"
-    for path in (markdown_path, json_path):
-        check_writable(path)
     check_distinct({"--markdown": markdown_path, "--json": json_path},
                    [(f"a run's results in {folder}", path) for folder in (baseline, candidate)
                     if folder.is_dir() for path in folder.glob("run-seed*")])
@@ -512,13 +510,7 @@ def generate_world_job(kind: str, seed: int, size: tuple[float, float] | None, o
 def show_world(file: str, record: Path) -> World:
     """Write a recording of one world's geometry (path or shipped name)."""
     world = load_world(resources.resolve("world", file, Path.cwd()))
-    inputs: list[tuple[str, Path | None]] = [("the world file", world.path)]
-    if world.source_map is not None:
-        from testbed.worlds.occupancy import map_image
-
-        inputs += [("the world's map", world.source_map),
-                   ("the world's map image", map_image(world.source_map))]
-    check_distinct({"--record": record}, inputs)
+    check_distinct({"--record": record}, world_files_read(world))
     from testbed.outputs.recording import write_world_recording
 
     _writing(record, lambda: write_world_recording(record, world))

@@ -23,7 +23,7 @@ from testbed.config.types import Expectation
 from testbed.core.errors import TestbedError, printable
 from testbed.core.processes import end_with_parent
 from testbed.evaluation.expect import check
-from testbed.experiments.sweep import RunRecord, Task, _run_local
+from testbed.experiments.sweep import RunRecord, Task, _death, _run_local
 from testbed.outputs.export import atomic_text
 from testbed.outputs.report import UNCALIBRATED, UNCALIBRATED_NOTE
 from testbed.scenario.loading import files_read, find_scenario, load_scenario
@@ -130,8 +130,7 @@ def _in_own_process(path: Path) -> Entry:
             entry: Entry = receive.recv()
         except (EOFError, OSError):
             process.join()
-            entry = Entry(path, path.stem, error=f"loading it ended its process with exit "
-                                                 f"code {process.exitcode}")
+            entry = Entry(path, path.stem, error=f"loading it failed: {_death(process)}")
         return entry
     finally:
         receive.close()

@@ -82,7 +82,7 @@ from testbed.evaluation.expect import read_expectations
 from testbed.scenario.calibration_file import read_calibration
 from testbed.sim.variation import MAX_URDF_BYTES
 from testbed.worlds.footprint import Footprint, placement_problem, world_footprint
-from testbed.worlds.loading import load_world, world_from_document
+from testbed.worlds.loading import load_world, world_files_read, world_from_document
 
 DEFAULT_SCENARIO = "paper"
 # the tables of settings every estimator shares, not estimators' own
@@ -592,16 +592,9 @@ def files_read(scenario: Scenario) -> list[tuple[str, Path]]:
     """Every file a run of ``scenario`` reads, what each is and its path: the scenario file and
     those it extends, its world's file and the map (YAML and image) it was imported from, its
     calibration, its robot's URDF, and each plug-in's module. No command writes onto one."""
-    from testbed.worlds.occupancy import map_image
-
     files = [("the scenario file", scenario.path)]
     files += [("a scenario file it extends", path) for path in scenario.extends]
-    files.append(("the world file", scenario.world.path))
-    if scenario.world.source_map is not None:
-        files.append(("the world's map", scenario.world.source_map))
-        image = map_image(scenario.world.source_map)
-        if image is not None:
-            files.append(("the world's map image", image))
+    files += world_files_read(scenario.world)
     if scenario.estimators.calibration is not None:
         files.append(("the calibration file", scenario.estimators.calibration))
     files.append(("the robot's URDF", scenario.robot.urdf))

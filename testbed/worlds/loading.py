@@ -160,6 +160,20 @@ def _check_poles(landmarks: list[Landmark], path: Path, obstacles: Footprint) ->
                               f"(landmarks[{overlaps[j]}])")
 
 
+def world_files_read(world: World) -> list[tuple[str, Path]]:
+    """The files a world is read from, what each is and its path: its own, and the map (YAML
+    and image) it was imported from, if any."""
+    from testbed.worlds.occupancy import map_image
+
+    files = [("the world file", world.path)]
+    if world.source_map is not None:
+        files.append(("the world's map", world.source_map))
+        image = map_image(world.source_map)
+        if image is not None:
+            files.append(("the world's map image", image))
+    return files
+
+
 def _source_map(keys: MapKeys, path: Path) -> Path | None:
     """``[map] yaml``: the map_server map the world was imported from (shown in its
     recordings), relative to the world file."""
