@@ -67,6 +67,7 @@ nav:
       - The method: model/index.md
       - A run, tick by tick: model/run.md
       - The robot and its physics: model/robot.md
+      - The tyres and the floor: model/tyre.md
       - The filters: model/filters.md
       - Calibration: model/calibration.md
       - Planning: model/planning.md

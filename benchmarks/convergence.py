@@ -1,24 +1,33 @@
 """Contact convergence in the time step: does the odometry error come from the robot, or from
-the integrator?
+the integrator? And how much of it is the tyres' slip, how much the robot's drawn geometry?
 
 Run on demand: ``python benchmarks/convergence.py [--rates 250,500,1000] [--iterations 50,100]
-[--seeds 10]`` (about 25 minutes on two cores).
-On the fixed routes of ``tests/data`` (straight, turns, wet corner, short, the UMBmark square
-both ways) with odometry in the loop, and ten turns on the spot, it measures for each physics
-rate f, averaged over the seeds (each seed its own robot, the same at every rate):
-- the odometry drift per metre driven [%] and
-- the absolute heading error at the end [deg].
-and the same for each count of solver iterations n (``--iterations 50,100``). A setting (f, n)
-*agrees* with another when, on every route, both figures differ by at most 10% of the other's,
-or 0.02 percentage points (drift) / 0.02 degrees (heading), whichever is larger. A setting
-*passes* the fixed routes when it agrees with (2f, n) and, where it was run, with (f, 2n), with
-``control_hz`` dividing f. The default is the first of those settings (the lowest rate, then
-the fewest iterations) that agree with (2f, n) also closed loop: every shipped scenario driven
-with the in-loop filter steering (odometry beside it) at the seeds, runs with a collision left
-out, their mean drift within 5% (a closed loop's route changes with the last bit, so single
-scenarios scatter; pooled over all of them the mean is steady). Then it reports the routes at
-the default with cone friction on (the setting the testbed turns off), and each shipped
-scenario's figures closed loop at the default and its double.
+[--seeds 10]`` (about 20 minutes on two cores).
+
+1. **Slip, by physics rate and solver iterations.** The nominal robot (no drawn deviation: its
+   geometry is its drawing's, so what dead reckoning gets wrong is the tyres' slip and scrub)
+   drives the fixed routes of ``tests/data`` (straight, turns, the wet corner wet and dried,
+   short, the UMBmark square both ways) with odometry in the loop, and turns ten times on the
+   spot, at each physics rate f and solver iteration count n. It measures the odometry drift
+   per metre driven [%] and the absolute heading error at the end [deg]; the nominal robot's
+   runs do not depend on the seed. A setting (f, n) *agrees* with another when, on every
+   route, the slip differs by at most 10% of the other's, or 0.02 percentage points, whichever
+   is larger: the drift per metre, and for the turns on the spot the heading error (0.02
+   degrees). The heading error at the end of a route is the small difference of its turns'
+   large errors, which partly cancel; where it differs by more, that is printed beside the
+   verdict. A setting *passes* when it agrees with (2f, n) and, where it was run, with (f, 2n),
+   with ``control_hz`` dividing f.
+2. **Closed loop.** The default is the first passing setting (the lowest rate, then the fewest
+   iterations) that agrees with (2f, n) also closed loop: every shipped scenario driven with
+   the in-loop filter steering (odometry beside it) at the seeds, each seed its own drawn
+   robot, runs with a collision left out, their mean drift within 5% (a closed loop's route
+   changes with the last bit, so single scenarios scatter; pooled over all of them the mean is
+   steady).
+3. **Slip against geometry.** At the default, the fixed routes with each seed's drawn robot:
+   the drift and heading error of the drawn robots beside the nominal robot's, and the share
+   of the drawn robots' mean drift that the slip alone accounts for.
+4. The routes at the default with cone friction on (the setting the testbed turns off), and
+   each shipped scenario's figures closed loop at the default and its double.
 """
 
 from __future__ import annotations
@@ -31,6 +40,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from testbed.config import resources
+from testbed.config.types import NO_VARIATION
 from testbed.experiments.manoeuvres import (
     OdometryError,
     odometry_in_loop,
@@ -57,6 +67,7 @@ class Job:
     seed: int
     cone_friction: bool = False
     dry: bool = False  # the world's friction zones dried
+    nominal: bool = False  # the nominal robot, no drawn deviation: the slip alone
 
 
 DRY = "wet_corner_dry"  # the wet corner with its patch dried, to compare
@@ -67,6 +78,9 @@ def run_job(job: Job) -> OdometryError:
     scenario = with_physics_rate(scenario, job.physics_hz, job.iterations)
     if job.dry:
         scenario = without_friction_zones(scenario)
+    if job.nominal:
+        scenario = dataclasses.replace(scenario, robot=dataclasses.replace(
+            scenario.robot, variation=NO_VARIATION))
     if job.cone_friction:
         scenario = dataclasses.replace(scenario, rates=dataclasses.replace(
             scenario.rates, cone_friction=True))
@@ -127,23 +141,33 @@ def main(argv: list[str] | None = None) -> int:
     routes = {name: str(DATA / f"{name}.toml") for name in (*ROUTES, SPIN)}
     routes[DRY] = routes["wet_corner"]
 
-    def job(name: str, hz: int, n: int, seed: int, cone: bool = False) -> Job:
+    def job(name: str, hz: int, n: int, seed: int = 0, cone: bool = False,
+            nominal: bool = True) -> Job:
         return Job(routes[name], "spin" if name == SPIN else "route", hz, n, seed,
-                   cone_friction=cone, dry=name == DRY)
+                   cone_friction=cone, dry=name == DRY, nominal=nominal)
 
     def agree(a: tuple[int, int], b: tuple[int, int]) -> list[str]:
-        """The routes on which settings ``a`` and ``b`` differ by more than the bound."""
+        """The routes on which settings ``a`` and ``b`` differ in slip by more than the bound:
+        the drift per metre, and the heading error of the turns on the spot, where there is
+        no drift to judge."""
         return [name for name in routes
                 if not (_close(table[name, a][0], table[name, b][0], DRIFT_FLOOR)
-                        and _close(table[name, a][1], table[name, b][1], HEADING_FLOOR))]
+                        and (name != SPIN or _close(table[name, a][1], table[name, b][1],
+                                                    HEADING_FLOOR)))]
 
-    jobs = [job(name, hz, n, seed) for name in routes for hz, n in settings for seed in seeds]
+    def heading_apart(a: tuple[int, int], b: tuple[int, int]) -> list[str]:
+        """The routes whose heading error at the end differs by more than the bound."""
+        return [f"{name} ({table[name, a][1]:.2f} against {table[name, b][1]:.2f} deg)"
+                for name in routes
+                if not _close(table[name, a][1], table[name, b][1], HEADING_FLOOR)]
+
+    jobs = [job(name, hz, n) for name in routes for hz, n in settings]
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        results = dict(zip(jobs, pool.map(run_job, jobs, chunksize=4), strict=True))
-        table = {(name, (hz, n)): _means([results[job(name, hz, n, s)] for s in seeds])
+        results = dict(zip(jobs, pool.map(run_job, jobs, chunksize=2), strict=True))
+        table = {(name, (hz, n)): _means([results[job(name, hz, n)]])
                  for name in routes for hz, n in settings}
-        print(f"Odometry in the loop, mean over seeds 0-{args.seeds - 1}: drift per metre [%] "
-              f"/ |heading error| at the end [deg], by physics rate and solver iterations")
+        print("Slip alone: the nominal robot, odometry in the loop: drift per metre [%] / "
+              "|heading error| at the end [deg], by physics rate and solver iterations")
         print(f"{'route':<15}" + "".join(f"{f'{hz} Hz, {n} it':>17}" for hz, n in settings)
               + "  collisions")
         for name in routes:
@@ -162,6 +186,9 @@ def main(argv: list[str] | None = None) -> int:
                 verdict = "agrees" if not names else f"differs on {', '.join(names)}"
                 print(f"{hz} Hz, {n} iterations against {key[0]} Hz, {key[1]} iterations: "
                       f"{verdict}")
+                apart = heading_apart((hz, n), key)
+                if apart:
+                    print(f"  the heading at the end, beyond the bound: {', '.join(apart)}")
             if not any(failing.values()):
                 candidates.append((hz, n))
         print()
@@ -182,13 +209,28 @@ def main(argv: list[str] | None = None) -> int:
             return 1
         rate, iterations = default
 
-        cone = [job(name, rate, iterations, s, cone=True) for name in routes for s in seeds]
-        cone_results = list(pool.map(run_job, cone, chunksize=4))
+        drawn = [job(name, rate, iterations, s, nominal=False) for name in routes
+                 for s in seeds]
+        drawn_results = list(pool.map(run_job, drawn, chunksize=4))
         print()
-        print(f"At {rate} Hz, {iterations} iterations, cone friction off (the testbed's "
-              f"setting) and on:")
+        print(f"At {rate} Hz, {iterations} iterations: the drawn robots of seeds 0-"
+              f"{args.seeds - 1} (geometry and slip) against the nominal robot (slip alone)")
+        print(f"{'route':<15}{'drawn':>17}{'nominal':>17}  slip's share of the drift")
         for i, name in enumerate(routes):
-            on = _means(cone_results[i * len(seeds):(i + 1) * len(seeds)])
+            total = _means(drawn_results[i * len(seeds):(i + 1) * len(seeds)])
+            alone = table[name, default]
+            share = (f"{alone[0] / total[0]:.0%}" if total[0] == total[0] and total[0] > 0
+                     else "-")
+            print(f"{name:<15}{total[0]:>8.3f} /{total[1]:>7.3f}{alone[0]:>8.3f} /"
+                  f"{alone[1]:>7.3f}  {share}")
+
+        cone = [job(name, rate, iterations, cone=True) for name in routes]
+        cone_results = list(pool.map(run_job, cone))
+        print()
+        print(f"At {rate} Hz, {iterations} iterations, the nominal robot, cone friction off (the "
+              f"testbed's setting) and on:")
+        for i, name in enumerate(routes):
+            on = _means([cone_results[i]])
             off = table[name, default]
             print(f"{name:<15}{off[0]:>8.3f} /{off[1]:>7.3f}   {on[0]:>8.3f} /{on[1]:>7.3f}")
 

@@ -124,12 +124,12 @@ def test_check_s_bad_arguments_are_one_line(tmp_path, capsys, argv, problem):
 
 @pytest.fixture(scope="module")
 def sweeps(tmp_path_factory):
-    """A baseline sweep of paper at 8 seeds, and a candidate whose filters are told an R ten
-    times too small (its range and bearing sigmas sqrt(10) too small)."""
+    """A baseline sweep of paper at 8 seeds, and a candidate whose filters are told an R a
+    hundred times too small (its range and bearing sigmas ten times too small)."""
     folder = tmp_path_factory.mktemp("compare")
     worse = folder / "worse.toml"
     worse.write_text('extends = "paper"\nname = "overconfident"\n[estimators]\n'
-                     "range_sigma_m = 0.0157\nbearing_sigma_deg = 0.0705\n")
+                     "range_sigma_m = 0.005\nbearing_sigma_deg = 0.022\n")
     for name, source in (("base", "paper"), ("cand", str(worse))):
         assert main(["sweep", source, "--runs", "8", "--jobs", "2",
                      "--out", str(folder / name)]) == 0
@@ -143,7 +143,7 @@ def test_the_gate_catches_a_filter_told_too_small_an_r(sweeps, capsys):
     assert code == 1
     assert said.err.strip().startswith("testbed: the candidate regressed: ekf, ukf")
     ekf = next(line for line in said.out.splitlines() if line.startswith("ekf: "))
-    assert ekf.endswith(": REGRESSED") and "higher on 88% of 8 seeds" in ekf
+    assert ekf.endswith(": REGRESSED") and "higher on 100% of 8 seeds" in ekf
     verdicts = json.loads((sweeps / "cand" / "compare.json").read_text())
     assert verdicts["regressed"] and verdicts["estimators"]["ekf"]["change_low"] > 0.05
     assert "**regressed** (ekf, ukf" in (sweeps / "cand" / "compare.md").read_text()

@@ -47,13 +47,33 @@ def test_corner_speed_keeps_the_swing_within_its_bound():
     assert follower([(1.0, 0.0)])._corner_speed() == 0.0  # the goal
 
 
+def test_it_passes_a_waypoint_no_faster_than_it_can_brake_for_the_turns_after_it():
+    # a gentle bend (cruise speed on its own), then 0.2 m on to a right angle (a stop): the
+    # bend is passed at the speed that still stops in 0.2 m less the waypoint tolerance
+    f = follower([(1.0, 0.0), (1.2, 0.0), (1.2, 1.0)])
+    room = 0.2 - f.params.waypoint_tolerance_m
+    assert f._corner_speed() == pytest.approx(math.sqrt(2.0 * 0.8 * room))
+    # a bend of 40 degrees drawn as four short segments of 1 cm is driven as the curve it is:
+    # each 10 degree kink must fit an arc of its half segments, r = 0.005 / tan(5 degrees)
+    bend = [(1.0, 0.0)]
+    for k in range(1, 5):
+        heading = math.radians(10.0 * k)
+        bend.append((bend[-1][0] + 0.01 * math.cos(heading),
+                     bend[-1][1] + 0.01 * math.sin(heading)))
+    bend.append((bend[-1][0] + math.cos(math.radians(40.0)),
+                 bend[-1][1] + math.sin(math.radians(40.0))))
+    g = follower(bend)
+    radius = 0.005 / math.tan(math.radians(5.0))
+    assert g._corner_speed() <= math.radians(79.5) * radius + 1e-9
+
+
 def test_from_rest_it_accelerates_at_its_limit():
     f = follower([(5.0, 0.0)])
     wheels = [f.step(np.zeros(3)) for _ in range(3)]
-    # 3.5 m/s^2 for 20 ms a tick: 0.07, 0.14, 0.21 m/s on both wheels
-    np.testing.assert_allclose(wheels, [[0.07, 0.07], [0.14, 0.14], [0.21, 0.21]])
-    slower = follower([(5.0, 0.0)], max_accel_m_s2=1.0)
-    assert slower.step(np.zeros(3)) == pytest.approx((0.02, 0.02))
+    # 0.8 m/s^2 for 20 ms a tick: 0.016, 0.032, 0.048 m/s on both wheels
+    np.testing.assert_allclose(wheels, [[0.016, 0.016], [0.032, 0.032], [0.048, 0.048]])
+    slower = follower([(5.0, 0.0)], max_accel_m_s2=0.5)
+    assert slower.step(np.zeros(3)) == pytest.approx((0.01, 0.01))
 
 
 def test_a_target_behind_makes_it_turn_on_the_spot_at_its_turn_acceleration():
@@ -96,7 +116,7 @@ def test_it_arrives_within_its_share_of_the_goal_tolerance_and_comes_to_rest():
     assert not f.arrived
     f.step(np.array([0.98, 0.0, 0.0]))  # 2 cm: arrived
     assert f.arrived and not f.stopped
-    for _ in range(10):
+    for _ in range(19):  # 0.3 m/s braked at 0.8 m/s^2: 0.375 s
         f.step(np.array([0.98, 0.0, 0.0]))
     assert f.stopped and f.v == 0.0 and f.w == 0.0
 
@@ -117,12 +137,12 @@ def drive(route, start=(0.0, 0.0, 0.0), seconds=20.0):
 
 @pytest.mark.parametrize("route, widest", [
     ([(1.0, 0.0), (2.0, 0.2)], 0.0249),  # an 11 degree corner
-    ([(1.0, 0.0), (2.0, 0.35)], 0.0361),  # 19 degrees
-    ([(1.0, 0.0), (2.0, 0.3), (3.0, 0.2), (4.0, 0.6)], 0.0366),  # 17 to 38 degrees
+    ([(1.0, 0.0), (2.0, 0.35)], 0.0248),  # 19 degrees
+    ([(1.0, 0.0), (2.0, 0.3), (3.0, 0.2), (4.0, 0.6)], 0.0281),  # 17 to 38 degrees
 ])
 def test_a_kinematic_robot_swings_a_few_centimetres_wide_of_gentle_corners(route, widest):
     # The corner speed aims at a 2 cm swing on a turning circle begun at the waypoint; the
-    # follower swings wider, up to 3.7 cm, as its turn rate takes 0.1 s to build up (720
+    # follower swings wider, up to 2.8 cm, as its turn rate takes 0.1 s to build up (720
     # deg/s^2) and it heads for the next waypoint from 5 cm before this one (measured here,
     # recorded so that a change shows)
     f, path = drive(route)
@@ -140,6 +160,6 @@ def test_a_kinematic_robot_turns_on_the_spot_at_right_angles():
     assert np.hypot(*(path[-1, :2] - route[-1])) < 0.05
     polyline = np.array([(0.0, 0.0), *route])
     # it stops within the waypoint tolerance short of each corner and turns there, so it
-    # cuts the corner by up to 3 cm
-    assert max(distance_to_polyline(p[:2], polyline) for p in path) == pytest.approx(0.0310,
+    # cuts the corner by up to 4 cm
+    assert max(distance_to_polyline(p[:2], polyline) for p in path) == pytest.approx(0.0393,
                                                                                     abs=5e-4)

@@ -233,7 +233,7 @@ def test_worlds_check_prints_the_report_and_exits_0_on_a_good_route(make_scenari
     lines = out.splitlines()
     assert lines[0] == "test (world corridor, seed 0): the fixed route"
     assert "route: 5.00 m, 5.0 s at 1 m/s, turning at 79.5 deg/s" in lines[1]
-    assert "a pole in view: in 100% of 20 windows of 1 s (needs >= 75%)" in lines[2]
+    assert "a pole in view: in 100% of 20 windows of 1 s (needs >= 65%)" in lines[2]
     assert "poles seen: 12 of 13" in out  # the first is cut by the edge of the view
     assert "may brush (surface within 0.083 m of the route): none" in out
     assert lines[-1].startswith("ok: ")
@@ -241,7 +241,7 @@ def test_worlds_check_prints_the_report_and_exits_0_on_a_good_route(make_scenari
 
 def test_worlds_check_exits_1_on_a_poor_route_and_says_why(make_scenario, capsys):
     scenario = _corridor(make_scenario, [(3.8, 1.3), (5.0, 1.07)])
-    assert main(["worlds", "check", str(scenario.path)]) == 1
+    assert main(["worlds", "check", str(scenario.path), "--max-gap-s", "2.5"]) == 1
     out, err = capsys.readouterr()
     assert out.splitlines()[-1] == ("poor: a pole is in view too seldom; too long a stretch "
                                     "without one; the robot may brush 1 pole")
@@ -349,4 +349,4 @@ def test_the_help_gives_the_default_limits(capsys):
         main(["worlds", "check", "--help"])
     text = " ".join(capsys.readouterr().out.split())
     assert f"default {MIN_SHARE:g}," in text and f"default {MAX_GAP_S:g}," in text
-    assert CoverageLimits() == CoverageLimits(0.75, 2.5)  # the shipped scenarios' test's
+    assert CoverageLimits() == CoverageLimits(0.65, 4.0)  # the shipped scenarios' test's

@@ -1,6 +1,6 @@
 """Physics that is right: contact converged in the time step, a slightly different robot in
 every run (the filters keep the nominal one), motors with a lag and a torque-speed line, a
-lidar whose errors come from its rays, and control within traction."""
+lidar whose errors come from its rays, and control within its configured limits."""
 
 from __future__ import annotations
 
@@ -149,7 +149,8 @@ def test_latency_delivers_observations_late_stamped_when_they_were_taken():
 
 
 @pytest.mark.parametrize("friction", [0.4, pytest.param(0.2, marks=pytest.mark.slow)])
-def test_on_a_slippery_floor_the_robot_keeps_within_traction_and_does_not_spin(friction):
+def test_on_a_slippery_floor_it_cannot_see_the_robot_drives_at_its_limit_and_does_not_spin(
+        friction):
     scenario = odometry_in_loop(load_scenario(DATA / "straight.toml"))
     world = dataclasses.replace(scenario.world, floor_friction=friction, zones=())
     result = run_scenario(dataclasses.replace(scenario, world=world))
@@ -157,8 +158,10 @@ def test_on_a_slippery_floor_the_robot_keeps_within_traction_and_does_not_spin(f
     assert s.collisions == 0
     assert result.truth[-1, 0] > 6.2  # at the end of the aisle
     assert np.degrees(np.max(np.abs(np.unwrap(result.truth[:, 2])))) < 10.0
-    # the follower's acceleration is half of what the floor can give
+    # the follower asks for its configured acceleration, which the floor can give
     speeds = np.linalg.norm(np.diff(result.truth[:, :2], axis=0), axis=1) / np.diff(
         result.times)
     accel = np.diff(speeds) / np.diff(result.times)[1:]
-    assert np.percentile(np.abs(accel), 99) < 0.5 * friction * 9.81 * 1.2
+    limit = scenario.controller.spec.params.max_accel_m_s2
+    assert limit < 0.5 * friction * 9.81
+    assert np.percentile(np.abs(accel), 99) < 1.2 * limit

@@ -10,6 +10,7 @@ import subprocess
 import sys
 import textwrap
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -17,6 +18,7 @@ import pytest
 from testbed.cli.main import main
 from testbed.config.registry import ESTIMATORS
 from testbed.experiments.sweep import sweep
+from testbed.loop.estimation import state_problem
 from testbed.loop.run import run_scenario
 from testbed.scenario.loading import load_scenario
 
@@ -219,7 +221,8 @@ def test_a_plug_in_controller_drives_the_robot(write):
         """))))
     assert slow.scenario.controller.spec.name == "CautiousFollower"
     assert slow.summary.goal_reached and fast.summary.goal_reached
-    assert slow.summary.time_to_goal_s > 1.5 * fast.summary.time_to_goal_s
+    # at 0.3 m/s against 1 m/s, on a 1.6 m route the follower spends speeding up and braking
+    assert slow.summary.time_to_goal_s > 1.3 * fast.summary.time_to_goal_s
 
 
 NOT_A_FILTER = '''
@@ -413,3 +416,12 @@ def test_a_plug_in_that_is_not_there_or_does_not_fit_is_one_clear_line(case, wri
     assert lines[0].startswith(f"testbed: error: {scenario}: {field}: "), lines[0]
     assert problem in lines[0]
     assert not (scenario.parent / "r.json").exists()
+
+
+def test_a_covariance_asymmetric_only_in_its_round_off_is_a_covariance():
+    P = np.diag([1e-4, 1e-4, 3e-4])
+    P[0, 2], P[2, 0] = 3.1e-26, 2.2e-26  # what F P F^T leaves where the terms meet
+    assert state_problem(SimpleNamespace(x=np.zeros(3), P=P), False) is None
+    P[0, 2] = 1e-6  # asymmetry a thousandth of the entries
+    assert state_problem(SimpleNamespace(x=np.zeros(3), P=P), False) == (
+        "its P is not a covariance (symmetric and positive definite)")

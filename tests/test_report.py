@@ -31,11 +31,12 @@ def estimator(rmse: float, **extra) -> EstimatorSummary:
 
 NOMINAL = RobotProperties(wheel_radius_l_m=0.015, wheel_radius_r_m=0.015, wheel_base_m=0.05,
                           tyre_friction_l=1.0, tyre_friction_r=1.0, mass_kg=0.26,
-                          com_x_m=-0.003, com_y_m=0.0, motor_gain_l=1.0, motor_gain_r=1.0)
+                          com_x_m=-0.003, com_y_m=0.0, motor_gain_l=1.0, motor_gain_r=1.0,
+                          tyre_stiffness_l=10.0, tyre_stiffness_r=10.0)
 ACTUAL = RobotProperties(wheel_radius_l_m=0.01503, wheel_radius_r_m=0.014985,
                          wheel_base_m=0.0505, tyre_friction_l=0.95, tyre_friction_r=1.02,
                          mass_kg=0.273, com_x_m=-0.001, com_y_m=0.002, motor_gain_l=1.01,
-                         motor_gain_r=0.99)
+                         motor_gain_r=0.99, tyre_stiffness_l=10.5, tyre_stiffness_r=9.0)
 
 RUN = RunSummary(
     scenario="paper", world="paper_room", seed=7, sim_s=12.98, wall_s=1.234, physics_steps=3245,
@@ -65,7 +66,8 @@ def test_the_run_table_prints_each_estimator_in_the_paper_s_layout():
                         "1.2 s")
     assert " ".join(lines[3:5]).replace("   ", " ") == (
         "robot (against nominal): wheel radii +0.20% / -0.10%, wheel base +1.00%, "
-        "tyre friction -5.00% / +2.00%, mass +5.00%, motor gains +1.00% / -1.00%")
+        "tyre friction -5.00% / +2.00%, mass +5.00%, motor gains +1.00% / -1.00%, "
+        "tyre stiffness +5.00% / -10.00%")
     assert " ".join(lines[5:7]).replace("   ", " ") == (
         "navigation: driven 5.04 m against the shortest possible - m (SPL -), time to goal "
         "12.5 s, least clearance 0.110 m, jerk 0 m^2/s^5, curvature 0.000 /m")

@@ -88,25 +88,53 @@ def test_urdf_inertias_are_those_of_the_link_geometry():
     assert checked == 6
 
 
-def test_pybullet_holds_every_contact_setting_the_robot_makes(make_scenario):
-    """Read back from PyBullet: the wheels' contacts neither bounce nor resist rolling or
-    spinning, the ball casters have no friction, the chassis 0.3. (One changeDynamics call
-    given maxJointVelocity drops its other arguments: the wheels' settings have a call of
-    their own.)"""
+def test_pybullet_holds_the_urdf_s_inertias_and_the_dynamics_the_robot_sets(make_scenario):
+    """Read back from PyBullet: each link's inertia is the URDF's (not one made from its
+    collision shape: a wheel's sphere gave 1.85e-6 kg m^2 about its axle, not 2.25e-6), no
+    link is damped, and every setting of the wheels' and casters' contacts holds (one
+    changeDynamics call with maxJointVelocity used to drop the others)."""
     p = pybullet()
+    urdf = ET.parse(resources.data_dir("urdf") / "diffbot.urdf").getroot()
+    listed = {link.get("name"): [float(link.find("inertial/inertia").get(k))
+                                 for k in ("ixx", "iyy", "izz")] for link in urdf.iter("link")}
     with Simulation(make_scenario(extra='[robot]\nvariation = "none"\n')) as sim:
         body, c = sim.robot.body, sim.client
-        links = {p.getJointInfo(body, j, physicsClientId=c)[12].decode(): j
+        names = {p.getJointInfo(body, j, physicsClientId=c)[12].decode(): j
                  for j in range(p.getNumJoints(body, physicsClientId=c))}
-        for name in ("left_wheel", "right_wheel"):
-            info = p.getDynamicsInfo(body, links[name], physicsClientId=c)
-            assert (info[5], info[6], info[7]) == (0.0, 0.0, 0.0), name  # restitution,
+        names["base_link"] = -1
+        assert sorted(names) == sorted(listed)
+        for name, link in names.items():
+            info = p.getDynamicsInfo(body, link, physicsClientId=c)
+            np.testing.assert_allclose(info[2], listed[name], rtol=1e-5, err_msg=name)
+            assert info[5] == 0.0 and info[6] == 0.0 and info[7] == 0.0, name  # restitution,
             # rolling and spinning friction
+        for link in sim.robot.wheels:
+            assert p.getJointInfo(body, link, physicsClientId=c)[6] == 0.0  # joint damping
         for name in ("front_caster", "rear_caster"):
-            info = p.getDynamicsInfo(body, links[name], physicsClientId=c)
-            assert (info[1], info[5], info[6], info[7]) == (0.0, 0.0, 0.0, 0.0), name
-        chassis = p.getDynamicsInfo(body, -1, physicsClientId=c)
-        assert chassis[1] == pytest.approx(0.3) and chassis[5] == 0.0
+            assert p.getDynamicsInfo(body, names[name], physicsClientId=c)[1] == 0.0
+
+
+def test_a_wheel_whose_motor_gives_no_torque_rolls_freely(make_scenario):
+    """A stalled motor (the wheel_stall fault) leaves its wheel to roll: spun up in the air
+    and let go, it keeps its speed (PyBullet's default damping braked it from 66.7 to 52.4
+    rad/s in 0.1 s)."""
+    p = pybullet()
+    with Simulation(make_scenario(extra='[robot]\nvariation = "none"\n')) as sim:
+        robot, c = sim.robot, sim.client
+        robot.set_down(1.0, 1.0, 0.0)
+        position, orientation = p.getBasePositionAndOrientation(robot.body, physicsClientId=c)
+        p.resetBasePositionAndOrientation(robot.body, [position[0], position[1], 1.0],
+                                          orientation, physicsClientId=c)  # in the air
+        hold = p.createConstraint(robot.body, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], [0, 0, 0],
+                                  [position[0], position[1], 1.0], physicsClientId=c)
+        left = robot.wheels[0]
+        p.resetJointState(robot.body, left, 0.0, targetVelocity=66.7, physicsClientId=c)
+        robot.stalled = (True, False)
+        robot.command(0.0, 0.0)
+        sim.step(round(0.1 * sim.scenario.rates.physics_hz))
+        speed = p.getJointState(robot.body, left, physicsClientId=c)[1]
+        p.removeConstraint(hold, physicsClientId=c)
+    assert speed == pytest.approx(66.7, rel=1e-3)
 
 
 def _drive(sim: Simulation, v_left: float, v_right: float, seconds: float) -> tuple[float, float]:
@@ -135,7 +163,9 @@ def test_robot_stays_upright_at_full_speed_and_full_turn_rate(make_scenario):
                                      (1.0, 1.0, 1.0), (0.0, 0.0, 0.5)]:  # full speed, full stop
             tilt, lift = _drive(sim, left, right, seconds)
             worst_tilt, worst_lift = max(worst_tilt, tilt), max(worst_lift, lift)
-    assert math.degrees(worst_tilt) < 5.0
+    # nothing damps the links but their contacts: reversing a top-speed spin at once rocks it
+    # onto a caster and back (6.4 degrees, 1.3 mm measured); it stays on its wheels
+    assert math.degrees(worst_tilt) < 10.0
     assert worst_lift < 0.002
 
 

@@ -200,6 +200,8 @@ class VariationKeys:
                                  doc="[mm] the chassis' centre of mass, along x and along y")
     motor_gain_pct: float = param(_VARIATION.motor_gain / 0.01, minimum=0.0, maximum=30.0,
                                   doc="[%] each motor's speed per commanded speed")
+    tyre_stiffness_pct: float = param(_VARIATION.tyre_stiffness / 0.01, minimum=0.0,
+                                      maximum=50.0, doc="[%] each tyre's slip stiffness")
 
 
 _ROBOT = RobotConfig  # its defaults, as class attributes
@@ -229,6 +231,22 @@ class RobotKeys:
                                          maximum=1e9,
                                          doc="counts per wheel revolution (12 a motor turn on "
                                              "a 29.86:1 gearbox); 0: ideal encoders")
+    assumed_floor_friction: float = param(
+        _ROBOT.assumed_floor_friction, positive=True, maximum=100.0,
+        doc="the floor's friction coefficient the robot assumes everywhere (its controller's "
+            "traction limit, a floor-aware process noise): it cannot see the floor, and the "
+            "world's friction zones are never read on its side")
+    tyre_longitudinal_stiffness: float = param(
+        _ROBOT.tyre.longitudinal, positive=True, maximum=1e4,
+        doc="the tyres' longitudinal slip stiffness per unit load (force per load per unit "
+            "slip ratio)")
+    tyre_cornering_stiffness: float = param(
+        _ROBOT.tyre.cornering, positive=True, maximum=1e4,
+        doc="the tyres' cornering stiffness per unit load (force per load per radian of slip "
+            "angle)")
+    caster_rolling_resistance: float = param(
+        _ROBOT.caster_rolling_resistance, minimum=0.0, maximum=1.0,
+        doc="the ball casters' rolling resistance, force per unit load")
     settle_s: float = param(_ROBOT.settle_s, minimum=0.0, maximum=10.0,
                             doc="[s] the robot rests on its wheels this long before the clock "
                                 "starts")

@@ -218,9 +218,10 @@ class RobotVariation:
     mass: float = 0.05  # every link's mass and inertia together, relative
     com_offset: float = 0.002  # [m] the chassis' centre of mass, along x and along y
     motor_gain: float = 0.02  # each motor's speed per commanded speed, relative
+    tyre_stiffness: float = 0.03  # each tyre's slip stiffness, relative (rubber, wear)
 
 
-NO_VARIATION = RobotVariation(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+NO_VARIATION = RobotVariation(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -234,13 +235,32 @@ class RobotDeviation:
     mass: float
     com_offset: tuple[float, float]  # [m] x, y in the base frame
     motor_gain: tuple[float, float]
+    tyre_stiffness: tuple[float, float] = (1.0, 1.0)
 
     @property
     def nominal(self) -> bool:
         return self == NOMINAL_ROBOT
 
 
-NOMINAL_ROBOT = RobotDeviation((1.0, 1.0), 1.0, (1.0, 1.0), 1.0, (0.0, 0.0), (1.0, 1.0))
+NOMINAL_ROBOT = RobotDeviation((1.0, 1.0), 1.0, (1.0, 1.0), 1.0, (0.0, 0.0), (1.0, 1.0),
+                               (1.0, 1.0))
+
+
+@dataclass(frozen=True)
+class Tyre:
+    """A tyre's slip stiffness, per unit of its load (so that a heavier load stiffens it as a
+    longer contact patch does): the brush model's (testbed.sim.tyre). Chosen, not measured:
+    docs/model/tyre.md says why."""
+
+    longitudinal: float = 10.0  # [N/N per unit slip ratio] C_kappa / N
+    cornering: float = 8.0  # [N/N per rad] C_alpha / N
+    rolling_floor_m_s: float = 0.02  # [m/s] the rolling speed the slip is taken over, at least
+    # (standing still, any slip velocity is "large": the floor keeps the force defined)
+
+    def scaled(self, factor: float) -> Tyre:
+        """This tyre with both stiffnesses times ``factor`` (one built tyre's)."""
+        return dataclasses.replace(self, longitudinal=self.longitudinal * factor,
+                                   cornering=self.cornering * factor)
 
 
 @dataclass(frozen=True)
@@ -252,8 +272,12 @@ class RobotConfig:
     stall_torque: float = 0.056  # [N m] at the wheel, at zero speed (docs/model/robot.md)
     no_load_speed: float = 1000 * 2 * math.pi / 60  # [rad/s] of the wheel: torque falls to 0
     encoder_ticks_per_rev: float = 12 * 29.86  # counts per wheel revolution; 0: ideal
+    assumed_floor_friction: float = 0.8  # what the robot takes the floor's friction to be,
+    # everywhere: it cannot see the floor, and nothing on its side reads the world's
     settle_s: float = 0.1  # [s] the robot rests on its wheels this long before the clock starts
     variation: RobotVariation = RobotVariation()
+    tyre: Tyre = Tyre()  # the tyres' slip stiffness (testbed.sim.tyre)
+    caster_rolling_resistance: float = 0.02  # the ball casters' resistance per unit load
 
 
 @dataclass(frozen=True)
@@ -534,11 +558,14 @@ class FollowerParams:
     speed_m_s: float = param(1.0, positive=True, maximum=10.0, doc="cruise speed [m/s]")
     max_turn_rate_deg_s: float = param(79.5, positive=True, maximum=3600.0,
                                        doc="the paper's 1.59 degrees per 50 Hz tick")
-    max_accel_m_s2: float = param(3.5, positive=True, maximum=100.0,
-                                  doc="forward acceleration and braking limit [m/s^2]")
+    max_accel_m_s2: float = param(0.8, positive=True, maximum=100.0,
+                                  doc="forward acceleration and braking limit [m/s^2]: braking "
+                                      "harder than about 0.9 rocks the robot onto its front "
+                                      "caster")
     traction_share: float = param(0.5, positive=True, maximum=1.0,
                                   doc="and at most this share of friction times g, with the "
-                                      "floor's friction where the estimate is")
+                                      "floor's friction the robot assumes "
+                                      "(robot.assumed_floor_friction)")
     max_turn_accel_deg_s2: float = param(720.0, positive=True, maximum=1e5,
                                          doc="the turn rate's change limit [deg/s^2]")
     heading_gain: float = param(4.0, positive=True, maximum=1e3,
@@ -656,7 +683,9 @@ class Scenario:
         """The waypoints followed by the goal."""
         return (*self.waypoints, self.goal)
 
-    def friction_at(self, x: float, y: float) -> float:
-        """The tyre-floor friction coefficient at a point [m] as the robot is told it: the
-        world's map of its floors times its nominal tyres' friction."""
-        return self.robot.wheel_friction * self.world.friction_at(x, y)
+    def assumed_friction_at(self, x: float, y: float) -> float:
+        """The tyre-floor friction coefficient at a point [m] as the robot assumes it: the
+        floor's it is configured with (``[robot] assumed_floor_friction``), the same
+        everywhere, times its nominal tyres'. The world's floors are the simulator's truth,
+        which nothing on the robot's side reads."""
+        return self.robot.wheel_friction * self.robot.assumed_floor_friction

@@ -32,7 +32,8 @@ class ControllerSetup:
     goal: tuple[float, float]  # [m]
     goal_tolerance: float  # [m] it must stop within this distance of the goal
     friction: Callable[[float, float], float] = _no_friction_known  # tyre-floor friction
-    # coefficient at a point [m], as the world's map gives it for the nominal tyres
+    # coefficient at a point [m] as the robot assumes it ([robot] assumed_floor_friction, the
+    # same everywhere), for the nominal tyres: never the world's map, which it cannot see
 
 
 class Controller(Protocol):

@@ -29,8 +29,7 @@ class WaypointFollower:
     ``turn_in_place_deg`` (until it is within ``turn_exit_share`` of that), and limits its
     acceleration (less while it turns: asking the tyres for both at once makes them slip) and
     its turn rate. Its acceleration limit is ``max_accel_m_s2`` or ``traction_share`` of what
-    the tyres can give on the floor where it believes it is (friction times g), whichever is
-    less.
+    the tyres can give on the floor it assumes (friction times g), whichever is less.
     """
 
     def __init__(self, setup: ControllerSetup, params: FollowerParams) -> None:
@@ -50,6 +49,7 @@ class WaypointFollower:
         self.arrived = False
         self.turning = False  # turning on the spot
         self.aim = np.asarray(setup.goal, dtype=float)  # [m] the point steered for last
+        self._passing = [0.0]  # [m/s] the speed to pass each waypoint at
 
     def follow(self, route: Array, start: Array) -> None:
         """Follow ``route`` (the goal last) from ``start``, keeping the current speeds."""
@@ -59,6 +59,7 @@ class WaypointFollower:
         self.previous = (float(start[0]), float(start[1]))
         self.index = 0
         self.turning = False
+        self._passing = self._passing_speeds()
 
     @property
     def target(self) -> Array:
@@ -68,12 +69,13 @@ class WaypointFollower:
     def _waypoint(self) -> tuple[float, float]:
         return self.route[self.index]
 
-    def _corner_speed(self) -> float:
-        """The speed [m/s] at which to pass the current waypoint, given the turn after it."""
-        if self.index == len(self.route) - 1:
+    def _turn_speed(self, index: int) -> float:
+        """The speed [m/s] at which to pass waypoint ``index``, given the turn there."""
+        if index == len(self.route) - 1:
             return 0.0
-        turn = abs(wrap(_heading(self.previous, self._waypoint())
-                        - _heading(self._waypoint(), self.route[self.index + 1])))
+        before = self.previous if index == self.index else self.route[index - 1]
+        here, after = self.route[index], self.route[index + 1]
+        turn = abs(wrap(_heading(before, here) - _heading(here, after)))
         if turn >= self.turn_in_place:
             return 0.0
         # the robot starts turning at the waypoint, on an arc of radius v / max_turn_rate, and
@@ -81,7 +83,34 @@ class WaypointFollower:
         swing_per_radius = 1.0 - math.cos(turn)
         radius = (self.params.corner_swing_m / swing_per_radius if swing_per_radius > 0
                   else math.inf)
+        # and the arc must fit the segments on either side, half of each at most, so that a
+        # bend drawn as many short segments is driven as the curve it is
+        half_tangent = math.tan(0.5 * turn)
+        if half_tangent > 0.0:
+            shorter = min(math.hypot(here[0] - before[0], here[1] - before[1]),
+                          math.hypot(after[0] - here[0], after[1] - here[1]))
+            radius = min(radius, 0.5 * shorter / half_tangent)
         return min(self.params.speed_m_s, self.max_turn_rate * radius)
+
+    def _passing_speeds(self) -> list[float]:
+        """The speed [m/s] at which to pass each waypoint of the route: its own turn's, and
+        no faster than braking at the acceleration limit still makes every later one's (a
+        backward pass over the route, so that a sharp turn just after a short segment is
+        braked for in time)."""
+        p = self.params
+        speeds = [0.0] * len(self.route)
+        for index in range(len(self.route) - 2, -1, -1):
+            x, y = self.route[index]
+            next_x, next_y = self.route[index + 1]
+            accel = min(p.max_accel_m_s2, p.traction_share * self.friction(x, y) * GRAVITY)
+            room = max(math.hypot(next_x - x, next_y - y) - p.waypoint_tolerance_m, 0.0)
+            speeds[index] = min(self._turn_speed(index),
+                                math.sqrt(speeds[index + 1] ** 2 + 2.0 * accel * room))
+        return speeds
+
+    def _corner_speed(self) -> float:
+        """The speed [m/s] at which to pass the current waypoint."""
+        return self._passing[self.index]
 
     def _advance(self, x: float, y: float) -> float:
         """Move on past reached waypoints from the position ``x, y``; returns the distance
@@ -145,9 +174,11 @@ class WaypointFollower:
                 if self.v > p.turn_on_spot_speed_m_s:
                     w_goal = 0.0
             else:
-                # brake so as to pass the waypoint at the corner speed, or to stop on the goal
+                # brake so as to pass the waypoint at the corner speed, or to stop on the goal;
+                # less the tick's travel at the speed now, which the next command comes after
                 last = self.index == len(self.route) - 1
                 room = distance if last else max(distance - p.waypoint_tolerance_m, 0.0)
+                room = max(room - self.v * self.dt, 0.0)
                 braking = math.sqrt(self._corner_speed() ** 2 + 2.0 * accel * room)
                 # the tightest circle the turn-rate limit allows must still reach the target
                 reachable = self.max_turn_rate * distance / max(2.0 * abs(math.sin(error)), 1e-9)

@@ -160,13 +160,15 @@ class RobotProperties:
     wheel_radius_l_m: float
     wheel_radius_r_m: float
     wheel_base_m: float
-    tyre_friction_l: float  # the tyre's coefficient (PyBullet multiplies it by the floor's)
+    tyre_friction_l: float  # the tyre's coefficient (the tyre model multiplies it by the floor's)
     tyre_friction_r: float
     mass_kg: float
     com_x_m: float  # the chassis' centre of mass in the base frame
     com_y_m: float
     motor_gain_l: float  # wheel speed per commanded speed
     motor_gain_r: float
+    tyre_stiffness_l: float  # longitudinal slip stiffness per unit load (the cornering in step)
+    tyre_stiffness_r: float
 
 
 @dataclass(frozen=True)

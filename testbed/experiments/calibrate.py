@@ -8,9 +8,10 @@ Each robot drives:
 
 - the scenario's own route in its world (planned, or its waypoints): the lidar's observations
   of the world's poles, and the motion the filters will see;
-- on an open floor of each friction the world has (its floor and each friction zone's):
-  straight runs out and back, launching and stopping at a quarter, a half and all of the
-  follower's acceleration limit; Borenstein and Feng's UMBmark square both ways (2 m sides);
+- on an open floor of the friction the robot assumes (``[robot] assumed_floor_friction``: the
+  lab does not know the building's wet patches, nor does the robot): straight runs out and
+  back, launching and stopping at a quarter, a half and all of the follower's acceleration
+  limit; Borenstein and Feng's UMBmark square both ways (2 m sides);
   turns on the spot.
 
 From the recordings it fits, in this order:
@@ -29,8 +30,7 @@ From the recordings it fits, in this order:
    sums over the window's ticks; windows of a lidar period, the span over which the filters
    carry the prediction alone. ``common`` starts at the spread of the robots' radii about their
    mean: each run's robot is one of the batch, and its own radius is a constant error the
-   filters cannot see. With more than one floor friction in the world the fit tries the 1/mu
-   scaling and keeps it if it makes the data more likely.
+   filters cannot see. ``mu`` is the friction the robot assumes, the same everywhere.
 4. **the scales**: the reference filter (:data:`~testbed.config.registry.REFERENCE_FILTER`, the EKF)
    is replayed on the route drives, told all of the above, from a draw from P0; the variances
    of the slip terms and of the common term are scaled so that its mean position NEES is 2 and
@@ -100,19 +100,10 @@ class Drive:
     seed: int
     truth: Array  # (k, 3) true poses at the control ticks
     odometry: Array  # (k, 2) [m] ds_l, ds_r with the nominal radius (0 at t_0)
-    friction: Array  # (k,) the friction the robot is told it has under its true pose
+    friction: Array  # (k,) the friction the robot assumes under its true pose
     lidar_errors: Array  # (n, 2) each landmark observation minus the truth's [m, rad]
     lidar_ranges: Array  # (n,) [m] the true range of each
     measurements: tuple[tuple[int, Measurement], ...] = ()  # (the tick it arrived, what)
-
-
-def floor_frictions(world: World) -> list[float]:
-    """Each distinct floor friction of a world: its floor's, then its zones' in order."""
-    found: list[float] = []
-    for mu in (world.floor_friction, *(zone.friction for zone in world.zones)):
-        if mu not in found:
-            found.append(mu)
-    return found
 
 
 def _open_floor(world: World, friction: float) -> World:
@@ -170,7 +161,7 @@ def calibration_routes(scenario: Scenario, waypoints: Waypoints) -> dict[str, Sc
         scenario, lidar=dataclasses.replace(scenario.lidar, landmark_noise=(first,)), faults=()))
     routes = {"route": dataclasses.replace(base, waypoints=waypoints)}
     c, lo, hi = FLOOR_SIZE / 2, (FLOOR_SIZE - SQUARE_SIDE) / 2, (FLOOR_SIZE + SQUARE_SIDE) / 2
-    for mu in floor_frictions(scenario.world):
+    for mu in (scenario.robot.assumed_floor_friction,):  # the lab's floor, as the robot's
         floor = _open_floor(scenario.world, mu)
         tag = f"mu{mu:g}"
         for share in ACCELERATION_SHARES:
@@ -205,7 +196,7 @@ def _drive(scenario_path: str, waypoints: Waypoints, route: str, seed: int) -> D
         true = measure(at, positions[[index[int(i)] for i in measurement.ids]])
         errors.append(range_bearing_residual(measurement.z, true))
         ranges.append(true[:, 0])
-    friction = np.array([scenario.friction_at(float(x), float(y)) for x, y, _ in truth])
+    friction = np.array([scenario.assumed_friction_at(float(x), float(y)) for x, y, _ in truth])
     return Drive(route, seed, truth, result.encoders, friction,
                  np.concatenate(errors) if errors else np.zeros((0, 2)),
                  np.concatenate(ranges) if ranges else np.zeros(0), tuple(arrived))
@@ -394,7 +385,7 @@ def replay_nees(scenario: Scenario, drives: Sequence[Drive], scales: Array, R: A
         x0 = initial_estimate(config, drive.truth[0], drive.seed)  # as a run starts
         estimation = Estimation(build_estimators(config, x0, float(scales[2]), dt,
                                                  {RANGE_BEARING.name: R}, 0, scenario.path,
-                                                 scenario.friction_at), TUNING_ESTIMATOR)
+                                                 scenario.assumed_friction_at), TUNING_ESTIMATOR)
         estimator = estimation.in_loop
         estimates, covariances = [], []
         for k in range(len(drive.truth)):  # as the run's estimation stage sees each tick
@@ -501,7 +492,9 @@ def fit(scenario: Scenario, drives: Sequence[Drive], nominal_radius: float,
     }
 
     window_errors = np.column_stack([e_s, e_th])
-    candidates = [False, True] if len(floor_frictions(scenario.world)) > 1 else [False]
+    # the slip terms may grow with 1/mu only where the robot's assumed friction varies; it
+    # assumes one friction everywhere (it cannot see the floor), so they do not
+    candidates = [False]
     found = {}
     for per_friction in candidates:
         basis = slip_basis(windows, mean, per_friction)

@@ -37,16 +37,19 @@ class OdometryError:
             else math.nan
 
 
-def odometry_in_loop(scenario: Scenario) -> Scenario:
+def odometry_in_loop(scenario: Scenario, calibrated: bool = False) -> Scenario:
     """``scenario`` with dead reckoning (the shipped ``odometry``) alone running, in the loop,
     and starting at the true start, as a lab starts it on its marks; with the nominal robot's
     kinematics and no lidar bias correction, whatever the scenario's calibration: the robot as
-    it is before it is calibrated."""
+    it is before it is calibrated. ``calibrated``: with the kinematics of the scenario's
+    calibration instead (its effective wheel radii and wheel base, measured on the dry floor),
+    so that what is left is the slip, not the geometry."""
     found = ESTIMATORS.resolve(DEAD_RECKONING, None, scenario.path.parent)
     spec = ComponentSpec(DEAD_RECKONING, found.factory, None, found.source)
+    kinematics = scenario.estimators.kinematics if calibrated else NOMINAL_KINEMATICS
     return dataclasses.replace(scenario, estimators=dataclasses.replace(
         scenario.estimators, run=(spec,), in_loop=DEAD_RECKONING, initial="truth",
-        kinematics=NOMINAL_KINEMATICS, range_bias=0.0, bearing_bias=0.0))
+        kinematics=kinematics, range_bias=0.0, bearing_bias=0.0))
 
 
 def without_friction_zones(scenario: Scenario) -> Scenario:

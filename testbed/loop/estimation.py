@@ -139,7 +139,9 @@ def state_problem(estimator: Any, in_loop: bool) -> str | None:
             np.linalg.cholesky(P)
         except np.linalg.LinAlgError:
             return "its P is not a covariance (symmetric and positive definite)"
-        if not np.allclose(P, P.T, rtol=1e-9, atol=0.0):
+        # symmetric to the round-off of its largest entry: F P F^T of a symmetric P leaves
+        # 1e-26 against 3e-26 where the pose's terms meet, which is not asymmetry
+        if not np.allclose(P, P.T, rtol=0.0, atol=1e-9 * float(np.max(np.abs(P)))):
             return "its P is not a covariance (symmetric and positive definite)"
     return None
 

@@ -78,7 +78,7 @@ def check_plannable(scenario: Scenario, cspace: ConfigurationSpace) -> None:
 def build_controller(scenario: Scenario, wheel_base: float, dt: float) -> Controller:
     spec = scenario.controller.spec
     setup = ControllerSetup(wheel_base, dt, scenario.goal, scenario.controller.goal_tolerance,
-                            scenario.friction_at)
+                            scenario.assumed_friction_at)
     controller: Controller = registry.construct(registry.CONTROLLERS, spec, setup,
                                                 scenario.path, "controller")
     return controller

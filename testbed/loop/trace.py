@@ -265,17 +265,21 @@ def robot_summary(robot: Robot) -> RobotSummary:
     """The robot's drawing and the robot as this run built it."""
 
     def properties(geometry: RobotGeometry, friction: tuple[float, float],
-                   gain: tuple[float, float]) -> RobotProperties:
+                   gain: tuple[float, float], stiffness: tuple[float, float]
+                   ) -> RobotProperties:
         tyres = robot.config.wheel_friction
+        longitudinal = robot.config.tyre.longitudinal
         return RobotProperties(
             wheel_radius_l_m=geometry.wheel_radii[0],
             wheel_radius_r_m=geometry.wheel_radii[1],
             wheel_base_m=geometry.wheel_base, tyre_friction_l=tyres * friction[0],
             tyre_friction_r=tyres * friction[1], mass_kg=geometry.mass,
             com_x_m=geometry.com_offset[0], com_y_m=geometry.com_offset[1],
-            motor_gain_l=gain[0], motor_gain_r=gain[1])
+            motor_gain_l=gain[0], motor_gain_r=gain[1],
+            tyre_stiffness_l=longitudinal * stiffness[0],
+            tyre_stiffness_r=longitudinal * stiffness[1])
 
     deviation = robot.deviation
-    return RobotSummary(nominal=properties(robot.nominal, (1.0, 1.0), (1.0, 1.0)),
+    return RobotSummary(nominal=properties(robot.nominal, (1.0, 1.0), (1.0, 1.0), (1.0, 1.0)),
                         actual=properties(robot.actual, deviation.tyre_friction,
-                                          deviation.motor_gain))
+                                          deviation.motor_gain, deviation.tyre_stiffness))

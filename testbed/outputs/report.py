@@ -56,7 +56,9 @@ def robot_line(summary: RunSummary) -> str:
             f"{pct(a.tyre_friction_l, n.tyre_friction_l)} / "
             f"{pct(a.tyre_friction_r, n.tyre_friction_r)}, mass {pct(a.mass_kg, n.mass_kg)}, "
             f"motor gains {pct(a.motor_gain_l, n.motor_gain_l)} / "
-            f"{pct(a.motor_gain_r, n.motor_gain_r)}")
+            f"{pct(a.motor_gain_r, n.motor_gain_r)}, tyre stiffness "
+            f"{pct(a.tyre_stiffness_l, n.tyre_stiffness_l)} / "
+            f"{pct(a.tyre_stiffness_r, n.tyre_stiffness_r)}")
 
 
 def watchdog_lines(summary: RunSummary) -> list[str]:

@@ -73,6 +73,7 @@ from testbed.config.types import (
     RobotVariation,
     Scenario,
     SigmaPointsConfig,
+    Tyre,
     WatchdogConfig,
     World,
 )
@@ -150,6 +151,7 @@ VARIATION_UNITS = (  # [robot.variation] key, RobotVariation field, the key's un
     ("mass_pct", "mass", 0.01),
     ("com_offset_mm", "com_offset", 0.001),
     ("motor_gain_pct", "motor_gain", 0.01),
+    ("tyre_stiffness_pct", "tyre_stiffness", 0.01),
 )
 
 
@@ -175,10 +177,13 @@ def _read_robot(f: Fields, here: Path) -> RobotConfig:
         raise f.error("urdf", f"{urdf} is larger than {MAX_URDF_BYTES // MEGABYTE} MB")
     return RobotConfig(
         urdf=urdf, wheel_friction=k.wheel_friction, max_wheel_speed=k.max_wheel_speed_m_s,
+        assumed_floor_friction=k.assumed_floor_friction,
         motor_time_constant=k.motor_time_constant_s, stall_torque=k.stall_torque_nm,
         no_load_speed=k.no_load_speed_rpm * 2 * math.pi / 60,
         encoder_ticks_per_rev=k.encoder_ticks_per_rev, settle_s=k.settle_s,
-        variation=_variation(k.variation))
+        variation=_variation(k.variation),
+        tyre=Tyre(k.tyre_longitudinal_stiffness, k.tyre_cornering_stiffness),
+        caster_rolling_resistance=k.caster_rolling_resistance)
 
 
 def _read_lidar(f: Fields, rates: Rates) -> LidarConfig:

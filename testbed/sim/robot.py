@@ -28,12 +28,14 @@ from testbed.config.types import NOMINAL_ROBOT, RobotConfig, RobotDeviation, Wor
 from testbed.core.errors import TestbedError
 from testbed.core.geometry import yaw_from_quaternion
 from testbed.sim.physics import pybullet, quiet_output
+from testbed.sim.tyre import implicit_tread_forces
 from testbed.sim.variation import varied_urdf
 
 LEFT_WHEEL = "left_wheel_joint"
 RIGHT_WHEEL = "right_wheel_joint"
 LIDAR = "lidar_joint"
 CASTERS = ("front_caster_joint", "rear_caster_joint")
+CASTER_CREEP_M_S = 0.005  # [m/s] below this a caster's rolling resistance fades to nothing
 ROBOT_COLLISION_GROUP = 4  # the robot's links; the lidar's rays skip this group
 RAYS_SKIP_ROBOT = 0xFFFF ^ ROBOT_COLLISION_GROUP  # collision filter mask of the lidar's rays
 
@@ -49,6 +51,8 @@ class RobotGeometry:
     radius: float  # [m] radius of the smallest disc about the base origin covering the robot
     mass: float  # [kg] of every link together
     com_offset: tuple[float, float]  # [m] the chassis' centre of mass in the base frame, x, y
+    tread_width: float = 0.0  # [m] the tyres' width: their visual cylinders' length (the
+    # collision sphere touches the floor at a point; the tyre model spreads its contact)
 
 
 def tilt_angle(up: float) -> float:
@@ -86,15 +90,29 @@ class Robot:
                 copy.write_text(text, encoding="utf-8")
                 joints = self._load(copy)
         self.actual = self._measure_geometry(joints)
+        axle_inertia = p.getDynamicsInfo(self.body, self.wheels[0], physicsClientId=client)[2][1]
+        half = 0.5 * self.actual.mass  # each wheel carries about half the robot
+        self._contact_inverse_mass = (1.0 / half + self.actual.wheel_radius ** 2 / axle_inertia,
+                                      1.0 / half)
         # The base's reported position is its centre of mass; the pose we mean is the base frame.
         self._com_offset = tuple(p.getDynamicsInfo(self.body, -1, physicsClientId=client)[3])
         self.place(start)
         self._set_dynamics(joints)
         self._wheel_friction = [math.nan, math.nan]
+        self._tyres = [config.tyre.scaled(self.deviation.tyre_stiffness[i]) for i in (0, 1)]
+        # where the tread meets the floor, across it: the two-point Gauss rule of a tread of
+        # even pressure, which gives its scrub moment exactly while no point slides; one point
+        # if the tyre has no width
+        offset = 0.5 * self.actual.tread_width / math.sqrt(3.0)
+        self._tread = (-offset, offset) if offset > 0.0 else (0.0,)
+        self._last_slip = [[(0.0, 0.0)] * len(self._tread) for _ in (0, 1)]  # [m/s] each
+        self._last_force = [[(0.0, 0.0)] * len(self._tread) for _ in (0, 1)]  # point's [N]
+        self._tyre_started = [False, False]
         self.update_floor_friction()
         lag = config.motor_time_constant
         self._lag_share = 1.0 if lag == 0 else -math.expm1(-time_step / lag)
         self._wheel_list = list(self.wheels)
+        self._casters = [joints[name] for name in CASTERS]
         self._target = [0.0, 0.0]  # [rad/s] commanded wheel speeds, motor gains applied
         self._set_speed = [0.0, 0.0]  # [rad/s] the lagged set speeds the motors track
         self.stalled = (False, False)  # a motor that gives no torque (a wheel_stall fault)
@@ -107,7 +125,10 @@ class Robot:
         c = self.client
         try:
             with quiet_output():  # PyBullet prints its URDF parser's complaints itself
-                body = p.loadURDF(str(urdf), [0, 0, 10.0], physicsClientId=c)
+                # the URDF's inertias, not ones PyBullet makes from the collision shapes (a
+                # wheel's sphere gave 1.85e-6 kg m^2 about its axle, not its 2.25e-6)
+                body = p.loadURDF(str(urdf), [0, 0, 10.0], flags=p.URDF_USE_INERTIA_FROM_FILE,
+                                  physicsClientId=c)
         except p.error:
             raise TestbedError(f"{self.config.urdf}: PyBullet cannot load this URDF") from None
         joints = {p.getJointInfo(body, j, physicsClientId=c)[1].decode(): j
@@ -153,6 +174,8 @@ class Robot:
             if shape[2] != p.GEOM_SPHERE:
                 raise TestbedError(f"{self.config.urdf}: wheel collision shapes must be spheres")
             radii.append(float(shape[3][0]))
+        treads = [shape[3][0] for shape in p.getVisualShapeData(self.body, physicsClientId=c)
+                  if shape[1] in self.wheels and shape[2] == p.GEOM_CYLINDER]
         aabb_extent = 0.0
         mass = 0.0
         for link in range(-1, p.getNumJoints(self.body, physicsClientId=c)):
@@ -167,18 +190,29 @@ class Robot:
                              wheel_base=float(np.linalg.norm(left - right)),
                              lidar_offset=(float(lidar[0]), float(lidar[1]), float(lidar[2])),
                              radius=aabb_extent, mass=mass,
-                             com_offset=(float(com[0]), float(com[1])))
+                             com_offset=(float(com[0]), float(com[1])),
+                             tread_width=float(min(treads)) if len(treads) == 2 else 0.0)
 
     def _set_dynamics(self, joints: dict[str, int]) -> None:
-        """The contact settings the model needs. ``maxJointVelocity`` has a call of its own:
-        given it, PyBullet ignores every other argument of the same call."""
+        """The contact and damping settings the model needs. Each ``changeDynamics`` call sets
+        one group: given ``maxJointVelocity``, PyBullet ignores every other argument of the
+        same call. PyBullet damps every link's motion by default (0.04 linear and angular),
+        which braked a freely rolling wheel from 66.7 to 52.4 rad/s in 0.1 s: off, since the
+        model's losses are the motors' and the contacts' own."""
         p = pybullet()
         c = self.client
-        for link in self.wheels:
-            p.changeDynamics(self.body, link, spinningFriction=0.0, rollingFriction=0.0,
-                             restitution=0.0, physicsClientId=c)
+        for link in range(-1, p.getNumJoints(self.body, physicsClientId=c)):
+            p.changeDynamics(self.body, link, linearDamping=0.0, angularDamping=0.0,
+                             jointDamping=0.0, physicsClientId=c)
+        for link in self.wheels:  # the tyres' force is the tyre model's (apply_tyre_forces)
+            p.changeDynamics(self.body, link, lateralFriction=0.0, spinningFriction=0.0,
+                             rollingFriction=0.0, restitution=0.0, physicsClientId=c)
             p.changeDynamics(self.body, link, maxJointVelocity=1000.0, physicsClientId=c)
-        for name in CASTERS:  # ball casters roll freely in every direction
+        # The ball casters roll in every direction: PyBullet's friction off, their rolling
+        # resistance is a force of ours (apply_tyre_forces). Given as PyBullet's Coulomb
+        # friction instead, the sliding casters turned the nominal robot 1.2 degrees left on a
+        # 6 m straight with both wheels spinning alike.
+        for name in CASTERS:
             p.changeDynamics(self.body, joints[name], lateralFriction=0.0,
                              spinningFriction=0.0, rollingFriction=0.0, restitution=0.0,
                              physicsClientId=c)
@@ -189,17 +223,119 @@ class Robot:
                                           physicsClientId=c)
 
     def update_floor_friction(self) -> None:
-        """Give each tyre the friction of the floor beneath it (the floor plane's is 1.0)."""
+        """Note each tyre's friction with the floor beneath it, for the tyre model (PyBullet's
+        own friction at the tyres is off: :meth:`apply_tyre_forces` gives their force)."""
         if not self.world.zones and not math.isnan(self._wheel_friction[0]):
             return
         p = pybullet()
         states = p.getLinkStates(self.body, list(self.wheels), physicsClientId=self.client)
-        for i, (link, state) in enumerate(zip(self.wheels, states, strict=True)):
-            mu = (self.config.wheel_friction * self.deviation.tyre_friction[i]
-                  * self.world.friction_at(state[0][0], state[0][1]))
-            if mu != self._wheel_friction[i]:
-                p.changeDynamics(self.body, link, lateralFriction=mu, physicsClientId=self.client)
-                self._wheel_friction[i] = mu
+        for i, state in enumerate(states):
+            self._wheel_friction[i] = (self.config.wheel_friction
+                                       * self.deviation.tyre_friction[i]
+                                       * self.world.friction_at(state[0][0], state[0][1]))
+
+    def apply_tyre_forces(self, floor: int, dt: float) -> None:
+        """The brush tyre's force on each wheel for the coming step (:mod:`testbed.sim.tyre`):
+        from the wheel's load (the normal force of its contact points with the floor, summed),
+        the slip velocity of its tyre along and across the wheel, and the floor's friction
+        beneath it, solved implicitly with the step. A tyre of width (its visual cylinder's
+        length in the URDF) meets the floor at two points across its tread, each with half the
+        load, so that turning scrubs it."""
+        p = pybullet()
+        c = self.client
+        # computeForwardKinematics: without it the links' velocities are those the last step
+        # began with, one step stale, which biased the slip by O(dt) (5% at 250 Hz)
+        states = p.getLinkStates(self.body, self._wheel_list, computeLinkVelocity=1,
+                                 computeForwardKinematics=1, physicsClientId=c)
+        wl, wc = self._contact_inverse_mass
+        for i, (link, state) in enumerate(zip(self._wheel_list, states, strict=True)):
+            contacts = p.getContactPoints(bodyA=self.body, bodyB=floor, linkIndexA=link,
+                                          physicsClientId=c)
+            load = sum(contact[9] for contact in contacts)
+            (cx, cy, cz) = state[0]
+            radius = self.actual.wheel_radii[i]
+            # the contacts are the last step's: after the robot is lifted or set down
+            # elsewhere (a kidnap) they lie where it was, and give no force
+            if load <= 0.0 or any(math.dist(contact[5], (cx, cy, cz)) > 2.0 * radius
+                                  for contact in contacts):
+                self._tyre_started[i] = False
+                continue
+            share = 1.0 / load
+            px = sum(contact[6][0] * contact[9] for contact in contacts) * share
+            py = sum(contact[6][1] * contact[9] for contact in contacts) * share
+            pz = sum(contact[6][2] * contact[9] for contact in contacts) * share
+            orientation = state[1]
+            (vx, vy, _), (wx, wy, wz) = state[6], state[7]
+            m = p.getMatrixFromQuaternion(orientation)
+            ax, ay = m[1], m[4]  # the wheel's axle (its y axis), on the floor
+            norm = math.hypot(ax, ay) or 1.0
+            ax, ay = ax / norm, ay / norm
+            fx, fy = ay, -ax  # forward: the axle turned a quarter clockwise
+            rolling = vx * fx + vy * fy
+            # the velocity of the tyre's point beneath the axle at its own radius (R straight
+            # down): the wheel's centre's plus its spin's. Not the contact point's, which lies
+            # above it by the contact's penetration, a depth that grows with the step
+            ux, uy = vx - wy * radius, vy + wx * radius
+            point_load = load / len(self._tread)
+            # the whole tread's force at the last step: the points share one wheel
+            f0x = sum(force[0] for force in self._last_force[i])
+            f0y = sum(force[1] for force in self._last_force[i])
+            slips, drifts = [], []
+            for k, offset in enumerate(self._tread):  # along the axle from the tread's middle
+                # the spin about the vertical moves a point off the middle across the wheel
+                kx, ky = ux - wz * ay * offset, uy + wz * ax * offset
+                slip = (kx * fx + ky * fy, kx * ax + ky * ay)
+                # the slip's change over the last step less what the tyre's own force made of
+                # it: what the motor and the rest do, taken to go on over this step. A wheel
+                # whose motor gives no torque has nothing but the tyre to turn it: no drift
+                # along it (extrapolated from a motor that let go, it spun the wheel up)
+                (sx0, sy0) = self._last_slip[i][k]
+                if not self._tyre_started[i]:
+                    drifts.append((0.0, 0.0))
+                else:
+                    drifts.append((0.0 if self.stalled[i] else (slip[0] - sx0) - dt * wl * f0x,
+                                   (slip[1] - sy0) - dt * wc * f0y))
+                slips.append(slip)
+            found = implicit_tread_forces(slips, drifts, rolling, self._wheel_friction[i],
+                                          point_load, self._contact_inverse_mass, dt,
+                                          self._tyres[i])
+            for k, (offset, (along, across)) in enumerate(zip(self._tread, found,
+                                                              strict=True)):
+                self._last_slip[i][k], self._last_force[i][k] = slips[k], (along, across)
+                p.applyExternalForce(self.body, link,
+                                     [along * fx + across * ax, along * fy + across * ay, 0.0],
+                                     [px + offset * ax, py + offset * ay, pz], p.WORLD_FRAME,
+                                     physicsClientId=c)
+            self._tyre_started[i] = True
+        self._resist_casters(floor)
+
+    def _resist_casters(self, floor: int) -> None:
+        """Each ball caster's rolling resistance: ``caster_rolling_resistance`` times its load,
+        against its contact's motion along the floor, eased in below ``CASTER_CREEP_M_S`` so
+        that a caster at rest feels none (explicit, and far too weak to need more: its force per
+        speed is a thousandth of the tyres')."""
+        p = pybullet()
+        c = self.client
+        resistance = self.config.caster_rolling_resistance
+        if resistance == 0.0:
+            return
+        states = p.getLinkStates(self.body, self._casters, computeLinkVelocity=1,
+                                 computeForwardKinematics=1, physicsClientId=c)
+        for link, state in zip(self._casters, states, strict=True):
+            contacts = p.getContactPoints(bodyA=self.body, bodyB=floor, linkIndexA=link,
+                                          physicsClientId=c)
+            load = sum(contact[9] for contact in contacts)
+            if load <= 0.0:
+                continue
+            vx, vy = state[6][0], state[6][1]  # where the robot carries the ball along the floor
+            speed = math.hypot(vx, vy)
+            if speed == 0.0:
+                continue
+            scale = -resistance * load / max(speed, CASTER_CREEP_M_S)
+            point = contacts[0][6]
+            p.applyExternalForce(self.body, link, [scale * vx, scale * vy, 0.0],
+                                 [point[0], point[1], point[2]], p.WORLD_FRAME,
+                                 physicsClientId=c)
 
     def command(self, v_left: float, v_right: float) -> tuple[float, float]:
         """Set the wheels' rim speeds [m/s] (clipped to ``max_wheel_speed_m_s``), as the motor

@@ -84,9 +84,9 @@ def _compound_bodies(client: int, parts: list[_Part]) -> list[int]:
 def build_scene(client: int, world: World) -> SceneBodies:
     """Create the floor, obstacles and landmark poles of ``world`` on ``client``.
 
-    The floor is an infinite plane of friction 1.0: PyBullet multiplies the two friction
-    coefficients of a contact, and the robot sets its wheels' coefficient to the friction of
-    the floor under each wheel (``World.friction_at``), so a contact sees exactly the zone's.
+    The floor is an infinite plane of friction 1.0. PyBullet's friction at the robot's tyres
+    and casters is off: the tyre model gives their force, with the friction of the floor under
+    each tyre (``World.friction_at``) times the tyre's own.
     """
     p = pybullet()
     plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=client)

@@ -49,9 +49,11 @@ class Simulation:
         beneath it and the motors driving."""
         p = pybullet()
         robot = self.robot
+        floor, dt = self.scene.floor, 1.0 / self.scenario.rates.physics_hz
         for _ in range(count):
             robot.update_floor_friction()
             robot.drive_motors()
+            robot.apply_tyre_forces(floor, dt)
             p.stepSimulation(physicsClientId=self.client)
         self.steps += count
 

@@ -1,12 +1,13 @@
 """A slightly different robot in every run, as real robots built to one drawing differ.
 
 :func:`draw_deviation` draws how the robot of one run differs from the nominal one (wheel radii,
-effective wheel base, tyre friction, mass, centre of mass, motor gains) from the run's robot
-stream (:func:`testbed.core.streams.stream`), so that changing a sensor's noise never changes the
-robot. :func:`varied_urdf` writes the per-run copy of the URDF with the geometric and mass
-deviations built in; friction and motor gains are applied by :class:`testbed.sim.robot.Robot` at
-run time. The estimators and the controller keep the nominal values, as the software of a real
-robot keeps the values of its drawing until someone calibrates it.
+effective wheel base, tyre friction and stiffness, mass, centre of mass, motor gains) from the
+run's robot stream (:func:`testbed.core.streams.stream`), so that changing a sensor's noise never
+changes the robot. :func:`varied_urdf` writes the per-run copy of the URDF with the geometric
+and mass deviations built in; the tyres and motor gains are applied by
+:class:`testbed.sim.robot.Robot` at run time. The estimators and the controller keep the nominal
+values, as the software of a real robot keeps the values of its drawing until someone
+calibrates it.
 """
 
 from __future__ import annotations
@@ -24,13 +25,14 @@ CLIP_SD = 3.0  # draws are clipped to this many standard deviations: no robot is
 
 
 def draw_deviation(variation: RobotVariation, rng: np.random.Generator) -> RobotDeviation:
-    """One robot's deviations. Always eleven draws in a fixed order, whatever the standard
-    deviations, so that setting one to zero leaves the others' draws where they were.
+    """One robot's deviations. Always thirteen draws in a fixed order, whatever the standard
+    deviations, so that setting one to zero leaves the others' draws where they were (the
+    tyres' stiffness came last, so the first eleven are the draws they always were).
 
     The two wheels share one radius deviation (``wheel_radius``: wheels of one batch) and add
     each its own (``wheel_mismatch``), which alone turns the robot: on a 5 cm wheel base a
     left-right difference of 0.1% turns it 1.1 degrees a metre."""
-    z = np.clip(rng.standard_normal(11), -CLIP_SD, CLIP_SD)
+    z = np.clip(rng.standard_normal(13), -CLIP_SD, CLIP_SD)
     v = variation
 
     def factor(*terms: tuple[int, float]) -> float:
@@ -44,6 +46,7 @@ def draw_deviation(variation: RobotVariation, rng: np.random.Generator) -> Robot
         mass=factor((6, v.mass)),
         com_offset=(float(v.com_offset * z[7]), float(v.com_offset * z[8])),
         motor_gain=(factor((9, v.motor_gain)), factor((10, v.motor_gain))),
+        tyre_stiffness=(factor((11, v.tyre_stiffness)), factor((12, v.tyre_stiffness))),
     )
 
 
