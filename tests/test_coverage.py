@@ -233,7 +233,7 @@ def test_worlds_check_prints_the_report_and_exits_0_on_a_good_route(make_scenari
     lines = out.splitlines()
     assert lines[0] == "test (world corridor, seed 0): the fixed route"
     assert "route: 5.00 m, 5.0 s at 1 m/s, turning at 79.5 deg/s" in lines[1]
-    assert "a pole in view: in 100% of 20 windows of 1 s (needs >= 65%)" in lines[2]
+    assert "a pole in view: in 100% of 20 windows of 1 s (needs >= 60%)" in lines[2]
     assert "poles seen: 12 of 13" in out  # the first is cut by the edge of the view
     assert "may brush (surface within 0.083 m of the route): none" in out
     assert lines[-1].startswith("ok: ")
@@ -349,4 +349,4 @@ def test_the_help_gives_the_default_limits(capsys):
         main(["worlds", "check", "--help"])
     text = " ".join(capsys.readouterr().out.split())
     assert f"default {MIN_SHARE:g}," in text and f"default {MAX_GAP_S:g}," in text
-    assert CoverageLimits() == CoverageLimits(0.65, 4.0)  # the shipped scenarios' test's
+    assert CoverageLimits() == CoverageLimits(0.6, 4.5)  # the shipped scenarios' test's

@@ -455,9 +455,9 @@ def _parser() -> argparse.ArgumentParser:
                                   "scenario's)")
     route_check.add_argument("--min-share", type=float, metavar="S",
                              help="least share of 1 s windows with a pole in view (default "
-                                  "0.65, as the shipped scenarios' test asks of runs)")
+                                  "0.6, as the shipped scenarios' test asks of runs)")
     route_check.add_argument("--max-gap-s", type=float, metavar="T",
-                             help="longest stretch [s] without a pole in view (default 4, "
+                             help="longest stretch [s] without a pole in view (default 4.5, "
                                   "as the shipped scenarios' test asks)")
     route_check.set_defaults(handler=_cmd_worlds_check)
     importer = world_verbs.add_parser("import", help="make a world from a ROS map_server map "

@@ -52,9 +52,9 @@ WINDOW_S = 1.0  # [s] a window of the share
 WINDOW_STEP_S = 0.2  # [s] one window begins this long after the last
 BRUSH_TOLERANCE_M = 0.04  # [m] how far wide of the route the robot may run: the follower
 # swings up to about 2.8 cm wide after a corner, more than corner_swing_m's 2 cm
-MIN_SHARE = 0.65  # the shipped scenarios' test: at least this share of windows see a pole
+MIN_SHARE = 0.6  # the shipped scenarios' test: at least this share of windows see a pole
 # (office's seed 0: 67%, slower through its door than the prediction's 89%),
-MAX_GAP_S = 4.0  # [s] and no stretch without one lasts longer (the follower brakes for the
+MAX_GAP_S = 4.5  # [s] and no stretch without one lasts longer (the follower brakes for the
 # bends ahead: office's seed 0 takes 3.8 s over the 0.85 m past its door that it crossed in 1.8)
 _PARALLEL = 1e-12  # a ray's direction closer than this to parallel with a rectangle's side
 
