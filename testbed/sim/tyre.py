@@ -1,7 +1,7 @@
 """The tyre-floor force: a brush model of combined slip, solved implicitly with the step.
 
-Pure functions; :class:`testbed.sim.robot.Robot` is to apply the force at each wheel's contact
-point every physics step, with PyBullet's own friction at the tyre off.
+Pure functions; :class:`testbed.sim.robot.Robot` applies the force at each point where a
+wheel's tread meets the floor every physics step, with PyBullet's own friction at the tyre off.
 
 **The model.** The brush model (Pacejka, *Tyre and Vehicle Dynamics*, 3rd ed., section 3.2:
 the isotropic brush with a parabolic pressure distribution) gives a tyre's force from its
@@ -18,8 +18,8 @@ all below the limit and full sliding at it.
 
 **The solve.** Applied explicitly (the force from this step's slip velocity) the stiff small
 slip end is unstable unless ``c dt w < 2``, with ``c = C / v`` the force per slip velocity
-and ``w`` the contact's inverse effective mass (for this robot's wheel about 133 kg^-1, its
-spin inertia dominating): at 250 Hz that bounds C / v below 3.8 N s/m, far below a rubber
+and ``w`` the contact's inverse effective mass (for this robot's wheel about 108 kg^-1, its
+spin inertia dominating): at 250 Hz that bounds C / v below 4.6 N s/m, far below a rubber
 tyre's. Solved implicitly, the force is the one that the slip velocity *after* the step,
 ``v_slip + dt w F``, gives: unconditionally stable, and exact at the end of the step for a
 contact that nothing else pushes.
