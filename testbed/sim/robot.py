@@ -19,8 +19,10 @@ from __future__ import annotations
 
 import math
 import tempfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -245,12 +247,17 @@ class Robot:
         c = self.client
         # computeForwardKinematics: without it the links' velocities are those the last step
         # began with, one step stale, which biased the slip by O(dt) (5% at 250 Hz)
-        states = p.getLinkStates(self.body, self._wheel_list, computeLinkVelocity=1,
-                                 computeForwardKinematics=1, physicsClientId=c)
+        states = p.getLinkStates(self.body, self._wheel_list + self._casters,
+                                 computeLinkVelocity=1, computeForwardKinematics=1,
+                                 physicsClientId=c)
+        # the robot's contacts with the floor, by link: one query for the wheels and casters
+        touching: dict[int, list[Any]] = {}
+        for contact in p.getContactPoints(bodyA=self.body, bodyB=floor, physicsClientId=c):
+            touching.setdefault(contact[3], []).append(contact)
         wl, wc = self._contact_inverse_mass
-        for i, (link, state) in enumerate(zip(self._wheel_list, states, strict=True)):
-            contacts = p.getContactPoints(bodyA=self.body, bodyB=floor, linkIndexA=link,
-                                          physicsClientId=c)
+        wheels = len(self._wheel_list)
+        for i, (link, state) in enumerate(zip(self._wheel_list, states[:wheels], strict=True)):
+            contacts = touching.get(link, [])
             load = sum(contact[9] for contact in contacts)
             (cx, cy, cz) = state[0]
             radius = self.actual.wheel_radii[i]
@@ -307,23 +314,21 @@ class Robot:
                                      [px + offset * ax, py + offset * ay, pz], p.WORLD_FRAME,
                                      physicsClientId=c)
             self._tyre_started[i] = True
-        self._resist_casters(floor)
+        self._resist_casters(states[wheels:], touching)
 
-    def _resist_casters(self, floor: int) -> None:
+    def _resist_casters(self, states: Sequence[Any], touching: dict[int, list[Any]]) -> None:
         """Each ball caster's rolling resistance: ``caster_rolling_resistance`` times its load,
         against its contact's motion along the floor, eased in below ``CASTER_CREEP_M_S`` so
         that a caster at rest feels none (explicit, and far too weak to need more: its force per
-        speed is a thousandth of the tyres')."""
+        speed is a thousandth of the tyres'). ``states`` are the casters' link states with their
+        velocities, ``touching`` the robot's contacts with the floor by link."""
         p = pybullet()
         c = self.client
         resistance = self.config.caster_rolling_resistance
         if resistance == 0.0:
             return
-        states = p.getLinkStates(self.body, self._casters, computeLinkVelocity=1,
-                                 computeForwardKinematics=1, physicsClientId=c)
         for link, state in zip(self._casters, states, strict=True):
-            contacts = p.getContactPoints(bodyA=self.body, bodyB=floor, linkIndexA=link,
-                                          physicsClientId=c)
+            contacts = touching.get(link, [])
             load = sum(contact[9] for contact in contacts)
             if load <= 0.0:
                 continue
