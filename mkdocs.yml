@@ -69,6 +69,7 @@ nav:
       - The robot and its physics: model/robot.md
       - The tyres and the floor: model/tyre.md
       - The filters: model/filters.md
+      - Perception: model/perception.md
       - Calibration: model/calibration.md
       - Planning: model/planning.md
   - Results: results/index.md

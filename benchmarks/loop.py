@@ -16,6 +16,11 @@ line each physics step, the encoders, the monitor's contact queries, the lidar's
 **Python** around them. ``floor`` is stepping plus the other calls over bare: what the loop
 would cost if all of its Python took no time at all.
 
+Two more columns say what perception costs of the loop: **detect**, the scan detector's share
+(finding poles in each scan, with ``detector = "scan"``), and **pair**, the share spent
+pairing detections with the map for every estimator (JCBB or nearest neighbour; with known
+association, the pass-through).
+
 Bare stepping drives the robot slowly straight on, and a step costs more while the robot
 launches, turns and brakes. So one more baseline, **moving**: the loop's own motion replayed
 (every call the loop made that sets the physics' state, each before the step it came before)
@@ -32,9 +37,11 @@ import time
 from pathlib import Path
 
 from testbed.config import resources
+from testbed.loop import estimation
 from testbed.loop.run import ClosedLoop
 from testbed.outputs.recording import RunRecorder
 from testbed.scenario.loading import find_scenario, load_scenario
+from testbed.sensors import lidar
 from testbed.sim.physics import pybullet
 from testbed.sim.simulation import Simulation
 
@@ -109,6 +116,40 @@ def moving_cost(scenario, script: list[tuple[str, tuple, dict]]) -> float:
         return stepping_s
 
 
+class Stopwatch:
+    """A function of a module, replaced by one that adds the seconds spent in it to
+    :attr:`seconds` while the stopwatch is in use (``with``)."""
+
+    def __init__(self, module, name: str) -> None:
+        self.module, self.name, self.seconds = module, name, 0.0
+
+    def __enter__(self) -> Stopwatch:
+        self.original = original = getattr(self.module, self.name)
+
+        def timed(*args, **kwargs):
+            began = time.perf_counter()
+            try:
+                return original(*args, **kwargs)
+            finally:
+                self.seconds += time.perf_counter() - began
+
+        setattr(self.module, self.name, timed)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        setattr(self.module, self.name, self.original)
+
+
+def perception_cost(scenario) -> tuple[float, float]:
+    """Seconds the loop spends in the scan detector and in pairing detections with the map
+    (every estimator's), set-up excluded."""
+    with ClosedLoop(scenario, seed=0) as loop:
+        with Stopwatch(lidar.detection, "detect_poles") as detect, \
+                Stopwatch(estimation, "paired") as pair:
+            loop.run()
+        return detect.seconds, pair.seconds
+
+
 def loop_cost(scenario, record: Path | None = None) -> tuple[float, int]:
     """Seconds in the ticks (replanning excluded), with the recording streamed to ``record``
     when given (its last chunk, paths and summary included), and the physics steps taken."""
@@ -141,12 +182,13 @@ def bare_cost(scenario, steps: int) -> float:
 def main(names: list[str]) -> int:
     print(f"{'scenario':<14} {'steps':>6} {'bare s':>7} {'loop s':>7} {'+rec s':>6} "
           f"{'loop/bare':>9} {'+rec/bare':>9} {'stepping':>8} {'calls':>6} {'Python':>6} "
-          f"{'floor':>5} {'moving':>6} {'loop/moving':>11}")
+          f"{'floor':>5} {'moving':>6} {'loop/moving':>11} {'detect':>6} {'pair':>5}")
     worst_loop = worst_recorded = worst_floor = worst_moving = 0.0
     with tempfile.TemporaryDirectory() as folder:
         for name in names or resources.shipped_names("scenario"):
             scenario = load_scenario(find_scenario(name))
             loops, recordings, bares, steppings, calls, movings = [], [], [], [], [], []
+            detecting, pairing = [], []
             for _ in range(REPEATS):
                 loop_s, steps = loop_cost(scenario)
                 loops.append(loop_s)
@@ -156,6 +198,9 @@ def main(names: list[str]) -> int:
                 steppings.append(stepping_s)
                 calls.append(calls_s)
                 movings.append(moving_cost(scenario, script))
+                detect_s, pair_s = perception_cost(scenario)
+                detecting.append(detect_s)
+                pairing.append(pair_s)
             loop_s, recorded_s = statistics.median(loops), statistics.median(recordings)
             bare_s, moving_s = statistics.median(bares), statistics.median(movings)
             stepping_s, calls_s = statistics.median(steppings), statistics.median(calls)
@@ -169,7 +214,9 @@ def main(names: list[str]) -> int:
             print(f"{name:<14} {steps:>6} {bare_s:>7.3f} {loop_s:>7.3f} {recorded_s:>6.3f} "
                   f"{ratio:>9.2f} {recorded:>9.2f} "
                   + " ".join(f"{share:>{w}.0%}" for share, w in zip(shares, (8, 6, 6), strict=True))
-                  + f" {floor:>5.2f} {moving_s / bare_s:>6.2f} {loop_s / moving_s:>11.2f}")
+                  + f" {floor:>5.2f} {moving_s / bare_s:>6.2f} {loop_s / moving_s:>11.2f}"
+                  f" {statistics.median(detecting) / loop_s:>6.1%}"
+                  f" {statistics.median(pairing) / loop_s:>5.1%}")
     verdict = "ok" if worst_loop <= LOOP_BUDGET else "OVER"
     print(f"\nworst loop / bare: {worst_loop:.2f} (budget {LOOP_BUDGET}: {verdict})")
     verdict = "ok" if worst_recorded <= RECORDING_BUDGET else "OVER"

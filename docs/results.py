@@ -47,12 +47,16 @@ SWEEPS: dict[str, tuple[str, int]] = {
     **{f"{s}_{v}": (f"docs/results/variants/{s}_{v}.toml", 20)
        for s in ("paper", "noise_burst", "slippery") for v in ("per_axis", "weighted_average")},
     "faults": ("faults", 5),
+    "sparse": ("sparse", 20),
+    "clutter": ("clutter", 20),
+    "crowd": ("crowd", 20),
 }
+PERCEPTION = ("sparse", "clutter", "crowd")  # the sweeps with the scan detector
 FILTERS = ("ekf", "ukf", "faukf", "aukf")
 VARIANTS = (("", "paper's (trace DOM, centroid)"), ("_per_axis", '`dom = "per_axis"`'),
             ("_weighted_average", '`defuzzify = "weighted_average"` (eq. 37)'))
 PAGES = (ROOT / "README.md", DOCS / "results" / "index.md", DOCS / "model" / "calibration.md",
-         DOCS / "guides" / "faults.md")
+         DOCS / "guides" / "faults.md", DOCS / "model" / "perception.md")
 MARKER = re.compile(r"(<!-- results: (?P<key>[\w-]+) -->\n)(?P<body>.*?)(<!-- /results -->)",
                     re.DOTALL)
 
@@ -189,6 +193,27 @@ def faults_seed0() -> list[str]:
     return lines
 
 
+def perception_table() -> list[str]:
+    """The scan detector and each filter's pairing on the sweeps that use them, over all
+    their runs: what was detected against the truth, and how each filter paired it."""
+    lines = ["| scenario | detections | of poles | false | poles missed | filter "
+             "| paired right | wrongly | left out | false ones paired | rmse pos [mm] |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for name in PERCEPTION:
+        summary = st.summary_of(_folder(name))
+        p = summary["perception"]
+        for k, filter_name in enumerate(FILTERS):
+            e = summary["estimators"][filter_name]
+            a = e["association"]
+            head = (f"| `{name}` | {p['detections']:,} | {p['true_detections']:,} "
+                    f"| {p['false_detections']:,} | {p['missed']:,} " if k == 0
+                    else "| | | | | ")
+            lines.append(f"{head}| {filter_name} | {a['correct']:,} | {a['wrong']:,} "
+                         f"| {a['missed']:,} | {a['false_accepted']:,} "
+                         f"| {1e3 * e['rmse_pos_mean']:.1f} +/- {1e3 * e['rmse_pos_std']:.1f} |")
+    return lines
+
+
 TABLES: dict[str, Callable[[], list[str]]] = {
     "readme": readme_table,
     "paper": sweep_block("paper"),
@@ -199,6 +224,8 @@ TABLES: dict[str, Callable[[], list[str]]] = {
     "calibrations": calibration_table.table,
     "faults": faults_table,
     "faults-seed0": faults_seed0,
+    "perception": perception_table,
+    **{name: sweep_block(name) for name in PERCEPTION},
 }
 
 

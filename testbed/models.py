@@ -23,6 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 
 Array = NDArray[np.float64]
 TWO_PI = 2.0 * math.pi
+UNIDENTIFIED = -1  # the id of a measurement's item that names no landmark (a scan detection)
 
 
 def wrap_angle(angle: ArrayLike) -> Array:
@@ -191,7 +192,11 @@ class Measurement:
         The noise of each item, as the filters are told it; an adaptive filter starts from
         it and adapts its own copy.
     ids : ndarray (m,) of int
-        Which item each row is (a landmark's id, an anchor's index).
+        Which item each row is (a landmark's id, an anchor's index); :data:`UNIDENTIFIED`
+        for an item the sensor could not name (a pole the scan detector found), whose
+        ``args`` are NaN: the run pairs such items with the map's landmarks for each
+        estimator before its update (:mod:`testbed.estimators.association`), unless the
+        estimator pairs them itself.
     t : float
         [s] the sim time it describes (a scan's start, though it may arrive later).
     """
@@ -205,6 +210,11 @@ class Measurement:
 
     def __len__(self) -> int:
         return len(self.z)
+
+    @property
+    def identified(self) -> bool:
+        """Whether every item names what it is (no :data:`UNIDENTIFIED` among the ids)."""
+        return bool(np.all(self.ids != UNIDENTIFIED))
 
 
 RANGE_BEARING = MeasurementModel("range_bearing", 2, measure, measure_jacobian,

@@ -81,6 +81,31 @@ WORLD_CASES = {
         'friction = 0.3\n', "zones[0].name", "must be 1 to 128 printable characters"),
     "bounds reversed": (lambda w: _replace(w, "max = [2.0, 2.0]", "max = [2.0, -2.0]"),
                         "bounds.max", "must be greater than min"),
+    "unknown furniture": (lambda w: w + '[[furniture]]\nkind = "sofa"\ncenter = [0.5, 0.5]\n',
+                          "furniture[0].kind", "must be one of chair, table"),
+    "furniture leaving the bounds": (
+        lambda w: w + '[[furniture]]\nkind = "table"\ncenter = [1.7, 0.5]\n',
+        "furniture[0].center", "outside the bounds"),
+    "furniture legs that meet": (
+        lambda w: w + '[[furniture]]\nkind = "chair"\ncenter = [0.5, 0.5]\nleg_radius_m = 0.3\n',
+        "furniture[0].leg_radius_m", "would meet"),
+    "furniture of no size": (
+        lambda w: w + '[[furniture]]\nkind = "chair"\ncenter = [0.5, 0.5]\nsize = [0, 0.4]\n',
+        "furniture[0].size[0]", "must be positive"),
+    "person at one spot": (lambda w: w + "[[people]]\nwaypoints = [[0.3, 0.3]]\n",
+                           "people[0].waypoints", "at least two points"),
+    "person walking through a box": (
+        lambda w: w + "[[people]]\nwaypoints = [[1.2, 1.5], [1.8, 1.5]]\n",
+        "people[0].waypoints[1]", "passes within 0.000 m of an obstacle"),
+    "person leaving the bounds": (
+        lambda w: w + "[[people]]\nwaypoints = [[0.3, 0.3], [0.3, 2.5]]\n",
+        "people[0].waypoints[1]", "outside the bounds"),
+    "person walking in place": (
+        lambda w: w + "[[people]]\nwaypoints = [[0.3, 0.3], [0.3, 0.3]]\n",
+        "people[0].waypoints[1]", "must differ from the point before"),
+    "person too fast": (
+        lambda w: w + "[[people]]\nwaypoints = [[0.3, 0.3], [0.3, 0.8]]\nspeed_m_s = 50\n",
+        "people[0].speed_m_s", "at most 5"),
 }
 
 
@@ -146,6 +171,22 @@ SCENARIO_CASES = {
                             "estimators.kinematics.wheel_base_m", "must be at least 0.001"),
     "unknown process noise model": (lambda s: s + '[estimators.process_noise]\nmodel = "slip"\n',
                                     "estimators.process_noise.model", "must be one of"),
+    "known association without names": (
+        lambda s: s + '[lidar]\ndetector = "scan"\n[estimators]\nassociation = "known"\n',
+        "estimators.association", '"known" needs names for the poles'),
+    "one estimator's known association": (
+        lambda s: s + '[lidar]\ndetector = "scan"\n[estimators.ukf]\nassociation = "known"\n',
+        "estimators.ukf.association", '"known" needs names for the poles'),
+    "unknown association": (lambda s: s + '[estimators]\nassociation = "guess"\n',
+                            "estimators.association", "must be one of known, nearest, jcbb"),
+    "unknown detector": (lambda s: s + '[lidar]\ndetector = "eyes"\n', "lidar.detector",
+                         "must be one of oracle, scan"),
+    "pole detector wider than the scan": (
+        lambda s: s + '[lidar]\nrays = 11\n[lidar.pole_detector]\nmin_points = 12\n',
+        "lidar.pole_detector.min_points", "at most 11"),
+    "a scenario's person through a box": (
+        lambda s: s + "[[people]]\nwaypoints = [[1.2, 1.5], [1.8, 1.5]]\n",
+        "people[0].waypoints[1]", "passes within 0.000 m of an obstacle"),
     "unknown fault": (lambda s: s + '[[faults]]\nkind = "gremlins"\nfrom_s = 1\nto_s = 2\n',
                       "faults[0].kind", "must be one of lidar_blackout"),
     "fault that ends before it begins": (

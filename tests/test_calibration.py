@@ -201,6 +201,10 @@ def _calibration_inputs(scenario):
     return (scenario.world, scenario.robot, scenario.rates, scenario.controller, lidar)
 
 
+BORROWED = {"sparse": "clutter"}  # a world too sparse to calibrate in: the robot and lidar's
+# calibration from a world with poles enough (scenarios/sparse.toml says why)
+
+
 def test_each_shipped_scenario_uses_a_calibration_made_for_its_robot_lidar_and_world():
     sources = dict((s.stem, s) for s, _ in calibrate.shipped_calibrations())
     assert sorted(sources) == shipped_names("calibration")
@@ -209,7 +213,11 @@ def test_each_shipped_scenario_uses_a_calibration_made_for_its_robot_lidar_and_w
         named = calibration_named(path)
         assert named in sources, f"{name} names no shipped calibration"
         made_from = load_scenario(sources[named], calibrated=False)
-        assert _calibration_inputs(load_scenario(path)) == _calibration_inputs(made_from), name
+        ours, theirs = _calibration_inputs(load_scenario(path)), _calibration_inputs(made_from)
+        if BORROWED.get(name) == named:  # all but the world
+            assert ours[1:] == theirs[1:], name
+        else:
+            assert ours == theirs, name
 
 
 # Remade in the tests: paper's (the lab route through poles, every fit) and warehouse's (its

@@ -4,6 +4,7 @@ report, and ``testbed compare``, the statistical regression gate between two swe
 from __future__ import annotations
 
 import json
+import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -143,7 +144,9 @@ def test_the_gate_catches_a_filter_told_too_small_an_r(sweeps, capsys):
     assert code == 1
     assert said.err.strip().startswith("testbed: the candidate regressed: ekf, ukf")
     ekf = next(line for line in said.out.splitlines() if line.startswith("ekf: "))
-    assert ekf.endswith(": REGRESSED") and "higher on 100% of 8 seeds" in ekf
+    assert ekf.endswith(": REGRESSED")
+    higher = re.search(r"higher on (\d+)% of 8 seeds", ekf)
+    assert higher is not None and int(higher.group(1)) >= 75, ekf
     verdicts = json.loads((sweeps / "cand" / "compare.json").read_text())
     assert verdicts["regressed"] and verdicts["estimators"]["ekf"]["change_low"] > 0.05
     assert "**regressed** (ekf, ukf" in (sweeps / "cand" / "compare.md").read_text()

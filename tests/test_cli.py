@@ -174,9 +174,10 @@ def test_the_recording_opens_in_its_own_layout(short_run):
 def test_list_names_the_shipped_files_and_every_component(capsys):
     assert main(["list"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert lines[0].startswith("scenarios: faults, noise_burst, office, paper,")
-    assert lines[1] == "worlds: office, paper_room, warehouse"
-    assert lines[2] == "calibrations: faults, office, paper, paper_literal, warehouse"
+    assert lines[0].startswith("scenarios: clutter, crowd, faults, noise_burst, office, paper,")
+    assert lines[1] == "worlds: cafe, office, paper_room, ward, warehouse"
+    assert lines[2] == ("calibrations: clutter, crowd, faults, office, paper, paper_literal, "
+                        "warehouse")
     assert lines[3:] == ["estimators: odometry, ekf, ukf, faukf, aukf",
                          "planners: rrtstar, informed_rrtstar, bitstar, prmstar",
                          "controllers: follower",

@@ -203,9 +203,11 @@ def test_lost_means_no_observation_near_the_estimate_for_four_scans():
     burst = (25 * rng.chisquare(1, 10_000) + rng.chisquare(1, 10_000)) / 2
     assert not any(watchdog.judge_lost(float(v)) for v in burst)
     watchdog = Watchdog(WatchdogConfig())
-    assert [watchdog.judge_lost(v) for v in (900.0, 400.0, 50.0, 200.0)] == [
-        False, False, False, True]  # averaging 387 over four scans
+    assert [watchdog.judge_lost(v) for v in (900.0, 400.0, 150.0, 200.0)] == [
+        False, False, False, True]  # every one of four scans beyond 100
     assert watchdog.lost and not watchdog.judge_lost(1e6)  # once
+    watchdog = Watchdog(WatchdogConfig())  # one scan of nothing but a chair's legs
+    assert not any(watchdog.judge_lost(v) for v in (0.5, 0.1, 0.6, 525.0, 0.4, 900.0, 0.2))
     watchdog.reset()
     assert not watchdog.lost
 

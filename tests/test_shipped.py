@@ -15,6 +15,8 @@ from testbed.scenario.loading import find_scenario, load_scenario
 from .conftest import shipped_run
 from .golden import tiered
 
+SPARSE = "sparse"  # the shipped scenario whose poles are few on purpose
+
 
 @pytest.fixture(params=resources.shipped_names("scenario"))
 def shipped(request):
@@ -42,6 +44,8 @@ def test_landmarks_are_seen_about_once_a_second(shipped):
     seen = np.array([record.t for record in shipped.scans if len(record.observations)])
     windows = window_coverage(seen, float(shipped.times[-1]))  # as `worlds check` predicts it
     assert windows.longest_gap_s <= MAX_GAP_S, windows
+    if shipped.scenario.name == SPARSE:
+        return  # a pole every 1.7 m, on purpose: in view in fewer than MIN_SHARE of its seconds
     assert windows.share >= MIN_SHARE, windows  # ray dropouts and noise lose one now and then
 
 

@@ -15,21 +15,30 @@ calibration, the nominal robot, another key): its ``doc`` says from where.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from testbed.config.registry import DEFAULT_IN_LOOP
 from testbed.config.types import (
+    ASSOCIATIONS,
+    DEFAULT_INITIAL_SIGMA,
     DEFAULT_PHYSICS_HZ,
     DEFAULT_SOLVER_ITERATIONS,
+    DETECTORS,
     FAULT_KINDS,
+    FURNITURE_KINDS,
     GENERATED_KINDS,
     GENERATED_SIZE,
+    JCBB_MAX_NODES,
     MAX_GENERATED_SIZE,
     MIN_GENERATED_SIZE,
     PLUGIN_TIME_LIMIT_S,
     WHEELS,
     LidarConfig,
+    Person,
+    PoleDetectorConfig,
     RobotConfig,
     RobotVariation,
     WatchdogConfig,
@@ -104,6 +113,26 @@ class CylinderKeys:
 
 
 @dataclass(frozen=True, kw_only=True)
+class FurnitureKeys:
+    """``[[furniture]]``: a chair or a table, four round legs and a seat or top above the
+    robot. Its legs are obstacles, and look like poles to the scan detector; they are not
+    landmarks."""
+
+    kind: str = param(choices=FURNITURE_KINDS, doc="chair or table")
+    center: tuple[float, float] = param(doc="[m] inside the bounds")
+    yaw_deg: float = param(0.0, minimum=-360.0, maximum=360.0,
+                           doc="[deg] its x axis from the world's, anticlockwise")
+    size: tuple[float, float] | None = param(
+        None, doc="[m] between the legs' centres along its x and y; default chair 0.42 x "
+                  "0.42, table 1.2 x 0.7")
+    leg_radius_m: float | None = param(None, positive=True, maximum=1.0,
+                                       doc="[m] default chair 0.012, table 0.02")
+    height_m: float | None = param(None, positive=True, maximum=MAX_HEIGHT_M,
+                                   doc="[m] of the seat or top; default chair 0.45, "
+                                       "table 0.74")
+
+
+@dataclass(frozen=True, kw_only=True)
 class LandmarkKeys:
     """``[[landmarks]]``: a pole at a known place, the filters' map. No two overlap, and none
     touches a wall or an obstacle."""
@@ -112,6 +141,35 @@ class LandmarkKeys:
     position: tuple[float, float] = param(doc="[m] its centre, inside the bounds")
     radius: float = param(0.02, positive=True, doc="[m]")
     height: float = param(DEFAULT_HEIGHT, positive=True, maximum=MAX_HEIGHT_M, doc="[m]")
+
+
+_PERSON: dict[str, Any] = {f.name: f.default for f in dataclasses.fields(Person)}  # defaults
+
+
+@dataclass(frozen=True, kw_only=True)
+class PersonKeys:
+    """``[[people]]``: someone walking along waypoints, there and back, in a world file or a
+    scenario (which adds to its world's). Two legs and a body, moved as told (nothing pushes
+    them): they hide poles, look like poles to the scan detector, and stand in the robot's
+    way. A run draws each one's speed and start from its own stream (``people``)."""
+
+    waypoints: tuple[tuple[float, float], ...] = param(doc="[m] at least two, inside the "
+                                                           "bounds")
+    speed_m_s: float = param(1.0, positive=True, maximum=5.0, doc="[m/s] walking speed")
+    speed_variation_pct: float = param(100.0 * _PERSON["speed_variation"], minimum=0.0,
+                                       maximum=50.0,
+                                       doc="[%] a run's speed, its standard deviation")
+    start_s: float = param(0.0, minimum=0.0, maximum=86_400.0,
+                           doc="[s] standing at the first waypoint until then")
+    start_jitter_s: float = param(0.0, minimum=0.0, maximum=86_400.0,
+                                  doc="[s] and a run's draw of up to this much longer")
+    pause_s: float = param(_PERSON["pause_s"], minimum=0.0, maximum=86_400.0,
+                           doc="[s] standing at each end of the walk")
+    loop: bool = param(False, doc="on from the last waypoint to the first, not back")
+    leg_radius_m: float = param(_PERSON["leg_radius"], positive=True, maximum=0.5,
+                                doc="[m] a leg at the lidar's height (an ankle)")
+    name: str | None = param(None, doc="1 to 128 printable characters; default personN, N "
+                                       "its place among the people from 0")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -139,8 +197,10 @@ class WorldKeys:
     walls: tuple[WallKeys, ...] = param((), doc="[[walls]]")
     boxes: tuple[BoxKeys, ...] = param((), doc="[[boxes]]")
     cylinders: tuple[CylinderKeys, ...] = param((), doc="[[cylinders]]")
+    furniture: tuple[FurnitureKeys, ...] = param((), doc="chairs and tables: [[furniture]]")
     landmarks: tuple[LandmarkKeys, ...] = param((), doc="the poles: [[landmarks]]")
     zones: tuple[ZoneKeys, ...] = param((), doc="friction zones: [[zones]]")
+    people: tuple[PersonKeys, ...] = param((), doc="who walks through it: [[people]]")
 
 
 # -- scenario files: the simulation and the robot ---------------------------------------------
@@ -277,6 +337,30 @@ class LandmarkNoiseKeys:
     schedule: tuple[NoiseStepKeys, ...] = param((), doc="later changes, in time order")
 
 
+_POLES = PoleDetectorConfig()
+
+
+@dataclass(frozen=True, kw_only=True)
+class PoleDetectorKeys:
+    """``[lidar.pole_detector]``: what the scan detector takes for a landmark pole
+    (``detector = "scan"``; docs/model/perception.md)."""
+
+    radius_m: float | None = param(None, positive=True, maximum=10.0,
+                                   doc="[m] the poles' radius it looks for; default the "
+                                       "median of the map's poles'")
+    radius_tolerance: float = param(_POLES.radius_tolerance, positive=True, maximum=10.0,
+                                    doc="a segment's fitted radius may differ from radius_m "
+                                        "by this share of it")
+    jump_m: float = param(_POLES.jump, positive=True, maximum=1e3,
+                          doc="[m] a range step between neighbouring rays beyond this splits "
+                              "the scan into segments")
+    min_points: int = param(_POLES.min_points, minimum=2, maximum=16383,
+                            doc="rays a pole's segment has at least")
+    max_residual_m: float = param(_POLES.max_residual, positive=True, maximum=1e3,
+                                  doc="[m] the RMS distance of a segment's points from its "
+                                      "fitted circle, at most")
+
+
 @dataclass(frozen=True, kw_only=True)
 class LidarKeys:
     """``[lidar]``: the ray-cast lidar in front of the robot."""
@@ -300,6 +384,12 @@ class LidarKeys:
                              doc="[s] the observations reach the filters this long after the "
                                  "scan began")
     landmark_noise: LandmarkNoiseKeys | None = param(None, doc="none unless given")
+    detector: str = param(_LIDAR.detector, choices=DETECTORS,
+                          doc="how poles are found in a scan: oracle groups the rays by the "
+                              "body each hit and names the pole; scan finds them from the "
+                              "ranges alone, with no name (docs/model/perception.md)")
+    pole_detector: PoleDetectorKeys = param(PoleDetectorKeys(),
+                                            doc="[lidar.pole_detector]: the scan detector's")
 
     def __post_init__(self) -> None:
         if self.min_hits > self.rays:
@@ -420,7 +510,7 @@ class EstimatorsKeys:
     in_loop: str = param(DEFAULT_IN_LOOP, doc="the one whose estimate the robot drives on; one of "
                                       "run")
     initial_sigma: tuple[float, float, float] = param(
-        (0.01, 0.01, 1.0), doc="[m, m, deg] the start estimate's standard deviations, P0; "
+        DEFAULT_INITIAL_SIGMA, doc="[m, m, deg] the start estimate's standard deviations, P0; "
                                "each positive, x and y at most 1e3, the heading at most 360")
     initial: str = param("draw", choices=("draw", "truth"),
                          doc="draw: every estimator starts at one draw from N(start, P0); "
@@ -449,6 +539,14 @@ class EstimatorsKeys:
                                           doc="[estimators.sigma_points]")
     kinematics: KinematicsKeys = param(KinematicsKeys(), doc="[estimators.kinematics]")
     watchdog: WatchdogKeys = param(WatchdogKeys(), doc="[estimators.watchdog]")
+    association: str | None = param(None, choices=ASSOCIATIONS,
+                                    doc="how every estimator pairs the lidar's detections "
+                                        "with the map's poles: known (the oracle's names), "
+                                        "nearest or jcbb; default known with the oracle "
+                                        "detector, jcbb with the scan detector. "
+                                        "[estimators.NAME] association sets one estimator's")
+    jcbb_max_nodes: int = param(JCBB_MAX_NODES, minimum=1, maximum=10_000_000,
+                                doc="JCBB's bound on its search, in hypotheses visited")
 
 
 # -- scenario files: planning and control -----------------------------------------------------
@@ -476,6 +574,14 @@ class PlannerKeys:
     replan_progress_m: float = param(0.05, minimum=0.0,
                                      doc="[m] (closer: by at least this much)")
     max_replans: int = param(5, minimum=0, doc="a run")
+    stop_for_unmapped: bool | None = param(
+        None, doc="stop while the scan sees something in the way that the map does not have "
+                  "(a person), and plan around it once it has stood there blocked_replan_s; "
+                  "default true if people walk in the world")
+    unmapped_lookahead_m: float = param(0.4, positive=True, maximum=100.0,
+                                        doc="[m] how far along the route ahead it looks")
+    blocked_replan_s: float = param(3.0, positive=True, maximum=86_400.0,
+                                    doc="[s] blocked this long, it plans around what blocks it")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -623,6 +729,7 @@ SCENARIO_TABLES: tuple[tuple[str, type], ...] = (
     ("lidar", LidarKeys),
     ("lidar.landmark_noise", LandmarkNoiseKeys),
     ("lidar.landmark_noise.schedule", NoiseStepKeys),
+    ("lidar.pole_detector", PoleDetectorKeys),
     ("estimators", EstimatorsKeys),
     ("estimators.process_noise", ProcessNoiseKeys),
     ("estimators.sigma_points", SigmaPointsKeys),
@@ -641,6 +748,8 @@ WORLD_TABLES: tuple[tuple[str, type], ...] = (
     ("walls", WallKeys),
     ("boxes", BoxKeys),
     ("cylinders", CylinderKeys),
+    ("furniture", FurnitureKeys),
     ("landmarks", LandmarkKeys),
     ("zones", ZoneKeys),
+    ("people", PersonKeys),
 )

@@ -119,6 +119,65 @@ class Cylinder:
     height: float
 
 
+FURNITURE_KINDS = ("chair", "table")
+# each kind's leg spacing (x, y) [m], leg radius [m] and seat or top height [m] by default
+FURNITURE_DEFAULTS: dict[str, tuple[tuple[float, float], float, float]] = {
+    "chair": ((0.42, 0.42), 0.012, 0.45), "table": ((1.2, 0.7), 0.02, 0.74)}
+FURNITURE_TOP_M = 0.03  # [m] the thickness of a chair's seat or a table's top
+
+
+@dataclass(frozen=True)
+class Furniture:
+    """A chair or a table: four round legs at the corners of a ``size`` rectangle (between the
+    legs' centres) turned by ``yaw``, and a seat or top at ``height``, above the robot and its
+    lidar. The legs are obstacles like any cylinder (the world's :attr:`World.cylinders`
+    hold them); the top is drawn, and is in no one's way."""
+
+    kind: str  # one of FURNITURE_KINDS
+    center: tuple[float, float]  # [m]
+    yaw: float  # [rad]
+    size: tuple[float, float]  # [m] between the legs' centres, along its x and y
+    leg_radius: float  # [m]
+    height: float  # [m] of the seat or top
+
+    def legs(self) -> tuple[Cylinder, ...]:
+        """Its four legs, as cylinders up to the top."""
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        legs = []
+        for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+            dx, dy = sx * self.size[0] / 2, sy * self.size[1] / 2
+            legs.append(Cylinder((self.center[0] + c * dx - s * dy,
+                                  self.center[1] + s * dx + c * dy), self.leg_radius,
+                                 self.height))
+        return tuple(legs)
+
+
+@dataclass(frozen=True)
+class Person:
+    """Someone walking through the world (:mod:`testbed.sim.people`): two legs and a body,
+    moved along ``waypoints`` at ``speed``, there and back (or round, with ``loop``), resting
+    ``pause_s`` at each end. Each run draws the walking speed (``speed_variation``, relative
+    standard deviation) and when the walk begins (``start_s`` plus up to ``start_jitter_s``)
+    from the run's people stream."""
+
+    name: str
+    waypoints: tuple[tuple[float, float], ...]  # [m] at least two
+    speed: float  # [m/s]
+    speed_variation: float = 0.1  # relative standard deviation of a run's walking speed
+    start_s: float = 0.0  # [s] standing at the first waypoint until then
+    start_jitter_s: float = 0.0  # [s] and a run's draw of up to this much longer
+    pause_s: float = 1.0  # [s] standing at each end of the walk
+    loop: bool = False  # from the last waypoint on to the first, not back along the way
+    leg_radius: float = 0.03  # [m] at the lidar's height (an ankle)
+    height: float = 1.7  # [m]
+    hip_half_width: float = 0.09  # [m] a leg's centre from the path's centre line
+
+    @property
+    def half_width(self) -> float:
+        """[m] from the path's centre line to the outside of a leg."""
+        return self.hip_half_width + self.leg_radius
+
+
 @dataclass(frozen=True)
 class Landmark:
     """A pole at a known place with a unique id: the lidar sees it, and so do the filters."""
@@ -159,6 +218,8 @@ class World:
     landmarks: tuple[Landmark, ...]
     zones: tuple[FrictionZone, ...]
     source_map: Path | None = None  # the map_server YAML it was imported from, if any
+    furniture: tuple[Furniture, ...] = ()  # chairs and tables (their legs among the cylinders)
+    people: tuple[Person, ...] = ()  # who walks through it (a scenario may add more)
 
     def friction_at(self, x: float, y: float) -> float:
         """The floor's friction coefficient at a point."""
@@ -289,6 +350,21 @@ class NoiseStep:
     bearing_sigma: float  # [rad]
 
 
+DETECTORS = ("oracle", "scan")  # how the lidar's observations are made (testbed.sensors.lidar)
+
+
+@dataclass(frozen=True)
+class PoleDetectorConfig:
+    """What the scan detector (:mod:`testbed.sensors.detection`) takes for a landmark pole
+    (``[lidar.pole_detector]``; why these defaults: its ``DetectorConfig``)."""
+
+    radius: float | None = None  # [m] the poles' radius it looks for; None: the map's poles'
+    radius_tolerance: float = 0.2  # a fitted radius may differ from it by this share of it
+    jump: float = 0.05  # [m] a range step between neighbouring rays beyond this splits the scan
+    min_points: int = 2  # rays a pole's segment has at least
+    max_residual: float = 0.02  # [m] RMS distance of the segment's points from the fitted circle
+
+
 @dataclass(frozen=True)
 class LidarConfig:
     fov: float  # [rad] full field of view, centred on the robot's heading
@@ -301,6 +377,8 @@ class LidarConfig:
     min_hits: int = 2  # rays that must hit a pole for it to be reported
     scan_time: float = 0.0  # [s] the rays are taken over this time, first to last; 0: at once
     latency: float = 0.0  # [s] observations reach the estimators this long after the scan
+    detector: str = "oracle"  # one of DETECTORS: "oracle" groups the rays by the body they hit
+    pole_detector: PoleDetectorConfig = PoleDetectorConfig()  # the "scan" detector's settings
 
     def landmark_noise_at(self, t: float) -> NoiseStep:
         """The per-landmark noise in force at sim time ``t`` [s]."""
@@ -394,6 +472,11 @@ class WatchdogConfig:
     resume_sigma: float = math.radians(2.0)  # standard deviations are within these [m, rad]
 
 
+DEFAULT_INITIAL_SIGMA = (0.01, 0.01, 1.0)  # [m, m, deg] the start estimate's sd, unless told
+ASSOCIATIONS = ("known", "nearest", "jcbb")  # how detections are paired with the map's poles
+JCBB_MAX_NODES = 2000  # JCBB's bound on its search, in hypotheses visited
+
+
 @dataclass(frozen=True)
 class EstimatorsConfig:
     """What every estimator of a run shares, and which ones run."""
@@ -412,6 +495,12 @@ class EstimatorsConfig:
     bearing_bias: float = 0.0  # [rad] and its bearing bias
     calibration: Path | None = None  # the calibration file these came from, if any
     watchdog: WatchdogConfig = WatchdogConfig()
+    association: tuple[tuple[str, str], ...] = ()  # (estimator, one of ASSOCIATIONS); else known
+    jcbb_max_nodes: int = JCBB_MAX_NODES  # JCBB's bound on its search
+
+    def association_of(self, name: str) -> str:
+        """How the estimator ``name`` pairs the lidar's detections with the map's poles."""
+        return dict(self.association).get(name, "known")
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -549,6 +638,9 @@ class ReplanConfig:
     stall_s: float = 6.0  # [s] or when the robot has come no closer to the goal for this long
     progress: float = 0.05  # [m] "closer" means closer by at least this much
     max_replans: int = 5
+    stop_for_unmapped: bool = False  # stop for what the scan sees in the way, off the map
+    lookahead: float = 0.4  # [m] how far along the route ahead it looks
+    blocked_s: float = 3.0  # [s] blocked this long, it plans around what blocks it
 
 
 @dataclass(frozen=True)

@@ -192,6 +192,15 @@ class WaypointFollower:
         half = 0.5 * self.w * self.wheel_base
         return self.v - half, self.v + half
 
+    def brake(self) -> tuple[float, float]:
+        """The wheel rim speeds for the next tick of stopping where it is, as hard as it
+        may brake and stop turning (something stands in its way); its route stays."""
+        step = self.params.max_accel_m_s2 * self.dt
+        self.v -= min(max(self.v, -step), step)  # towards 0 by at most one tick's braking
+        self.w -= min(max(self.w, -self.max_turn_accel * self.dt), self.max_turn_accel * self.dt)
+        half = 0.5 * self.w * self.wheel_base
+        return self.v - half, self.v + half
+
     def remaining(self) -> Array:
         """The rest of the route [m], from the last waypoint passed on: (k >= 2, 2)."""
         return np.array([self.previous, *self.route[self.index:]])

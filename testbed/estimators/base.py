@@ -137,6 +137,12 @@ class Estimator(Protocol):
         ``mean``) and in a sweep. Values that are not finite are left out.
     colour : (r, g, b)
         Its colour in the recording, 0-255; default: one handed out.
+    associates : bool
+        True if it pairs the lidar's detections with its map itself. Otherwise the run pairs
+        them for it, from its ``x``, ``P`` and ``R``, as ``[estimators] association`` says
+        (:mod:`testbed.estimators.association`), and its :meth:`update` gets only the paired
+        ones, each naming its landmark. With it, a scan detector's measurement reaches it as
+        it came: ids :data:`~testbed.models.UNIDENTIFIED` and NaN landmark positions.
     """
 
     x: Array

@@ -39,7 +39,7 @@ def _read(kind: type, data: Any, where: str) -> Any:
     if not isinstance(data, dict):
         raise ResultsFormatError(f"{where}: must be a table, not {type(data).__name__}")
     nested: dict[str, Any] = getattr(kind, "nested", {})
-    values = {}
+    values: dict[str, Any] = {}
     for f in dataclasses.fields(kind):
         if f.name not in data:
             if f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING:
@@ -47,6 +47,9 @@ def _read(kind: type, data: Any, where: str) -> Any:
             raise ResultsFormatError(f"{where}: has no field {f.name!r}")
         value = data[f.name]
         inner = nested.get(f.name)
+        if inner is not None and value is None and f.default is None:  # an optional table
+            values[f.name] = None
+            continue
         if inner is None:
             value = _leaf(value, _hints(kind)[f.name], f"{where}.{f.name}")
         else:
@@ -119,6 +122,35 @@ class DiagnosticSummary:
 
 
 @dataclass(frozen=True)
+class AssociationSummary:
+    """How an estimator paired the lidar's detections with the map over a run (or a sweep's
+    runs together), judged against the truth the simulator knows: a detection of a pole
+    paired with that pole is ``correct``, with another ``wrong``, with none ``missed``; a
+    false detection paired with a pole is ``false_accepted``."""
+
+    method: str  # known, nearest or jcbb ([estimators] association)
+    correct: int
+    wrong: int
+    missed: int
+    false_accepted: int
+    capped: int = 0  # scans whose search stopped at its bound (jcbb_max_nodes)
+
+
+@dataclass(frozen=True)
+class PerceptionSummary:
+    """What the lidar's detector found over a run (or a sweep's runs together), judged
+    against the truth: detections of a landmark pole (``true_detections``) and of anything
+    else (``false_detections``: a chair's leg, a box's corner, a fault's false return), and
+    the poles wholly in view of a scan that it did not report (``missed``)."""
+
+    detector: str  # oracle or scan ([lidar] detector)
+    detections: int
+    true_detections: int
+    missed: int
+    false_detections: int
+
+
+@dataclass(frozen=True)
 class EstimatorSummary:
     rmse_x: float  # [m]
     rmse_y: float  # [m]
@@ -140,8 +172,11 @@ class EstimatorSummary:
     rpe_rot_rad: float | None = None  # [rad]  (metrics.rpe_rmse; None: under 1 m)
     nis_mean: float | None = None  # its innovations' NIS per degree of freedom (1 if consistent)
     nis_in_bounds: float | None = None  # share of them inside their chi-square 95% interval
+    association: AssociationSummary | None = None  # None: it paired the detections itself
 
-    nested: ClassVar[dict[str, tuple[type, bool]]] = {"diagnostics": (DiagnosticSummary, True)}
+    nested: ClassVar[dict[str, tuple[type, bool]]] = {"diagnostics": (DiagnosticSummary, True),
+                                                      "association": (AssociationSummary,
+                                                                      False)}
 
 
 @dataclass(frozen=True)
@@ -219,7 +254,8 @@ class RunSummary:
     distance_m: float  # [m] driven (true)
     goal_reached: bool  # stopped at the goal by its estimate and truly within the tolerance
     goal_distance_m: float  # [m] true distance from the goal at the end
-    collisions: int  # times the robot came into contact with a wall, obstacle or pole
+    collisions: int  # times the robot came into contact with a wall, obstacle or pole (not a
+    # person: people_collisions)
     max_tilt_deg: float
     estimator_in_loop: str
     lidar: LidarSummary
@@ -239,8 +275,11 @@ class RunSummary:
     spl: float | None = None  # success weighted by path length: optimal / max(driven, optimal)
     path_jerk: float = 0.0  # [m^2/s^5] integrated squared jerk of the true path
     path_curvature: float = 0.0  # [1/m] mean absolute curvature of the true path
+    perception: PerceptionSummary | None = None  # the lidar's detector against the truth
+    people_collisions: int = 0  # times the robot came into contact with a person
 
     nested: ClassVar[dict[str, tuple[type, bool | str]]] = {
+        "perception": (PerceptionSummary, False),
         "lidar": (LidarSummary, False), "estimators": (EstimatorSummary, True),
         "robot": (RobotSummary, False), "faults": (FaultSummary, "list"),
         "relocalisations": (RelocalisationSummary, "list")}
@@ -294,6 +333,10 @@ class SweepEstimatorSummary:
     rpe_rot_rad_mean: float | None = None  # [rad]
     nis_mean: float | None = None  # the runs' NIS per degree of freedom, averaged
     nis_in_bounds: float | None = None  # the runs' shares inside the 95% interval, averaged
+    association: AssociationSummary | None = None  # the runs' pairings together
+
+    nested: ClassVar[dict[str, tuple[type, bool]]] = {"association": (AssociationSummary,
+                                                                      False)}
 
 
 @dataclass(frozen=True)
@@ -314,14 +357,17 @@ class SweepSummary:
     comparisons: dict[str, Comparison] = field(default_factory=dict)  # "a_vs_b"
     goal_rate: float | None = None
     collisions: int = 0
+    people_collisions: int = 0
     time_to_goal_mean_s: float | None = None
     optimal_path_m: float | None = None  # [m] the runs' mean (one world: all the same)
     spl_mean: float | None = None
     path_jerk_mean: float | None = None  # [m^2/s^5]
     path_curvature_mean: float | None = None  # [1/m]
     min_clearance_m: float | None = None  # [m] the least over the runs
+    perception: PerceptionSummary | None = None  # the runs' detections together
 
     nested: ClassVar[dict[str, tuple[type, bool | str]]] = {
+        "perception": (PerceptionSummary, False),
         "failed": (FailedRun, "list"), "estimators": (SweepEstimatorSummary, True),
         "comparisons": (Comparison, True)}
 

@@ -60,6 +60,7 @@ from testbed import __version__
 from testbed.config import resources
 from testbed.config.registry import ESTIMATORS, REFERENCE_FILTER
 from testbed.config.types import (
+    DEFAULT_INITIAL_SIGMA,
     DEFAULT_PROCESS_NOISE,
     ComponentSpec,
     FollowerParams,
@@ -79,6 +80,7 @@ from testbed.planning.base import plan_seed
 from testbed.scenario.calibration_file import calibration_text
 from testbed.scenario.loading import calibration_named, load_scenario
 from testbed.sensors.base import Reading
+from testbed.sensors.lidar import ScanRecord
 from testbed.sim.simulation import Simulation
 
 Array = NDArray[np.float64]
@@ -107,10 +109,11 @@ class Drive:
 
 
 def _open_floor(world: World, friction: float) -> World:
+    """An empty floor of ``friction``: nothing on it, no one walking across it."""
     return dataclasses.replace(
         world, name=f"{world.name}_floor", description=f"an open floor of friction {friction:g}",
         bounds_min=(0.0, 0.0), bounds_max=(FLOOR_SIZE, FLOOR_SIZE), floor_friction=friction,
-        walls=(), boxes=(), cylinders=(), landmarks=(), zones=())
+        walls=(), boxes=(), cylinders=(), landmarks=(), zones=(), furniture=(), people=())
 
 
 def _with_accel(scenario: Scenario, share: float) -> Scenario:
@@ -154,11 +157,13 @@ def lab_route(scenario: Scenario, robot_radius: float) -> Waypoints:
 
 def calibration_routes(scenario: Scenario, waypoints: Waypoints) -> dict[str, Scenario]:
     """The routes a calibration drives, by name, each a scenario steered by the truth with dead
-    reckoning alone running: the nominal robot's encoders, the lidar without a noise schedule.
+    reckoning alone running: the nominal robot's encoders, the lidar without a noise schedule,
+    the world without its people (the lab is cleared for it).
     ``waypoints``: the :func:`lab_route` through the scenario's world."""
     first = scenario.lidar.landmark_noise[0]
-    base = odometry_in_loop(dataclasses.replace(  # the sensors as they usually are: no faults
-        scenario, lidar=dataclasses.replace(scenario.lidar, landmark_noise=(first,)), faults=()))
+    base = odometry_in_loop(dataclasses.replace(  # the sensors as they usually are: no faults,
+        scenario, lidar=dataclasses.replace(scenario.lidar, landmark_noise=(first,)), faults=(),
+        world=dataclasses.replace(scenario.world, people=())))  # and no one walking through
     routes = {"route": dataclasses.replace(base, waypoints=waypoints)}
     c, lo, hi = FLOOR_SIZE / 2, (FLOOR_SIZE - SQUARE_SIDE) / 2, (FLOOR_SIZE + SQUARE_SIDE) / 2
     for mu in (scenario.robot.assumed_floor_friction,):  # the lab's floor, as the robot's
@@ -189,7 +194,10 @@ def _drive(scenario_path: str, waypoints: Waypoints, route: str, seed: int) -> D
     errors, ranges, arrived = [], [], []
     for reading in result.readings.get("lidar", []):
         measurement = reading.measurement
-        if measurement is None or len(measurement) == 0:
+        if measurement is None:
+            continue
+        measurement = labelled_by_truth(measurement, reading.raw, positions, index)
+        if len(measurement) == 0:
             continue
         arrived.append((round((measurement.t + scenario.lidar.latency) / dt), measurement))
         at = truth[min(round(measurement.t / dt), len(truth) - 1)]
@@ -200,6 +208,20 @@ def _drive(scenario_path: str, waypoints: Waypoints, route: str, seed: int) -> D
     return Drive(route, seed, truth, result.encoders, friction,
                  np.concatenate(errors) if errors else np.zeros((0, 2)),
                  np.concatenate(ranges) if ranges else np.zeros(0), tuple(arrived))
+
+
+def labelled_by_truth(measurement: Measurement, record: ScanRecord, positions: Array,
+                      index: dict[int, int]) -> Measurement:
+    """A scan's measurement as the lab knows it: each detection named by the pole it truly
+    is (the scan detector names none), a false one left out. The calibration measures the
+    detector's errors on true detections; what its false ones cost is the association's."""
+    truth = record.observations.true_ids
+    if np.array_equal(truth, measurement.ids) and bool(np.all(truth >= 0)):
+        return measurement
+    keep = truth >= 0
+    at = positions[[index[int(i)] for i in truth[keep]]].reshape(-1, 2)
+    return Measurement(measurement.model, measurement.z[keep], at, measurement.R,
+                       truth[keep].astype(np.int64), measurement.t)
 
 
 def _drive_task(task: tuple[str, Waypoints, str, int]) -> Drive:
@@ -358,6 +380,8 @@ def fit_slip(errors: Array, basis: Array) -> tuple[Array, float]:
 
 
 TUNING_ESTIMATOR = REFERENCE_FILTER  # the slip model's scales are set on this filter
+LAB_INITIAL_SIGMA = (DEFAULT_INITIAL_SIGMA[0], DEFAULT_INITIAL_SIGMA[1],
+                     math.radians(DEFAULT_INITIAL_SIGMA[2]))  # [m, m, rad] the widest it replays
 SCALE_RANGE = (0.01, 1e4)  # the scales on Q are searched within this range
 
 
@@ -367,11 +391,16 @@ def replay_nees(scenario: Scenario, drives: Sequence[Drive], scales: Array, R: A
     calibration would tell the estimators (kinematics ``scales`` [left radius, right radius,
     wheel base], R, the lidar's ``bias``, the process noise), from a draw from P0 about the
     true start as a run's estimators start: its mean position and pose NEES over every tick of
-    them."""
+    them. P0 is the scenario's, but no wider than the default (1 cm, 1 deg): the lab knows
+    where its robot starts, and a scenario that starts it 5 degrees uncertain (``sparse``)
+    must not have its first, nonlinear updates taken for slip and Q scaled up for them."""
     found = ESTIMATORS.resolve(TUNING_ESTIMATOR, None, scenario.path.parent)
     spec = ComponentSpec(TUNING_ESTIMATOR, found.factory, None, found.source)
+    lab_start = tuple(min(given, default) for given, default in zip(
+        scenario.estimators.initial_sigma, LAB_INITIAL_SIGMA, strict=True))
     config = dataclasses.replace(scenario.estimators, run=(spec,), in_loop=TUNING_ESTIMATOR,
-                                 process_noise=noise, initial="draw")
+                                 process_noise=noise, initial="draw",
+                                 initial_sigma=(lab_start[0], lab_start[1], lab_start[2]))
     dt = 1.0 / scenario.rates.control_hz
     position, pose = [], []
     for drive in drives:

@@ -42,8 +42,10 @@ from testbed.core.network import unreachable
 from testbed.core.processes import end_with_parent
 from testbed.evaluation.metrics import nees
 from testbed.evaluation.summary import (
+    AssociationSummary,
     Comparison,
     FailedRun,
+    PerceptionSummary,
     ResultsFormatError,
     RunSummary,
     SweepEstimatorSummary,
@@ -412,6 +414,7 @@ def summarize(out: Path, seeds: list[int]) -> SweepSummary:
         stats["diagnostics"] = {key: float(np.mean([e.diagnostics[key].mean for e in rows
                                                     if key in e.diagnostics]))
                                 for key in keys}
+        stats["association"] = _pairings_together([e.association for e in rows])
         estimators[name] = SweepEstimatorSummary(**stats)
     ours = results[0].estimator_in_loop
     comparisons = {f"{ours}_vs_{other}": compare(ours, other, results)
@@ -423,12 +426,36 @@ def summarize(out: Path, seeds: list[int]) -> SweepSummary:
         estimators=estimators, comparisons=comparisons,
         goal_rate=float(np.mean([r.goal_reached for r in results])),
         collisions=int(sum(r.collisions for r in results)),
+        people_collisions=int(sum(r.people_collisions for r in results)),
         time_to_goal_mean_s=float(np.mean(arrived)) if arrived else None,
         optimal_path_m=_mean_of_known([r.optimal_path_m for r in results]),
         spl_mean=_mean_of_known([r.spl for r in results]),
         path_jerk_mean=float(np.mean([r.path_jerk for r in results])),
         path_curvature_mean=float(np.mean([r.path_curvature for r in results])),
-        min_clearance_m=float(min(r.min_clearance_m for r in results)))
+        min_clearance_m=float(min(r.min_clearance_m for r in results)),
+        perception=_perception_together([r.perception for r in results]))
+
+
+def _perception_together(runs: list[PerceptionSummary | None]) -> PerceptionSummary | None:
+    """The runs' perception counts added up (None if a run has none: results of an older
+    testbed)."""
+    if not runs or any(run is None for run in runs):
+        return None
+    known = [run for run in runs if run is not None]
+    return PerceptionSummary(known[0].detector,
+                             *(sum(getattr(run, key) for run in known)
+                               for key in ("detections", "true_detections", "missed",
+                                           "false_detections")))
+
+
+def _pairings_together(runs: list[AssociationSummary | None]) -> AssociationSummary | None:
+    """One estimator's association counts over the runs added up (None if a run has none)."""
+    if not runs or any(run is None for run in runs):
+        return None
+    known = [run for run in runs if run is not None]
+    counts = {key: sum(getattr(run, key) for run in known)
+              for key in ("correct", "wrong", "missed", "false_accepted", "capped")}
+    return AssociationSummary(known[0].method, **counts)
 
 
 def _mean_of_known(values: list[float | None]) -> float | None:

@@ -47,8 +47,11 @@ class Actuation:
         self.solid = sim.scene.solid
         self.substeps = sim.scenario.rates.substeps
         self.collisions = 0  # times the robot came into contact with something solid
+        self.people = sim.crowd.solid
+        self.people_collisions = 0  # and with a person
         self.max_tilt = 0.0  # [rad]
         self._touching = False
+        self._bumped = False
         faults = sim.scenario.faults
         self._stalls = tuple(f for f in faults if f.kind == "wheel_stall")
         self._kidnaps = sorted(((i, f) for i, f in enumerate(faults) if f.kind == "kidnap"),
@@ -56,14 +59,19 @@ class Actuation:
         self.kidnaps: list[Kidnap] = []
 
     def monitor(self) -> TruthSample:
-        """The truth now; counts a new contact with a wall, obstacle or pole as a collision."""
+        """The truth now; counts a new contact with a wall, obstacle or pole as a collision, and
+        one with a person apart."""
         position, orientation, up = self.robot.base_state()
         x, y, z = position
         sample = TruthSample(np.array([x, y, yaw_from_quaternion(orientation)]),
                              np.array([x, y, z, *orientation]), self.robot.wheel_speeds())
-        touching = self.robot.touching(self.solid)
+        touched = self.robot.touched()
+        touching = not touched.isdisjoint(self.solid)
         self.collisions += int(touching and not self._touching)
         self._touching = touching
+        bumped = not touched.isdisjoint(self.people)
+        self.people_collisions += int(bumped and not self._bumped)
+        self._bumped = bumped
         self.max_tilt = max(self.max_tilt, tilt_angle(up))
         return sample
 

@@ -21,6 +21,7 @@ from testbed.config import registry
 from testbed.config.types import ComponentSpec, EstimatorsConfig, ProcessNoiseConfig, WatchdogConfig
 from testbed.core.errors import ConfigError
 from testbed.core.streams import stream
+from testbed.estimators import association
 from testbed.estimators.base import Estimator, EstimatorSetup
 from testbed.estimators.common import (
     Friction,
@@ -29,12 +30,69 @@ from testbed.estimators.common import (
     SpeedTurnNoise,
     WheelNoise,
     friction_unknown,
+    gate_threshold,
     process_covariance,
 )
 from testbed.loop.watchdog import Relocaliser, Watchdog, best_prior_nis
+from testbed.models import RANGE_BEARING, UNIDENTIFIED, Measurement
 from testbed.sensors.base import Reading
 
 Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class LandmarkMap:
+    """The landmark poles as the robot's map has them: what detections are paired with."""
+
+    ids: NDArray[np.int64]  # (n,)
+    xy: Array  # (n, 2) [m]
+
+    @classmethod
+    def of(cls, landmarks: Any) -> LandmarkMap:
+        """The map of a world's ``landmarks`` (each with an ``id`` and a ``position``)."""
+        return cls(np.array([m.id for m in landmarks], dtype=np.int64),
+                   np.array([m.position for m in landmarks], dtype=float).reshape(-1, 2))
+
+
+@dataclass(frozen=True)
+class Pairing:
+    """How one estimator paired one scan's detections with the map."""
+
+    t: float  # [s] the scan's time
+    ids: NDArray[np.int64]  # (m,) the landmark id each detection was paired with, or
+    # UNIDENTIFIED: left out
+    nodes: int = 0  # hypotheses the search visited
+    capped: bool = False  # it stopped at its bound
+
+
+def paired(measurement: Measurement, method: str, x: Array, P: Array, R: Array,
+           landmarks: LandmarkMap, gate_probability: float | None,
+           max_nodes: int) -> tuple[Measurement, Pairing]:
+    """A range-bearing measurement with its items paired with the map's landmarks by
+    ``method`` (``[estimators] association``; :mod:`testbed.estimators.association`) from the
+    estimate ``x``, ``P`` and the per-item noise ``R`` the estimator believes in: the items
+    paired, each with its landmark's id and position, and how each item was paired. With
+    ``"known"``, the items keep the names the sensor gave them."""
+    if method == "known":
+        return measurement, Pairing(measurement.t, measurement.ids)
+    m = len(measurement)
+    if m == 0 or len(landmarks.ids) == 0:
+        return (Measurement(measurement.model, measurement.z[:0], measurement.args[:0].reshape(
+                    0, 2), measurement.R, measurement.ids[:0], measurement.t),
+                Pairing(measurement.t, np.full(m, UNIDENTIFIED, dtype=np.int64)))
+    if method == "nearest":
+        found = association.nearest(measurement.z, x, P, landmarks.xy, R,
+                                    gate_threshold(gate_probability, 2))
+    else:
+        found = association.jcbb(measurement.z, x, P, landmarks.xy, R,
+                                 1.0 if gate_probability is None else gate_probability,
+                                 max_nodes)
+    keep = found.landmark >= 0
+    ids = np.where(keep, landmarks.ids[np.maximum(found.landmark, 0)], UNIDENTIFIED)
+    used = Measurement(measurement.model, measurement.z[keep],
+                       landmarks.xy[found.landmark[keep]], measurement.R, ids[keep],
+                       measurement.t)
+    return used, Pairing(measurement.t, ids.astype(np.int64), found.nodes, found.capped)
 
 
 def input_noise(config: ProcessNoiseConfig, wheel_base: float, dt: float) -> InputNoise:
@@ -183,14 +241,33 @@ class Estimation:
     def __init__(self, estimators: dict[str, Estimator], in_loop: str,
                  watchdog: WatchdogConfig | None = None,
                  relocaliser: Relocaliser | None = None,
-                 plugins: frozenset[str] = frozenset()) -> None:
+                 plugins: frozenset[str] = frozenset(),
+                 landmarks: LandmarkMap | None = None,
+                 associations: Mapping[str, str] | None = None,
+                 gate_probability: float | None = 0.999,
+                 max_nodes: int = association.DEFAULT_MAX_NODES) -> None:
         """``plugins``: the names of the estimators whose state is checked after every step
-        (:func:`state_problem`): a plug-in's, which the testbed does not vouch for."""
+        (:func:`state_problem`): a plug-in's, which the testbed does not vouch for.
+        ``associations``: how each estimator pairs the lidar's detections with the map
+        ``landmarks`` (default ``"known"``: by the names the sensor gives), with the gate
+        ``gate_probability`` and JCBB's bound ``max_nodes``. An estimator with a true
+        ``associates`` attribute is given the detections as they are, to pair itself."""
         self.estimators = estimators
         self.plugins = plugins
         self.in_loop = estimators[in_loop]
         self.in_loop_name = in_loop
         self.cpu = {name: 0.0 for name in estimators}  # [s] process time in each
+        self.landmarks = landmarks if landmarks is not None else LandmarkMap(
+            np.zeros(0, dtype=np.int64), np.zeros((0, 2)))
+        given = dict(associations or {})
+        self.associations = {name: ("own" if getattr(estimator, "associates", False) is True
+                                    else given.get(name, "known"))
+                             for name, estimator in estimators.items()}
+        self.gate_probability = gate_probability
+        self.max_nodes = max_nodes
+        # each lidar scan's pairing, per estimator that the run pairs for (not "own")
+        self.pairings: dict[str, list[Pairing]] = {
+            name: [] for name, method in self.associations.items() if method != "own"}
         self.diagnostics: dict[str, dict[str, DiagnosticSeries]] = {n: {} for n in estimators}
         config = watchdog if watchdog is not None else WatchdogConfig()
         self.watchdogs = {name: Watchdog(config) for name in estimators}
@@ -198,6 +275,9 @@ class Estimation:
         self.relocalisations: list[Relocalisation] = []
         self._resume = (config.resume_sigma_m**2, config.resume_sigma**2)
         self._settling = False  # set again, and not yet sure enough of itself to drive on
+        # the robot has moved since the last scan judged lost or not: scans taken standing
+        # still (waiting for a person) see the same thing again and are not judged anew
+        self._moved = True
 
     @property
     def holding_since(self) -> float:
@@ -222,6 +302,8 @@ class Estimation:
         each measurement, in the order the sensors were read; watch each one's consistency,
         and relocalise the in-loop one when it is lost."""
         for reading in readings:
+            if reading.odometry is not None and k > 0 and np.any(reading.odometry != 0.0):
+                self._moved = True
             if reading.odometry is not None and k > 0:
                 for name, estimator in self.estimators.items():
                     began = time.process_time()
@@ -237,29 +319,74 @@ class Estimation:
             if measurement is None:
                 continue
             for name, estimator in self.estimators.items():
+                used = self._paired(name, estimator, measurement, reading.sensor == "lidar")
                 rejected = int(getattr(estimator, "rejected", 0))
                 watched = (len(measurement) > 0 and name == self.in_loop_name
-                           and self.relocaliser is not None and not self.relocalising)
-                prior = best_prior_nis(estimator, measurement) if watched else None
+                           and self.relocaliser is not None and not self.relocalising
+                           and self._moved)
+                prior = None
+                if watched:
+                    prior = self._prior_nis(estimator, measurement, used)
+                    self._moved = False  # judged: the next scan judged must come from elsewhere
                 began = time.process_time()
-                estimator.update(measurement)
+                estimator.update(used)
                 self.cpu[name] += time.process_time() - began
                 if name in self.plugins:
                     self._check(name, "update")
-                if len(measurement):
+                if len(used):
                     self._note_diagnostics(name, estimator, measurement.t)
                     gated = int(getattr(estimator, "rejected", 0)) - rejected
-                    self.watchdogs[name].observe(measurement.t, estimator, len(measurement),
-                                                 gated)
+                    self.watchdogs[name].observe(measurement.t, estimator, len(used), gated)
                 if prior is not None and self.watchdogs[name].judge_lost(prior):
                     assert self.relocaliser is not None
-                    self.relocaliser.begin(measurement.t)
+                    self.relocaliser.begin(measurement.t, np.asarray(estimator.x))
             if self.relocalising and len(measurement):
                 self._relocalise(measurement)
             elif self._settling:
                 P = np.asarray(self.in_loop.P)
                 self._settling = not (max(P[0, 0], P[1, 1]) <= self._resume[0]
                                       and P[2, 2] <= self._resume[1])
+
+    def _paired(self, name: str, estimator: Any, measurement: Measurement,
+                scan: bool) -> Measurement:
+        """The measurement as the estimator ``name`` is given it: the lidar's (a ``scan``), or
+        any range-bearing one whose items name nothing, paired with the map by its
+        association (:func:`paired`), noted for the results when it is a scan; any other as
+        it came."""
+        method = self.associations[name]
+        if (method == "own" or measurement.model.name != RANGE_BEARING.name
+                or not (scan or not measurement.identified)):
+            return measurement  # another sensor's, naming its own items
+        own_R = getattr(estimator, "R", None)
+        R = (np.asarray(own_R, dtype=float) if own_R is not None and np.shape(own_R) == (2, 2)
+             else measurement.R)
+        used, pairing = paired(measurement, method, np.asarray(estimator.x, dtype=float),
+                               np.asarray(estimator.P, dtype=float), R, self.landmarks,
+                               self.gate_probability, self.max_nodes)
+        if scan:
+            self.pairings[name].append(pairing)
+        return used
+
+    def _prior_nis(self, estimator: Any, measurement: Measurement,
+                   used: Measurement) -> float:
+        """A scan's best observation's NIS per dof against the estimate before its update, for
+        the lost test (:func:`~testbed.loop.watchdog.best_prior_nis`). Detections that name no
+        pole are judged as the estimator paired them: none paired, jointly with the map, is
+        as lost as a scan gets (inf); each paired one by its NIS. (The best pairing of each
+        with any pole, :func:`~testbed.loop.watchdog.best_unpaired_nis`, would not do: on a
+        map of poles every 0.4 m, some pole is always near a detection, however lost.)"""
+        if measurement.identified:
+            return best_prior_nis(estimator, measurement)
+        if len(used) == 0:
+            return math.inf
+        return best_prior_nis(estimator, used)
+
+    def doubt(self, t: float) -> None:
+        """Take the in-loop estimate for lost at ``t`` [s] (the robot has stood blocked by what
+        its map does not explain for too long) and find it again, if there is a relocaliser
+        and it is not already looking."""
+        if self.relocaliser is not None and not self.relocalising:
+            self.relocaliser.begin(t, np.asarray(self.in_loop.x))
 
     def _check(self, name: str, step: str) -> None:
         problem = state_problem(self.estimators[name], name == self.in_loop_name)

@@ -12,6 +12,7 @@ from the route still ahead, or has come no closer to the goal (by ``replan_progr
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -28,7 +29,7 @@ from testbed.core.errors import ConfigError
 from testbed.core.geometry import distance_to_polyline, path_length
 from testbed.planning.base import Plan, Planner, PlannerSetup, plan_seed
 from testbed.planning.cspace import ConfigurationSpace
-from testbed.worlds.footprint import Footprint, placement_problem, world_footprint
+from testbed.worlds.footprint import Circle, Footprint, placement_problem, world_footprint
 
 Array = NDArray[np.float64]
 
@@ -91,6 +92,46 @@ def build_planner(scenario: Scenario, cspace: ConfigurationSpace) -> Planner:
     return planner
 
 
+BLOCKER_RADIUS_M = 0.06  # [m] what blocks the way, as an obstacle to plan around: a leg
+STUCK_TRIES = 4  # blocked through this many tries at planning around: the estimate is doubted
+
+
+def unmapped_returns(angles: Array, ranges: Array, hit: NDArray[np.bool_], estimate: Array,
+                     lidar_offset: tuple[float, float], footprint: Footprint,
+                     explained_m: float = 0.1) -> Array:
+    """Where the rays that returned something ended, in the world as the robot believes it
+    stands (``estimate``, the lidar at ``lidar_offset`` [m] in its base frame), of those the
+    map (``footprint``) does not explain: farther than ``explained_m`` from every obstacle
+    and pole it has. (k, 2) [m]."""
+    x, y, heading = (float(v) for v in estimate[:3])
+    c, s = math.cos(heading), math.sin(heading)
+    rays = np.flatnonzero(hit)
+    if len(rays) == 0:
+        return np.zeros((0, 2))
+    lx = lidar_offset[0] + ranges[rays] * np.cos(angles[rays])
+    ly = lidar_offset[1] + ranges[rays] * np.sin(angles[rays])
+    points = np.column_stack([x + c * lx - s * ly, y + s * lx + c * ly])
+    return points[footprint.distance(points) > explained_m]
+
+
+def in_the_way(points: Array, route: Array, reach: float, lookahead: float) -> Array:
+    """The ``points`` (k, 2) [m] within ``reach`` [m] of the first ``lookahead`` [m] of
+    ``route`` (a polyline from the robot on)."""
+    if len(points) == 0 or len(route) < 2:
+        return np.zeros((0, 2))
+    kept, left = [route[0]], lookahead
+    for a, b in itertools.pairwise(route):
+        length = float(np.hypot(*(b - a)))
+        if length >= left:
+            kept.append(a + (b - a) * (left / max(length, 1e-12)))
+            break
+        kept.append(b)
+        left -= length
+    ahead = np.array(kept)
+    near = [distance_to_polyline(point, ahead) <= reach for point in points]
+    return points[np.array(near, dtype=bool)]
+
+
 def plan_problem(plan: Any) -> str | None:
     """What is wrong with what a planner returned, if it is not a Plan whose path is one or
     more finite points (n, 2); None if nothing is."""
@@ -146,6 +187,12 @@ class Navigation:
         self.wheel_base = wheel_base
         self.arrived_at: float | None = None  # [s]
         self._best_to_goal, self._best_at = np.inf, 0.0
+        self._map = world_footprint(scenario.world)  # what the robot's map has
+        self.lidar_offset = (0.0, 0.0)  # [m] the lidar's mount in the base frame (nominal)
+        self.blocked_since: float | None = None  # [s] something off the map in the way since
+        self.blocking = np.zeros((0, 2))  # [m] where the scan last saw it
+        self.waits: list[tuple[float, float]] = []  # [s] each time it stood blocked: from, to
+        self._tried_around = 0.0  # [s] when it last tried to plan around what blocks it
 
     def _plan(self, t: float, here: tuple[float, float]) -> Plan | None:
         """A plan from ``here`` (recorded), or None if the planner found no exact path."""
@@ -186,12 +233,75 @@ class Navigation:
         return bool(self.controller.stopped)
 
     def step(self, t: float, estimate: Array) -> tuple[float, float]:
-        """Replan if the policy says so, then the controller's wheel speeds [m/s]."""
+        """Replan if the policy says so, then the controller's wheel speeds [m/s]; while
+        something off the map stands in the way (:meth:`see`), brake and wait, and each time
+        it has stood there another ``blocked_replan_s``, try to plan around it."""
+        if self.blocked_since is not None:
+            self._best_at = t  # waiting is not stalling
+            waited = t - max(self.blocked_since, self._tried_around)
+            if (waited >= self.replan.blocked_s and self.cspace is not None
+                    and len(self.plans) <= self.replan.max_replans):
+                self._tried_around = t  # again after as long, if it is still blocked
+                self._plan_around(t, estimate)
+            else:
+                brake = getattr(self.controller, "brake", None)
+                wheels = brake() if callable(brake) else (0.0, 0.0)
+                return float(wheels[0]), float(wheels[1])
         if (self.cspace is not None and not self.controller.arrived
                 and len(self.plans) <= self.replan.max_replans):
             self._maybe_replan(t, estimate)
         v_left, v_right = self.controller.step(estimate)
         return float(v_left), float(v_right)
+
+    def see(self, t: float, angles: Array, ranges: Array, hit: NDArray[np.bool_],
+            estimate: Array) -> None:
+        """A scan as the robot has it (its rays' angles [rad] and ranges [m], which returned
+        something) seen from the ``estimate``: blocked while any return the map does not
+        explain (:func:`unmapped_returns`) lies on the route ahead (:func:`in_the_way`),
+        with ``stop_for_unmapped``."""
+        if not self.replan.stop_for_unmapped or self.controller.arrived:
+            return
+        points = unmapped_returns(angles, ranges, hit, estimate, self.lidar_offset, self._map)
+        ahead = np.vstack([np.asarray(estimate[:2], dtype=float)[None],
+                           self.controller.remaining()[1:]])
+        reach = self.robot_radius + self.scenario.planner.margin
+        blocking = in_the_way(points, ahead, reach, self.replan.lookahead)
+        if len(blocking):
+            if self.blocked_since is None:
+                self.blocked_since = t
+            self.blocking = blocking
+        elif self.blocked_since is not None:
+            self.waits.append((self.blocked_since, t))
+            self.blocked_since = None
+
+    def stuck(self, t: float) -> bool:
+        """Whether it has stood blocked for ``STUCK_TRIES`` tries at planning around: what
+        blocks it so long is more likely the map seen from a wrong estimate than anyone in
+        the way (the run then has the estimate found again). Forgets the blockage."""
+        if (self.blocked_since is None
+                or t - self.blocked_since < STUCK_TRIES * self.replan.blocked_s):
+            return False
+        self.waits.append((self.blocked_since, t))
+        self.blocked_since = None
+        return True
+
+    def _plan_around(self, t: float, estimate: Array) -> None:
+        """Plan from the estimate with what blocks the way as obstacles of the map's."""
+        assert self.cspace is not None
+        extra = tuple(Circle((float(x), float(y)), BLOCKER_RADIUS_M) for x, y in self.blocking)
+        footprint = Footprint(self._map.bounds_min, self._map.bounds_max,
+                              self._map.rectangles, self._map.circles + extra)
+        cspace = ConfigurationSpace(footprint, self.cspace.inflation, self.cspace.resolution)
+        here = (float(estimate[0]), float(estimate[1]))
+        if not cspace.is_free(*here):
+            return
+        planner, self.planner = self.planner, build_planner(self.scenario, cspace)
+        try:
+            fresh = self._plan(t, here)
+        finally:
+            self.planner = planner
+        if fresh is not None:
+            self.controller.follow(fresh.path[1:], np.array(here))
 
     def hold(self, t: float, since: float) -> tuple[float, float]:
         """The wheel speeds [m/s] of a robot whose estimate was lost at ``since`` [s]: it

@@ -24,7 +24,12 @@ import numpy as np
 
 from testbed.config.types import Scenario
 from testbed.loop.actuation import Actuation
-from testbed.loop.estimation import Estimation, build_estimators, initial_estimate
+from testbed.loop.estimation import (
+    Estimation,
+    LandmarkMap,
+    build_estimators,
+    initial_estimate,
+)
 from testbed.loop.navigation import Navigation
 from testbed.loop.sensing import Sensing, sensors_for
 from testbed.loop.trace import RunResult, Trace
@@ -77,18 +82,25 @@ class ClosedLoop:
             watchdog = scenario.estimators.watchdog
             relocaliser = (Relocaliser(wheel_base, lidar_noise(scenario),
                                        scenario.estimators.gate_probability,
-                                       watchdog.fix_observations)
+                                       watchdog.fix_observations,
+                                       landmarks=scenario.world.landmark_positions())
                            if watchdog.relocalise and not steer_by_truth else None)
             self.estimation = Estimation(
                 build_estimators(scenario.estimators, x0, wheel_base, dt, self.sensing.noise,
                                  seed, scenario.path, scenario.assumed_friction_at),
                 scenario.estimators.in_loop, watchdog, relocaliser,
                 frozenset(spec.name for spec in scenario.estimators.run
-                          if spec.source != "testbed"))
+                          if spec.source != "testbed"),
+                LandmarkMap.of(scenario.world.landmarks),
+                dict(scenario.estimators.association),
+                scenario.estimators.gate_probability, scenario.estimators.jcbb_max_nodes)
             self.navigation = Navigation(scenario, geometry.radius, geometry.wheel_base, dt, seed,
                                          None if progress is None else self._planning)
+            self.navigation.lidar_offset = (float(geometry.lidar_offset[0]),
+                                            float(geometry.lidar_offset[1]))
             self.actuation = Actuation(sim)
-            self.trace = Trace(scenario, seed, self.ticks + 1, self.estimation.estimators)
+            self.trace = Trace(scenario, seed, self.ticks + 1, self.estimation.estimators,
+                               sim.crowd)
         except BaseException:
             sim.close()
             raise
@@ -103,10 +115,19 @@ class ClosedLoop:
         scenario, dt, ticks = self.scenario, self.dt, self.ticks
         sensing, estimation, navigation = self.sensing, self.estimation, self.navigation
         actuation, trace, progress = self.actuation, self.trace, self.progress
+        watching = scenario.replan.stop_for_unmapped and not self.steer_by_truth
         for k in range(ticks + 1):
             t = k * dt
             readings = sensing.read(k, t)
             estimation.process(k, readings)
+            if watching:
+                for reading in readings:
+                    if reading.sensor == "lidar" and reading.raw is not None:
+                        scan = reading.raw.scan
+                        navigation.see(t, scan.angles, scan.ranges, scan.hit,
+                                       estimation.in_loop.x)
+                if navigation.stuck(t):
+                    estimation.doubt(t)
             truth = actuation.monitor()
             trace.record(t, readings, truth, estimation)
             if progress is not None:

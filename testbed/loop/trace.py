@@ -25,22 +25,31 @@ from testbed.evaluation.metrics import (
     rpe_rmse,
 )
 from testbed.evaluation.summary import (
+    AssociationSummary,
     DiagnosticSummary,
     EstimatorSummary,
     FaultSummary,
     LidarSummary,
+    PerceptionSummary,
     RelocalisationSummary,
     RobotProperties,
     RobotSummary,
     RunSummary,
 )
 from testbed.loop.actuation import Actuation, Kidnap, TruthSample
-from testbed.loop.estimation import DiagnosticSeries, Estimation, Relocalisation, diagnostics_of
+from testbed.loop.estimation import (
+    DiagnosticSeries,
+    Estimation,
+    Pairing,
+    Relocalisation,
+    diagnostics_of,
+)
 from testbed.loop.navigation import Navigation, PlanRecord
 from testbed.planning.cspace import ConfigurationSpace
 from testbed.planning.visibility import shortest_route
 from testbed.sensors.base import Reading
 from testbed.sensors.lidar import ScanRecord
+from testbed.sim.people import Crowd, Walk
 from testbed.sim.robot import Robot, RobotGeometry
 from testbed.worlds.footprint import world_footprint
 
@@ -68,6 +77,10 @@ class RunResult:
     cspace: ConfigurationSpace | None  # what the plans were made in
     kidnaps: list[Kidnap] = field(default_factory=list)  # the kidnap faults, as they happened
     relocalisations: list[Relocalisation] = field(default_factory=list)  # of the in-loop one
+    pairings: dict[str, list[Pairing]] = field(default_factory=dict)  # name -> each scan's
+    walks: tuple[Walk, ...] = ()  # the people's walks as the run drew them
+    people_clocks: Array = field(default_factory=lambda: np.zeros((0, 0)))  # (k, people) [s]
+    # each person's walk clock at each tick (sim time less what they stood for the robot)
     summary: RunSummary = field(init=False)  # set once the result is whole
 
     @property
@@ -87,8 +100,10 @@ class Trace:
     readings, whose number varies, are kept as lists."""
 
     def __init__(self, scenario: Scenario, seed: int, ticks: int,
-                 estimators: Iterable[str]) -> None:
+                 estimators: Iterable[str], crowd: Crowd | None = None) -> None:
         self.scenario = scenario
+        self.crowd = crowd
+        self.people_clocks = np.zeros((ticks, len(crowd.walks) if crowd is not None else 0))
         self.seed = seed
         self.k = 0  # rows written
         self.times = np.zeros(ticks)
@@ -110,6 +125,8 @@ class Trace:
                                                                  truth.wheel_speeds)
         for reading in readings:
             self.readings.setdefault(reading.sensor, []).append(reading)
+        if self.crowd is not None and self.crowd.walks:
+            self.people_clocks[k] = self.crowd.clocks(t)
         for name, estimator in estimation.estimators.items():
             self.estimates[name][k] = estimator.x
             self.covariances[name][k] = estimator.P
@@ -133,7 +150,9 @@ class Trace:
             diagnostics=estimation.diagnostics, colours=colours, readings=self.readings,
             wheel_commands=self.commands[:n].copy(), wheel_speeds=self.wheel_speeds[:n].copy(),
             targets=self.targets[:n].copy(), plans=navigation.plans, cspace=navigation.cspace,
-            kidnaps=list(actuation.kidnaps), relocalisations=list(estimation.relocalisations))
+            kidnaps=list(actuation.kidnaps), relocalisations=list(estimation.relocalisations),
+            pairings=estimation.pairings, walks=actuation.sim.crowd.walks,
+            people_clocks=self.people_clocks[:n].copy())
         result.summary = summarize(result, estimation, navigation, actuation, wall_s)
         return result
 
@@ -177,7 +196,10 @@ def summarize(result: RunResult, estimation: Estimation, navigation: Navigation,
             diagnostics=_diagnostic_summaries(result.diagnostics[name], estimator, name),
             diverged=estimation.watchdogs[name].diverged_at is not None,
             diverged_at_s=estimation.watchdogs[name].diverged_at,
-            **_consistency(truth, estimate, estimation.watchdogs[name].innovations))
+            **_consistency(truth, estimate, estimation.watchdogs[name].innovations),
+            association=association_summary(
+                scans, estimation.pairings[name], estimation.associations[name])
+            if name in estimation.pairings else None)
     first = result.plans[0] if result.plans else None
     arrived = bool(navigation.controller.arrived)
     goal_reached = arrived and final_distance <= scenario.controller.goal_tolerance
@@ -207,7 +229,40 @@ def summarize(result: RunResult, estimation: Estimation, navigation: Navigation,
             r.after[0] - r.before[0], r.after[1] - r.before[1]))) for r in result.relocalisations],
         optimal_path_m=optimal,
         spl=None if optimal is None else float(goal_reached) * optimal / max(driven, optimal),
-        path_jerk=path_jerk(result.times, truth), path_curvature=path_curvature(truth))
+        path_jerk=path_jerk(result.times, truth), path_curvature=path_curvature(truth),
+        perception=perception_summary(scans, scenario.lidar.detector),
+        people_collisions=actuation.people_collisions)
+
+
+def perception_summary(scans: list[ScanRecord], detector: str) -> PerceptionSummary:
+    """What the lidar's detector found in a run's scans, against the truth they carry."""
+    detections = true = missed = 0
+    for record in scans:
+        truth = record.observations.true_ids
+        detections += len(truth)
+        true += int(np.count_nonzero(truth >= 0))
+        if record.in_view is not None:
+            missed += len(np.setdiff1d(record.in_view, truth))
+    return PerceptionSummary(detector, detections, true, missed, detections - true)
+
+
+def association_summary(scans: list[ScanRecord], pairings: list[Pairing],
+                        method: str) -> AssociationSummary:
+    """How an estimator's pairings of a run's scans (one a scan, in order) fared against
+    the truth the scans carry (:class:`~testbed.evaluation.summary.AssociationSummary`)."""
+    correct = wrong = missed = false_accepted = capped = 0
+    for record, pairing in zip(scans, pairings, strict=True):
+        truth = record.observations.true_ids
+        if len(truth) != len(pairing.ids):
+            raise ValueError(f"the pairing at {pairing.t:g} s has {len(pairing.ids)} items, "
+                             f"its scan {len(truth)}")
+        real, named = truth >= 0, pairing.ids >= 0
+        correct += int(np.count_nonzero(real & named & (pairing.ids == truth)))
+        wrong += int(np.count_nonzero(real & named & (pairing.ids != truth)))
+        missed += int(np.count_nonzero(real & ~named))
+        false_accepted += int(np.count_nonzero(~real & named))
+        capped += int(pairing.capped)
+    return AssociationSummary(method, correct, wrong, missed, false_accepted, capped)
 
 
 def optimal_path(scenario: Scenario, robot_radius: float) -> float | None:

@@ -10,15 +10,18 @@ estimator over the last ``window_scans`` scans that brought it a landmark
   with probability ``1 - probability`` per window. The results report ``diverged`` and the
   first time, ``diverged_at_s``, per estimator. A filter told too small an R during a burst
   of sensor noise is judged diverged although its estimate may stay good.
-- **lost** (watched for the in-loop estimator): over the last ``lost_scans`` of those scans,
-  the NIS per degree of freedom of each scan's best observation against the estimate before
+- **lost** (watched for the in-loop estimator): in each of the last ``lost_scans`` of those
+  scans, even the best observation's NIS per degree of freedom against the estimate before
   its update (:func:`best_prior_nis`: from ``x``, ``P``, the model and the sensor's stated R
-  alone, the gate playing no part) averages more than ``lost_nis``: errors of ten standard
-  deviations, by default. The estimate is then wrong, not merely overconfident: after a
-  kidnap or a frozen encoder the landmarks are hundreds or thousands beyond; in a five-fold
-  burst of range noise (``noise_burst``) the best observation averages about 14, and 100
-  over four scans has a chance of a few in a million; a false return among true ones
-  changes nothing, and scans that saw nothing but false returns are rare.
+  alone, the gate playing no part; :func:`best_unpaired_nis` for detections that name no
+  pole, each paired with the pole of the map that suits it best) is beyond ``lost_nis``:
+  errors of ten standard deviations, by default. The estimate is then wrong, not merely
+  overconfident: after a kidnap or a frozen encoder the landmarks are hundreds or thousands
+  beyond; in a five-fold burst of range noise (``noise_burst``) the best observation averages
+  about 14. A false return among true ones changes nothing, and a scan that saw nothing but
+  clutter (a chair's legs, 500 beyond) is outvoted by the scans beside it. Only scans between
+  which the robot moved count (``testbed.loop.estimation``): standing still, waiting for a
+  person to pass, it sees the same pole half hidden by the same leg scan after scan.
 
 The in-loop estimator, once lost, is set again from the landmarks (:class:`Relocaliser`,
 with ``relocalise``). Meanwhile the robot turns on the spot instead of driving on a pose it
@@ -42,7 +45,9 @@ from numpy.typing import NDArray
 
 from testbed import models
 from testbed.config.types import WatchdogConfig
+from testbed.estimators.association import individual_compatibility
 from testbed.estimators.common import gate_threshold
+from testbed.loop.global_match import match_points
 from testbed.models import Measurement
 
 Array = NDArray[np.float64]
@@ -70,6 +75,21 @@ def best_prior_nis(estimator: Any, measurement: Measurement) -> float:
         if math.isfinite(nis):
             best = min(best, nis)
     return best
+
+
+def best_unpaired_nis(estimator: Any, measurement: Measurement, landmarks: Array) -> float:
+    """:func:`best_prior_nis` of a measurement whose items name no landmark (the scan
+    detector's): the smallest NIS per degree of freedom over every pairing of an item with
+    one of the map's ``landmarks`` (n, 2) [m]."""
+    if len(measurement) == 0 or len(landmarks) == 0:
+        return math.inf
+    x = np.asarray(estimator.x, dtype=float)
+    P = np.asarray(estimator.P, dtype=float)
+    with np.errstate(all="ignore"):
+        d2 = individual_compatibility(measurement.z, x, P, landmarks, measurement.R,
+                                      math.inf).d2
+    finite = d2[np.isfinite(d2)]
+    return float(finite.min()) / 2.0 if len(finite) else math.inf
 
 
 class Watchdog:
@@ -115,13 +135,14 @@ class Watchdog:
             self.diverged_at = t
 
     def judge_lost(self, best_nis: float) -> bool:
-        """Judge the estimate lost or not from a scan's :func:`best_prior_nis`: lost when over
-        the last ``lost_scans`` scans the best observation's NIS per degree of freedom
-        averages more than ``lost_nis``. True when it is now lost and was not before."""
+        """Judge the estimate lost or not from a scan's :func:`best_prior_nis`: lost when in
+        every one of the last ``lost_scans`` scans even the best observation's NIS per degree
+        of freedom is beyond ``lost_nis`` (one scan of nothing but clutter, a chair's legs,
+        must not make a good estimate lost). True when it is now lost and was not before."""
         self._priors.append(best_nis)
         if self.lost or len(self._priors) < self.config.lost_scans:
             return False
-        self.lost = sum(self._priors) > self.config.lost_nis * len(self._priors)
+        self.lost = min(self._priors) > self.config.lost_nis
         return self.lost
 
     def reset(self) -> None:
@@ -156,10 +177,17 @@ def compose(pose: Array, relative: Array) -> Array:
 class Relocaliser:
     """Finds the robot's pose again from range-bearing observations of known landmarks made
     since it began (module docstring). Poses are kept relative to where it began, carried
-    from tick to tick by the wheel distances through the midpoint model."""
+    from tick to tick by the wheel distances through the midpoint model. Observations that
+    name no landmark (the scan detector's) are first matched to the map ``landmarks`` (n, 2)
+    [m] all together (:func:`testbed.loop.global_match.match_points`): which pole each is,
+    and which are false, found from the pattern they make; where a map's symmetry leaves
+    several poses, the one nearest where the lost estimate was, if one is clearly nearest."""
 
     def __init__(self, wheel_base: float, R: Array, gate_probability: float | None,
-                 min_observations: int = 6, max_observations: int = 30) -> None:
+                 min_observations: int = 6, max_observations: int = 30,
+                 landmarks: Array | None = None) -> None:
+        self.landmarks = (np.zeros((0, 2)) if landmarks is None
+                          else np.asarray(landmarks, dtype=float).reshape(-1, 2))
         self.wheel_base = wheel_base
         self.min_observations = min_observations
         # the newest this many: each fix tries leaving out the worst one at a time, so its
@@ -174,10 +202,15 @@ class Relocaliser:
         self._still_since = 0.0  # [s] the robot has not moved since
         self._added = 0  # observations kept since it began
         self._failed: tuple[int, bytes] | None = None  # what the last fix found nothing in
+        self._near: tuple[float, float] | None = None  # [m] where it believed it was, lost
 
-    def begin(self, t: float) -> None:
+    def begin(self, t: float, estimate: Array | None = None) -> None:
+        """Start looking at ``t`` [s], the robot believed to be at ``estimate`` (the lost
+        estimate: where, of the poses a symmetric map allows, it looks first)."""
         self.active = True
         self.began_at = t
+        self._near = (None if estimate is None
+                      else (float(estimate[0]), float(estimate[1])))
         self._moved = np.zeros(3)
         self._items.clear()
         self._still_since = t
@@ -226,6 +259,8 @@ class Relocaliser:
     def _fix(self, noise: Array) -> tuple[Array, Array] | None:
         weight = np.asarray(np.linalg.inv(noise), dtype=np.float64)
         items = list(self._items)
+        if any(not np.isfinite(item[1]).all() for item in items):
+            items = self._identified(items, noise)
         while (len(items) >= self.min_observations
                and len({tuple(item[1]) for item in items}) >= 2):
             began, information, residuals = self._solve(items, weight)
@@ -242,6 +277,24 @@ class Relocaliser:
                 return now, 2.0 * (carry @ began_cov @ carry.T)
             del items[worst]
         return None
+
+    def _identified(self, items: list[tuple[Array, Array, Array]],
+                    noise: Array) -> list[tuple[Array, Array, Array]]:
+        """The items with each observation that named no landmark given the one the pattern
+        of them all matches on the map (:func:`~testbed.loop.global_match.match_points`),
+        those it matches to none left out; none if the match is not unique. A point counts
+        as on a pole within three of its range's standard deviations (2 cm at least)."""
+        points = np.array([compose(pose, np.array([z[0] * math.cos(z[1]),
+                                                   z[0] * math.sin(z[1]), 0.0]))[:2]
+                           for pose, _, z in items])
+        tolerance = max(0.02, 3.0 * math.sqrt(float(noise[0, 0])))
+        found = match_points(points, self.landmarks, tolerance,
+                             min_inliers=self.min_observations, near=self._near)
+        if found is None:
+            return []
+        return [(pose, self.landmarks[index], z)
+                for (pose, _, z), index in zip(items, found.landmark.tolist(), strict=True)
+                if index >= 0]
 
     @staticmethod
     def _solve(items: list[tuple[Array, Array, Array]], weight: Array,

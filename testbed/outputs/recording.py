@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 # Rerun's own log lines (a full disk's, coloured, several) would reach the user beside the
 # testbed's one line about it; RUST_LOG set by the user still holds
@@ -39,14 +40,14 @@ os.environ.setdefault("RUST_LOG", "off")
 import rerun as rr
 import rerun.blueprint as rrb
 
-from testbed.config.types import WHEELS, Fault, Scenario, World
+from testbed.config.types import FURNITURE_TOP_M, WHEELS, Fault, Scenario, World
 from testbed.core import palette
 from testbed.core.geometry import quaternion_from_yaw
 from testbed.core.network import RERUN_VIEWER_PORT, rerun_viewer_url
 from testbed.evaluation.coverage import Coverage
 from testbed.evaluation.metrics import nees, pose_errors
 from testbed.evaluation.summary import RunSummary
-from testbed.loop.estimation import DiagnosticSeries
+from testbed.loop.estimation import DiagnosticSeries, Pairing
 from testbed.loop.navigation import PlanRecord
 from testbed.loop.run import ClosedLoop
 from testbed.loop.trace import RunResult, estimator_colours
@@ -55,6 +56,7 @@ from testbed.outputs.legends import LegendPlace, place_legends
 from testbed.outputs.report import robot_line, watchdog_lines
 from testbed.planning.cspace import ConfigurationSpace, inflated_outlines
 from testbed.sensors.lidar import ScanRecord
+from testbed.sim.people import BODY_RADIUS_M, LEG_HEIGHT_M, Walk, legs_at, pose_at
 from testbed.worlds.footprint import rectangle_of
 
 TIMELINE = "sim_time"
@@ -107,6 +109,15 @@ def log_world(rec: rr.RecordingStream, world: World,
         rec.log("world/map/cylinders", rr.Cylinders3D(
             lengths=[c.height for c in world.cylinders], radii=[c.radius for c in world.cylinders],
             centers=[(*c.center, c.height / 2) for c in world.cylinders],
+            colors=[palette.OBSTACLE], fill_mode="solid"), static=True)
+    if world.furniture:  # the seats and tops (the legs are among the cylinders)
+        top = FURNITURE_TOP_M / 2
+        rec.log("world/map/furniture", rr.Boxes3D(
+            centers=[(*f.center, f.height + top) for f in world.furniture],
+            half_sizes=[(f.size[0] / 2 + 2 * f.leg_radius, f.size[1] / 2 + 2 * f.leg_radius, top)
+                        for f in world.furniture],
+            quaternions=quaternion_from_yaw(np.array([f.yaw for f in world.furniture])),
+            labels=[f.kind for f in world.furniture], show_labels=False,
             colors=[palette.OBSTACLE], fill_mode="solid"), static=True)
     if world.landmarks:
         rec.log("world/map/landmarks", rr.Cylinders3D(
@@ -339,6 +350,30 @@ def log_rows(rec: rr.RecordingStream, rows: Rows, colours: dict[str, palette.Col
         _scalars(rec, f"wheels/{side}/measured", t, rows.speeds[:, i])
 
 
+def log_people(rec: rr.RecordingStream, walks: tuple[Walk, ...], times: NDArray[np.float64],
+               clocks: NDArray[np.float64]) -> None:
+    """Where everyone walking was at each tick of ``times`` [s]: their legs and bodies
+    (``world/people``, three cylinders a person), from the walks the run drew and each
+    one's walk clock at each tick, ``clocks`` (ticks, people) [s]."""
+    if not walks or len(times) == 0:
+        return
+    centres, lengths, radii = [], [], []
+    for row in clocks.tolist():
+        for walk, clock in zip(walks, row, strict=True):
+            legs = legs_at(walk, clock)
+            x, y, _, _, _ = pose_at(walk, clock)
+            tall = walk.person.height - LEG_HEIGHT_M
+            centres += [(*legs[0], LEG_HEIGHT_M / 2), (*legs[1], LEG_HEIGHT_M / 2),
+                        (x, y, LEG_HEIGHT_M + tall / 2)]
+            lengths += [LEG_HEIGHT_M, LEG_HEIGHT_M, tall]
+            radii += [walk.person.leg_radius, walk.person.leg_radius, BODY_RADIUS_M]
+    rec.send_columns("world/people", indexes=[rr.TimeColumn(TIMELINE, duration=times)],
+                     columns=rr.Cylinders3D.columns(
+                         centers=centres, lengths=lengths, radii=radii,
+                         colors=np.tile(palette.PERSON, (len(centres), 1)),
+                     ).partition([3 * len(walks)] * len(times)))
+
+
 def log_plans(rec: rr.RecordingStream, plans: Iterable[PlanRecord]) -> None:
     """Plans at the times they were made: the planner's tree and the route."""
     for record in plans:
@@ -350,12 +385,41 @@ def log_plans(rec: rr.RecordingStream, plans: Iterable[PlanRecord]) -> None:
                                                colors=[palette.ROUTE], radii=0.003))
 
 
-def log_scans(rec: rr.RecordingStream, scans: Iterable[ScanRecord]) -> None:
+def detection_marks(record: ScanRecord, pairing: Pairing | None,
+                    ) -> tuple[list[palette.Colour], list[str]]:
+    """Each detection of a scan's colour and label in the recording, against the truth: a
+    pole's detection ``L3`` (paired with the pole it is, or named so by the oracle); one the
+    in-loop estimator paired with another pole ``L3 as L7`` (in red); one it left unpaired
+    ``L3 unpaired`` (grey); a false detection ``false`` (white), ``false as L7`` if paired."""
+    obs = record.observations
+    truth = obs.true_ids
+    named = pairing.ids if pairing is not None and len(pairing.ids) == len(obs) else obs.ids
+    colours, labels = [], []
+    for true, given in zip(truth.tolist(), named.tolist(), strict=True):
+        if true < 0:
+            colours.append(palette.FALSE_RETURN)
+            labels.append("false" if given < 0 else f"false as L{given}")
+        elif given < 0:
+            colours.append(palette.UNPAIRED)
+            labels.append(f"L{true} unpaired")
+        elif given != true:
+            colours.append(palette.WRONG_PAIRING)
+            labels.append(f"L{true} as L{given}")
+        else:
+            colours.append(palette.OBSERVATION)
+            labels.append(f"L{true}")
+    return colours, labels
+
+
+def log_scans(rec: rr.RecordingStream, scans: Iterable[ScanRecord],
+              pairings: Iterable[Pairing | None] | None = None) -> None:
     """Scans at the times they began, as columns (one row a scan): the rays, and the
-    observations in the robot's frame."""
+    detections in the robot's frame, each marked by how the in-loop estimator paired it
+    (``pairings``, one a scan; :func:`detection_marks`)."""
     records = list(scans)
     if not records:
         return
+    paired = list(pairings) if pairings is not None else [None] * len(records)
     index = [rr.TimeColumn(TIMELINE, duration=[record.t for record in records])]
     rays = np.concatenate([np.stack([r.scan.origins, r.scan.endpoints()], axis=1)
                            for r in records])  # (all rays, 2, 3)
@@ -365,16 +429,14 @@ def log_scans(rec: rr.RecordingStream, scans: Iterable[ScanRecord]) -> None:
         colors=np.where(hit[:, None], palette.RAY_HIT_RGBA, palette.RAY_MISS_RGBA),
     ).partition([len(r.scan.hit) for r in records]))
     positions, colours, labels = [], [], []
-    for record in records:
+    for record, pairing in zip(records, paired, strict=True):
         obs = record.observations
         positions.append(np.column_stack([obs.ranges * np.cos(obs.bearings),
                                           obs.ranges * np.sin(obs.bearings),
                                           np.full(len(obs), 0.03)]).reshape(-1, 3))
-        false = (record.spurious if record.spurious is not None
-                 else np.zeros(len(obs), dtype=bool))
-        colours += [palette.FALSE_RETURN if f else palette.OBSERVATION for f in false]
-        labels += [f"L{i} (false)" if f else f"L{i}" for i, f in zip(obs.ids, false,
-                                                                      strict=True)]
+        scan_colours, scan_labels = detection_marks(record, pairing)
+        colours += scan_colours
+        labels += scan_labels
     local = np.concatenate(positions)
     rec.send_columns("world/robot/observations", indexes=index, columns=rr.Points3D.columns(
         positions=local, radii=np.full(len(local), 0.012),
@@ -475,12 +537,16 @@ class RunRecorder:
             angles = self._rolled + np.cumsum(increments, axis=0) / self._wheel_radii
             log_wheel_joints(self.rec, self._joints, trace.times[a:a + len(angles)], angles)
             self._rolled = angles[-1]
+        log_people(self.rec, self.loop.sim.crowd.walks, trace.times[a:b],
+                   trace.people_clocks[a:b])
         self._rows = b
         plans = self.loop.navigation.plans
         log_plans(self.rec, plans[self._plans:])
         self._plans = len(plans)
         scans = trace.readings.get("lidar", [])
-        log_scans(self.rec, (reading.raw for reading in scans[self._scans:]))
+        in_loop = self.loop.estimation.pairings.get(self.loop.estimation.in_loop_name)
+        log_scans(self.rec, (reading.raw for reading in scans[self._scans:]),
+                  None if in_loop is None else in_loop[self._scans:len(scans)])
         self._scans = len(scans)
         log_diagnostics(self.rec, self.loop.estimation.diagnostics, self.colours,
                         self._diagnostics)

@@ -9,6 +9,7 @@ and their own tables are read into their parameter dataclasses.
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import math
 import os
@@ -28,6 +29,7 @@ from testbed.config.keys import (
     KinematicsKeys,
     LidarBiasKeys,
     LidarKeys,
+    PersonKeys,
     PlannerKeys,
     ProcessNoiseKeys,
     RatesKeys,
@@ -52,6 +54,7 @@ from testbed.config.registry import (
     Registry,
 )
 from testbed.config.types import (
+    ASSOCIATIONS,
     DEFAULT_PROCESS_NOISE,
     FAULT_KINDS,
     NO_VARIATION,
@@ -66,6 +69,7 @@ from testbed.config.types import (
     LidarConfig,
     NoiseStep,
     PlanningConfig,
+    PoleDetectorConfig,
     ProcessNoiseConfig,
     Rates,
     ReplanConfig,
@@ -83,7 +87,7 @@ from testbed.evaluation.expect import read_expectations
 from testbed.scenario.calibration_file import read_calibration
 from testbed.sim.variation import MAX_URDF_BYTES
 from testbed.worlds.footprint import Footprint, placement_problem, world_footprint
-from testbed.worlds.loading import load_world, world_files_read, world_from_document
+from testbed.worlds.loading import load_world, read_people, world_files_read, world_from_document
 
 DEFAULT_SCENARIO = "paper"
 # the tables of settings every estimator shares, not estimators' own
@@ -206,9 +210,17 @@ def _read_lidar(f: Fields, rates: Rates) -> LidarConfig:
                                   f"must be later than the step before ({noise[-1].from_s:g} s)")
             noise.append(NoiseStep(step.from_s, step.range_sigma_m,
                                    math.radians(step.bearing_sigma_deg)))
+    poles = k.pole_detector
+    if poles.min_points > k.rays:
+        raise f.error("pole_detector.min_points", f"must be at most {k.rays}, not "
+                      f"{poles.min_points}")
     return LidarConfig(math.radians(k.fov_deg), k.range_m, k.rays, tuple(noise),
                        ray_range_sigma=k.ray_range_sigma_m, ray_dropout=k.ray_dropout,
-                       min_hits=k.min_hits, scan_time=k.scan_time_s, latency=k.latency_s)
+                       min_hits=k.min_hits, scan_time=k.scan_time_s, latency=k.latency_s,
+                       detector=k.detector,
+                       pole_detector=PoleDetectorConfig(
+                           poles.radius_m, poles.radius_tolerance, poles.jump_m,
+                           poles.min_points, poles.max_residual_m))
 
 
 def _component_tables(f: Fields, names: Any) -> tuple[str, ...]:
@@ -266,7 +278,8 @@ def _read_estimators(f: Fields, lidar: LidarConfig, folder: Path, limit_s: float
     bearing_bias = math.radians(k.bearing_bias_deg if k.bearing_bias_deg is not None
                                 else math.degrees(bias[1]))
     specs = tuple(_component(ESTIMATORS, f.table(name), name, folder, f.name(f"run[{i}]"),
-                             limit_s) for i, name in enumerate(names))
+                             limit_s, shared=("association",)) for i, name in enumerate(names))
+    association = _associations(f, k.association, names, lidar)
     if k.in_loop not in names:
         raise f.error("in_loop", f"{k.in_loop!r} must be one of the estimators that run "
                       f"({', '.join(names)})")
@@ -284,7 +297,28 @@ def _read_estimators(f: Fields, lidar: LidarConfig, folder: Path, limit_s: float
         initial=k.initial, kinematics=_kinematics(k.kinematics, calibration),
         range_bias=range_bias, bearing_bias=bearing_bias,
         calibration=None if calibration is None else calibration.path,
-        watchdog=_watchdog(k.watchdog))
+        watchdog=_watchdog(k.watchdog), association=association,
+        jcbb_max_nodes=k.jcbb_max_nodes)
+
+
+def _associations(f: Fields, shared: str | None, names: list[str],
+                  lidar: LidarConfig) -> tuple[tuple[str, str], ...]:
+    """How each estimator pairs the lidar's detections with the map: its own table's
+    ``association``, else ``[estimators] association``, else ``known`` with the oracle
+    detector and ``jcbb`` with the scan detector, which names no pole."""
+    default = shared or ("known" if lidar.detector == "oracle" else "jcbb")
+    chosen = []
+    for name in names:
+        table = f.table(name)
+        own = table.string("association", choices=ASSOCIATIONS) if table.has("association") \
+            else None
+        method = own or default
+        if method == "known" and lidar.detector != "oracle":
+            where = f"{name}.association" if own else "association"
+            raise f.error(where, f'"known" needs names for the poles, and the {lidar.detector} '
+                          'detector gives none: use "nearest" or "jcbb"')
+        chosen.append((name, method))
+    return tuple(chosen)
 
 
 def _watchdog(k: WatchdogKeys) -> WatchdogConfig:
@@ -395,7 +429,11 @@ def _read_planner(f: Fields, world: World, folder: Path,
         raise f.error("resolution_m", f"{k.resolution_m:g} m makes a grid of {cells:.3g} cells "
                       f"over this world, more than {MAX_GRID_CELLS:.3g}: choose a coarser one")
     replan = ReplanConfig(stray=k.replan_stray_m, stall_s=k.replan_stall_s,
-                          progress=k.replan_progress_m, max_replans=k.max_replans)
+                          progress=k.replan_progress_m, max_replans=k.max_replans,
+                          stop_for_unmapped=(k.stop_for_unmapped
+                                             if k.stop_for_unmapped is not None
+                                             else bool(world.people)),
+                          lookahead=k.unmapped_lookahead_m, blocked_s=k.blocked_replan_s)
     spec = _component(PLANNERS, f, name, folder, f.name("name"), limit_s,
                       _own_keys(PlannerKeys))
     return PlanningConfig(spec, k.margin_m, k.resolution_m), replan
@@ -465,6 +503,17 @@ def _read_world(root: Fields, given: GeneratedWorldKeys | str, path: Path, here:
     except GridError as err:
         raise f.error("size" if given.size else "generate", str(err)) from None
     return world_from_document(tomllib.loads(text), path), drawn
+
+
+def _with_people(root: Fields, world: World) -> World:
+    """The world with the scenario's ``[[people]]`` walking in it beside its own."""
+    tables = root.tables("people")
+    if not tables:
+        return world
+    keys = tuple(read_params(table, PersonKeys) for table in tables)
+    added = read_people(root, keys, world.bounds_min, world.bounds_max,
+                        world_footprint(world), len(world.people))
+    return dataclasses.replace(world, people=world.people + added)
 
 
 def _check_place(f: Fields, key: str, footprint: Footprint, xy: tuple[float, ...]) -> None:
@@ -545,6 +594,7 @@ def load_scenario(source: str | os.PathLike[str], calibrated: bool = True,
         goal = k.goal
     waypoints = k.waypoints
     duration_s = k.duration_s
+    world = _with_people(root, world)
     footprint = world_footprint(world)
     _check_place(root, "start", footprint, start)
     _check_place(root, "goal", footprint, goal)

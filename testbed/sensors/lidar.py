@@ -40,11 +40,13 @@ from testbed.core.geometry import yaw_from_quaternion
 from testbed.core.streams import stream
 from testbed.models import (
     RANGE_BEARING,
+    UNIDENTIFIED,
     Measurement,
     poles_reported,
     range_bearing_residual,
     wrap_angle,
 )
+from testbed.sensors import detection
 from testbed.sensors.base import Reading, SensorSetup
 from testbed.sim import faults as fault_effects
 from testbed.sim.physics import pybullet
@@ -83,14 +85,24 @@ class Scan:
 
 @dataclass(frozen=True)
 class Observations:
-    """Landmarks seen in one scan: ids, and range [m] and bearing [rad] from the base frame."""
+    """Poles seen in one scan: range [m] and bearing [rad] from the base frame, and the id of
+    the landmark each is as the robot's perception names it (the oracle detector's; the scan
+    detector names none: :data:`~testbed.models.UNIDENTIFIED`). ``truth`` is which landmark
+    each truly is, as the simulator knows it (UNIDENTIFIED: none, a false detection): for
+    measuring the perception, never given to the estimators."""
 
-    ids: NDArray[np.int64]  # (m,) landmark ids as the world names them
+    ids: NDArray[np.int64]  # (m,) landmark ids as the robot's perception names them
     ranges: NDArray[np.float64]  # (m,)
     bearings: NDArray[np.float64]  # (m,)
+    truth: NDArray[np.int64] | None = None  # (m,) the true landmark ids; None: ids are true
 
     def __len__(self) -> int:
         return len(self.ids)
+
+    @property
+    def true_ids(self) -> NDArray[np.int64]:
+        """(m,) which landmark each observation truly is, UNIDENTIFIED for none."""
+        return self.ids if self.truth is None else self.truth
 
     def with_noise(self, range_sigma: float, bearing_sigma: float,
                    rng: np.random.Generator) -> Observations:
@@ -99,7 +111,10 @@ class Observations:
             return self
         noise = rng.standard_normal((2, len(self)))
         return Observations(self.ids, self.ranges + range_sigma * noise[0],
-                            wrap_angle(self.bearings + bearing_sigma * noise[1]))
+                            wrap_angle(self.bearings + bearing_sigma * noise[1]), self.truth)
+
+
+NO_OBSERVATIONS = Observations(np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0))
 
 
 def centre_distance(ranges: NDArray[np.float64], offsets: NDArray[np.float64],
@@ -126,6 +141,7 @@ class Lidar:
         self.config = config
         self.min_hits = config.min_hits
         self.angles = np.linspace(-config.fov / 2, config.fov / 2, config.rays)
+        self.detector = detection_settings(config, scene.landmark_radius)
         # body id -> whether it is a landmark's pole (one lookup per ray instead of a search)
         self._is_landmark = np.zeros(max(scene.landmarks, default=-1) + 2, dtype=bool)
         self._is_landmark[list(scene.landmarks)] = True
@@ -177,20 +193,74 @@ class Lidar:
         return scan, self.observe(scan)
 
     def observe(self, scan: Scan) -> Observations:
-        """The landmark observations made from a scan's rays, from the base frame as the
-        robot's software knows the lidar's mount (nominal)."""
-        ids, ranges, bearings = [], [], []
+        """The pole observations made from a scan's rays by the scenario's detector
+        (``[lidar] detector``), from the base frame as the robot's software knows the lidar's
+        mount (nominal)."""
+        if self.config.detector == "scan":
+            return self.detect(scan)
+        return self.oracle(scan)
+
+    def to_base(self, distance: NDArray[np.float64], bearing: NDArray[np.float64],
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Range and bearing of points seen at ``distance`` and ``bearing`` from the lidar,
+        from the base origin, through the lidar's nominal mount."""
         ox, oy, _ = self.robot.nominal.lidar_offset
-        for index in poles_reported(scan.landmark, scan.hit, scan.ranges, self.min_hits):
+        cx, cy = ox + distance * np.cos(bearing), oy + distance * np.sin(bearing)
+        return np.hypot(cx, cy), np.arctan2(cy, cx)
+
+    def oracle(self, scan: Scan) -> Observations:
+        """The oracle's observations: the rays grouped by the pole each hit, which names it."""
+        indices = poles_reported(scan.landmark, scan.hit, scan.ranges, self.min_hits)
+        distances, bearings = [], []
+        for index in indices:
             rays = scan.landmark == index
             bearing = float(np.mean(scan.angles[rays]))
-            distance = centre_distance(scan.ranges[rays], scan.angles[rays] - bearing,
-                                       float(self.scene.landmark_radius[index]))
-            cx, cy = ox + distance * np.cos(bearing), oy + distance * np.sin(bearing)
-            ids.append(int(self.scene.landmark_ids[index]))
-            ranges.append(float(np.hypot(cx, cy)))
-            bearings.append(float(np.arctan2(cy, cx)))
-        return Observations(np.array(ids, dtype=np.int64), np.array(ranges), np.array(bearings))
+            distances.append(centre_distance(scan.ranges[rays], scan.angles[rays] - bearing,
+                                             float(self.scene.landmark_radius[index])))
+            bearings.append(bearing)
+        ranges, base_bearings = self.to_base(np.array(distances), np.array(bearings))
+        return Observations(self.scene.landmark_ids[indices].astype(np.int64), ranges,
+                            base_bearings)
+
+    def detect(self, scan: Scan) -> Observations:
+        """The scan detector's observations (:mod:`testbed.sensors.detection`): poles found
+        from the ranges and angles alone, named by none; each one's ``truth`` is the pole
+        most of its rays hit, if most did (else it is a false detection)."""
+        found = detection.detect_poles(scan.angles, scan.ranges, scan.hit, self.detector,
+                                       self.config.max_range)
+        ranges, bearings = self.to_base(found.ranges, found.bearings)
+        truth = np.full(len(found), UNIDENTIFIED, dtype=np.int64)
+        for i, (first, last) in enumerate(zip(found.first.tolist(), found.last.tolist(),
+                                              strict=True)):
+            labels = scan.landmark[first:last + 1][scan.hit[first:last + 1]]
+            if len(labels):
+                values, counts = np.unique(labels, return_counts=True)
+                best = int(np.argmax(counts))
+                if values[best] >= 0 and 2 * counts[best] > len(labels):
+                    truth[i] = self.scene.landmark_ids[int(values[best])]
+        return Observations(np.full(len(found), UNIDENTIFIED, dtype=np.int64), ranges,
+                            bearings, truth)
+
+    def in_view(self, scan: Scan) -> NDArray[np.int64]:
+        """The ids of the poles whose whole outline a scan's rays saw (the oracle's rule,
+        :func:`~testbed.models.poles_reported`): what a perfect detector would report."""
+        indices = poles_reported(scan.landmark, scan.hit, scan.ranges, self.min_hits)
+        return self.scene.landmark_ids[indices].astype(np.int64)
+
+
+def detection_settings(config: LidarConfig,
+                       radii: NDArray[np.float64]) -> detection.DetectorConfig:
+    """The scan detector's settings for a lidar: the scenario's ``[lidar.pole_detector]``,
+    the poles' radius the map's median where it names none, and the rays' noise and dropout
+    rate as the lidar's datasheet states them."""
+    poles = config.pole_detector
+    radius = poles.radius if poles.radius is not None else (
+        float(np.median(radii)) if len(radii) else 0.02)
+    return detection.DetectorConfig(radius=radius, radius_tolerance=poles.radius_tolerance,
+                                    jump=poles.jump, min_points=poles.min_points,
+                                    max_residual=poles.max_residual,
+                                    ray_sigma=max(config.ray_range_sigma, 1e-4),
+                                    lost_ray=config.ray_dropout)
 
 
 @dataclass(frozen=True)
@@ -204,6 +274,7 @@ class ScanRecord:
     spurious: NDArray[np.bool_] | None = None  # (m,) which observations are a fault's false
     # returns; None: none are
     faults: tuple[str, ...] = ()  # the lidar faults in force for this scan
+    in_view: NDArray[np.int64] | None = None  # the ids of the poles wholly in view (truth)
 
 
 class LidarSensor:
@@ -290,10 +361,12 @@ class LidarSensor:
             scan, observed, spurious, kinds = self._with_faults(began, scan, observed)
         z = range_bearing_residual(np.column_stack([observed.ranges, observed.bearings]),
                                    self.bias)
-        at = np.array([self._positions[int(i)] for i in observed.ids]).reshape(-1, 2)
+        at = np.array([self._positions.get(int(i), (np.nan, np.nan))
+                       for i in observed.ids]).reshape(-1, 2)
         measurement = Measurement(RANGE_BEARING, z, at, self.R, observed.ids, began)
         reading = Reading(self.name, began, measurement=measurement,
-                          raw=ScanRecord(began, scan, observed, spurious, kinds))
+                          raw=ScanRecord(began, scan, observed, spurious, kinds,
+                                         self.lidar.in_view(scan)))
         self._waiting.append((began + config.latency, reading))
 
     def _with_faults(self, t: float, scan: Scan, observed: Observations,
@@ -306,9 +379,9 @@ class LidarSensor:
             n = len(scan.angles)
             blank = Scan(scan.origins, scan.headings, scan.angles, np.full(n, config.max_range),
                          np.zeros(n, dtype=bool), np.full(n, -1, dtype=np.int64))
-            nothing = Observations(np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0))
-            return blank, nothing, None, kinds
+            return blank, NO_OBSERVATIONS, None, kinds
         ids, ranges, bearings = observed.ids, observed.ranges, observed.bearings
+        truth = observed.true_ids
         range_bias, bearing_bias = fault_effects.lidar_bias(self.faults, t)
         if "lidar_bias" in kinds:
             ranges, bearings = ranges + range_bias, wrap_angle(bearings + bearing_bias)
@@ -319,10 +392,13 @@ class LidarSensor:
                 config.fov, config.max_range, self._ids, ids)
             real = np.zeros(len(ids), dtype=bool) if spurious is None else spurious
             spurious = np.concatenate([real, np.ones(len(false_ids), dtype=bool)])
+            truth = np.concatenate([truth, np.full(len(false_ids), UNIDENTIFIED)])
+            if self.lidar.config.detector == "scan":  # a false return is named by none
+                false_ids = np.full(len(false_ids), UNIDENTIFIED, dtype=np.int64)
             ids = np.concatenate([ids, false_ids])
             ranges = np.concatenate([ranges, false_ranges])
             bearings = np.concatenate([bearings, false_bearings])
-        return scan, Observations(ids, ranges, bearings), spurious, kinds
+        return scan, Observations(ids, ranges, bearings, truth.astype(np.int64)), spurious, kinds
 
 
 def lidar(setup: SensorSetup) -> LidarSensor:

@@ -430,6 +430,10 @@ class Robot:
 
     def touching(self, bodies: frozenset[int]) -> bool:
         """Whether any part of the robot touches any of ``bodies``."""
+        return not self.touched().isdisjoint(bodies)
+
+    def touched(self) -> frozenset[int]:
+        """The bodies some part of the robot touches now."""
         p = pybullet()
         contacts = p.getContactPoints(bodyA=self.body, physicsClientId=self.client)
-        return any(contact[2] in bodies for contact in contacts)
+        return frozenset(contact[2] for contact in contacts)

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from testbed.config.types import World
+from testbed.config.types import FURNITURE_TOP_M, World
 from testbed.core import palette
 from testbed.sim.physics import pybullet
 from testbed.worlds.footprint import rectangle_of
@@ -101,9 +101,15 @@ def build_scene(client: int, world: World) -> SceneBodies:
         r = rectangle_of(item)
         obstacles.append(_Part("box", (*r.center, item.height / 2), r.yaw,
                                (*r.half_extents, item.height / 2), colour))
-    for cyl in world.cylinders:
+    for cyl in world.cylinders:  # pillars, and the furniture's legs
         obstacles.append(_Part("cylinder", (*cyl.center, cyl.height / 2), 0.0,
                                (cyl.radius, cyl.height), obstacle_colour))
+    for piece in world.furniture:  # the seat or top, over the legs
+        top = FURNITURE_TOP_M / 2
+        obstacles.append(_Part("box", (*piece.center, piece.height + top), piece.yaw,
+                               (piece.size[0] / 2 + 2 * piece.leg_radius,
+                                piece.size[1] / 2 + 2 * piece.leg_radius, top),
+                               obstacle_colour))
     poles = [_Part("cylinder", (*m.position, m.height / 2), 0.0, (m.radius, m.height),
                    palette.unit_rgba(palette.LANDMARK)) for m in world.landmarks]
     obstacle_bodies = _compound_bodies(client, obstacles)

@@ -1,4 +1,4 @@
-"""One simulation: a PyBullet client of its own with a world and the robot.
+"""One simulation: a PyBullet client of its own with a world, the robot and the people.
 
 :class:`Simulation` owns the client id and closes it; everything in it gets the id passed
 explicitly, never PyBullet's implicit global client. The sensors that read it are built by the
@@ -11,6 +11,7 @@ from types import TracebackType
 
 from testbed.config.types import Scenario
 from testbed.core.streams import stream
+from testbed.sim.people import Crowd
 from testbed.sim.physics import Physics, connect, disconnect, pybullet
 from testbed.sim.robot import Robot
 from testbed.sim.scene import SceneBodies, build_scene
@@ -37,9 +38,13 @@ class Simulation:
             deviation = draw_deviation(scenario.robot.variation, stream(self.seed, "robot"))
             self.robot = Robot(self.client, scenario.robot, scenario.world,
                                start or scenario.start, time_step, deviation)
+            self.crowd = Crowd(self.client, scenario.world.people,
+                               stream(self.seed, "people"))
             self.steps = 0
+            self._clock = False  # the people stand still while the robot settles
             self.step(round(scenario.robot.settle_s * rates.physics_hz))
             self.steps = 0
+            self._clock = True
         except BaseException:
             disconnect(self.client)
             raise
@@ -50,7 +55,14 @@ class Simulation:
         p = pybullet()
         robot = self.robot
         floor, dt = self.scene.floor, 1.0 / self.scenario.rates.physics_hz
-        for _ in range(count):
+        people = self.crowd if self.crowd.walks else None
+        for i in range(count):
+            if people is not None:
+                if self._clock:
+                    x, y, _ = robot.base_state()[0]
+                    people.place((self.steps + i) * dt, (x, y))
+                else:
+                    people.place(0.0)
             robot.update_floor_friction()
             robot.drive_motors()
             robot.apply_tyre_forces(floor, dt)

@@ -6,6 +6,7 @@ turning it into PyBullet bodies is :mod:`testbed.sim.scene`'s job.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 from pathlib import Path
@@ -16,10 +17,20 @@ from scipy.spatial import cKDTree
 
 from testbed.config import resources
 from testbed.config.fields import Fields, load_toml, read_params
-from testbed.config.keys import MapKeys, WorldKeys
-from testbed.config.types import Box, Cylinder, FrictionZone, Landmark, Wall, World
+from testbed.config.keys import MapKeys, PersonKeys, WorldKeys
+from testbed.config.types import (
+    FURNITURE_DEFAULTS,
+    Box,
+    Cylinder,
+    FrictionZone,
+    Furniture,
+    Landmark,
+    Person,
+    Wall,
+    World,
+)
 from testbed.core.errors import ConfigError
-from testbed.worlds.footprint import Footprint, obstacle_footprint
+from testbed.worlds.footprint import Circle, Footprint, obstacle_footprint
 
 MAX_COORDINATE_M = 1e4  # [m] how far from the origin a world's bounds may reach
 MAX_NAME = 128  # characters of a world's or a zone's name
@@ -100,6 +111,27 @@ def world_from_document(document: dict[str, Any], path: Path) -> World:
         where(f"cylinders[{i}].center", c.center)
         cylinders.append(Cylinder(c.center, c.radius, c.height))
 
+    furniture = []
+    for i, item in enumerate(keys.furniture):
+        size, leg_radius, height = FURNITURE_DEFAULTS[item.kind]
+        size = item.size if item.size is not None else size
+        for j, side in enumerate(size):
+            if side <= 0:
+                raise ConfigError(path, f"furniture[{i}].size[{j}]", f"must be positive, not "
+                                  f"{side:g}")
+            length(f"furniture[{i}].size[{j}]", side)
+        piece = Furniture(item.kind, item.center, math.radians(item.yaw_deg), size,
+                          item.leg_radius_m if item.leg_radius_m is not None else leg_radius,
+                          item.height_m if item.height_m is not None else height)
+        if 2 * piece.leg_radius >= min(size):
+            raise ConfigError(path, f"furniture[{i}].leg_radius_m", f"its legs of radius "
+                              f"{piece.leg_radius:g} m would meet across a {min(size):g} m "
+                              f"side")
+        for leg in piece.legs():
+            where(f"furniture[{i}].center", leg.center)
+        furniture.append(piece)
+        cylinders.extend(piece.legs())
+
     obstacles = obstacle_footprint(lo, hi, walls, boxes, cylinders)
     landmarks: list[Landmark] = []
     seen: dict[int, int] = {}
@@ -129,8 +161,49 @@ def world_from_document(document: dict[str, Any], path: Path) -> World:
                 raise ConfigError(path, f"zones[{i}].min", f"zone {zone_name!r} overlaps zone "
                                   f"{other.name!r} (zones[{j}])")
         zones.append(FrictionZone(zone_name, zmin, zmax, z.friction))
+    people = read_people(root, keys.people, lo, hi, _with_poles(obstacles, landmarks))
     return World(name, keys.description, path, lo, hi, keys.floor.friction, tuple(walls),
-                 tuple(boxes), tuple(cylinders), tuple(landmarks), tuple(zones), source_map)
+                 tuple(boxes), tuple(cylinders), tuple(landmarks), tuple(zones), source_map,
+                 tuple(furniture), people)
+
+
+def read_people(f: Fields, keys: tuple[PersonKeys, ...], lo: tuple[float, float],
+                hi: tuple[float, float], footprint: Footprint,
+                first: int = 0) -> tuple[Person, ...]:
+    """``[[people]]`` of a world or scenario file ``f``, each walking inside the bounds
+    ``lo``-``hi`` and clear of every obstacle and pole of ``footprint`` (their legs never
+    pass through one); ``first``: how many people come before these (their default names go
+    on from there)."""
+    people = []
+    for i, k in enumerate(keys):
+        if len(k.waypoints) < 2:
+            raise f.error(f"people[{i}].waypoints", f"needs at least two points, not "
+                          f"{len(k.waypoints)}")
+        for j, point in enumerate(k.waypoints):
+            if not _inside(point, lo, hi):
+                raise f.error(f"people[{i}].waypoints[{j}]", f"{list(point)} lies outside the "
+                              f"bounds {list(lo)}-{list(hi)}")
+            if j and math.dist(point, k.waypoints[j - 1]) == 0:
+                raise f.error(f"people[{i}].waypoints[{j}]", "must differ from the point "
+                              "before (a walk needs a length)")
+        name = _label(f, f"people[{i}].name", k.name if k.name is not None
+                      else f"person{first + i}")
+        person = Person(name, k.waypoints, k.speed_m_s, k.speed_variation_pct / 100.0,
+                        k.start_s, k.start_jitter_s, k.pause_s, k.loop, k.leg_radius_m)
+        walked = list(k.waypoints) + ([k.waypoints[0]] if k.loop else [])
+        for j, (a, b) in enumerate(itertools.pairwise(walked)):
+            steps = max(2, math.ceil(math.dist(a, b) / 0.02) + 1)
+            line = np.linspace(a, b, steps)
+            clearance = footprint.distance(line)
+            worst = int(np.argmin(clearance))
+            if clearance[worst] < person.half_width:
+                x, y = line[worst]
+                raise f.error(f"people[{i}].waypoints[{(j + 1) % len(k.waypoints)}]",
+                              f"the walk to it passes within {max(clearance[worst], 0.0):.3f} m "
+                              f"of an obstacle or pole at ({x:.2f}, {y:.2f}), closer than "
+                              f"the person's half width ({person.half_width:.2f} m)")
+        people.append(person)
+    return tuple(people)
 
 
 def _check_poles(landmarks: list[Landmark], path: Path, obstacles: Footprint) -> None:
@@ -158,6 +231,12 @@ def _check_poles(landmarks: list[Landmark], path: Path, obstacles: Footprint) ->
             raise ConfigError(path, f"landmarks[{j}].position",
                               f"landmark {pole.id} overlaps landmark {other.id} "
                               f"(landmarks[{overlaps[j]}])")
+
+
+def _with_poles(obstacles: Footprint, landmarks: list[Landmark]) -> Footprint:
+    """The obstacles and the landmark poles together (what a person must walk clear of)."""
+    return Footprint(obstacles.bounds_min, obstacles.bounds_max, obstacles.rectangles,
+                     obstacles.circles + tuple(Circle(m.position, m.radius) for m in landmarks))
 
 
 def world_files_read(world: World) -> list[tuple[str, Path]]:
