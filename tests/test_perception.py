@@ -16,7 +16,7 @@ from testbed.evaluation.summary import RunSummary
 from testbed.loop.estimation import Estimation, LandmarkMap, Pairing, paired
 from testbed.loop.navigation import in_the_way, unmapped_returns
 from testbed.loop.run import ClosedLoop, run_scenario
-from testbed.loop.watchdog import Relocaliser, best_unpaired_nis
+from testbed.loop.watchdog import Relocaliser
 from testbed.models import RANGE_BEARING, UNIDENTIFIED, Measurement
 from testbed.outputs.recording import detection_marks
 from testbed.scenario.loading import load_scenario
@@ -85,19 +85,22 @@ def test_an_estimator_that_pairs_for_itself_is_given_the_detections_as_they_came
     assert estimation.associations["own"] == "own" and "own" not in estimation.pairings
 
 
-def test_a_lost_estimate_is_told_by_its_best_pairing_with_any_pole():
+def test_a_scan_none_of_whose_detections_pair_counts_as_lost():
     pose = np.array([0.55, 0.45, 0.3])
-    measurement = _detections(pose, GRID[[4, 5]])
 
     class Estimate:
         def __init__(self, x: np.ndarray) -> None:
             self.x, self.P = x, np.diag([1e-4, 1e-4, 1e-4])
 
-    assert best_unpaired_nis(Estimate(pose), measurement, GRID) < 1e-6
-    far = best_unpaired_nis(Estimate(pose + np.array([0.15, -0.1, 0.4])), measurement, GRID)
-    assert far > 20.0
-    assert best_unpaired_nis(Estimate(pose), _detections(pose, np.zeros((0, 2))),
-                             GRID) == math.inf
+    estimation = Estimation({"e": Estimate(pose)}, "e",  # type: ignore[dict-item]
+                            landmarks=LandmarkMap(np.arange(9), GRID))
+    seen = _detections(pose, GRID[[4, 5]])
+    used, _ = paired(seen, "jcbb", pose, np.diag([1e-4, 1e-4, 1e-4]), R,
+                     estimation.landmarks, 0.999, 2000)
+    assert estimation._prior_nis(Estimate(pose), seen, used) < 1.0
+    far = Estimate(pose + np.array([0.15, -0.1, 0.4]))
+    none, _ = paired(seen, "jcbb", far.x, far.P, R, estimation.landmarks, 0.999, 2000)
+    assert len(none) == 0 and estimation._prior_nis(far, seen, none) == math.inf
 
 
 def test_the_relocaliser_finds_a_pose_from_detections_that_name_no_pole():

@@ -373,8 +373,8 @@ class Estimation:
         the lost test (:func:`~testbed.loop.watchdog.best_prior_nis`). Detections that name no
         pole are judged as the estimator paired them: none paired, jointly with the map, is
         as lost as a scan gets (inf); each paired one by its NIS. (The best pairing of each
-        with any pole, :func:`~testbed.loop.watchdog.best_unpaired_nis`, would not do: on a
-        map of poles every 0.4 m, some pole is always near a detection, however lost.)"""
+        with any pole of the map would not do: on a map of poles every 0.4 m, some pole is
+        always near a detection, however lost the estimate.)"""
         if measurement.identified:
             return best_prior_nis(estimator, measurement)
         if len(used) == 0:

@@ -13,8 +13,8 @@ estimator over the last ``window_scans`` scans that brought it a landmark
 - **lost** (watched for the in-loop estimator): in each of the last ``lost_scans`` of those
   scans, even the best observation's NIS per degree of freedom against the estimate before
   its update (:func:`best_prior_nis`: from ``x``, ``P``, the model and the sensor's stated R
-  alone, the gate playing no part; :func:`best_unpaired_nis` for detections that name no
-  pole, each paired with the pole of the map that suits it best) is beyond ``lost_nis``:
+  alone, the gate playing no part; for detections that name no pole, those the estimator
+  paired, and none paired counts as beyond) is beyond ``lost_nis``:
   errors of ten standard deviations, by default. The estimate is then wrong, not merely
   overconfident: after a kidnap or a frozen encoder the landmarks are hundreds or thousands
   beyond; in a five-fold burst of range noise (``noise_burst``) the best observation averages
@@ -45,7 +45,6 @@ from numpy.typing import NDArray
 
 from testbed import models
 from testbed.config.types import WatchdogConfig
-from testbed.estimators.association import individual_compatibility
 from testbed.estimators.common import gate_threshold
 from testbed.loop.global_match import match_points
 from testbed.models import Measurement
@@ -75,21 +74,6 @@ def best_prior_nis(estimator: Any, measurement: Measurement) -> float:
         if math.isfinite(nis):
             best = min(best, nis)
     return best
-
-
-def best_unpaired_nis(estimator: Any, measurement: Measurement, landmarks: Array) -> float:
-    """:func:`best_prior_nis` of a measurement whose items name no landmark (the scan
-    detector's): the smallest NIS per degree of freedom over every pairing of an item with
-    one of the map's ``landmarks`` (n, 2) [m]."""
-    if len(measurement) == 0 or len(landmarks) == 0:
-        return math.inf
-    x = np.asarray(estimator.x, dtype=float)
-    P = np.asarray(estimator.P, dtype=float)
-    with np.errstate(all="ignore"):
-        d2 = individual_compatibility(measurement.z, x, P, landmarks, measurement.R,
-                                      math.inf).d2
-    finite = d2[np.isfinite(d2)]
-    return float(finite.min()) / 2.0 if len(finite) else math.inf
 
 
 class Watchdog:
