@@ -39,6 +39,7 @@ from testbed.config.types import (
     LidarConfig,
     Person,
     PoleDetectorConfig,
+    ReplanConfig,
     RobotConfig,
     RobotVariation,
     WatchdogConfig,
@@ -552,6 +553,9 @@ class EstimatorsKeys:
 # -- scenario files: planning and control -----------------------------------------------------
 
 
+_REPLAN = ReplanConfig  # its defaults, as class attributes
+
+
 @dataclass(frozen=True, kw_only=True)
 class PlannerKeys:
     """``[planner]``: the planner and the configuration space it plans in, and when the robot
@@ -578,9 +582,9 @@ class PlannerKeys:
         None, doc="stop while the scan sees something in the way that the map does not have "
                   "(a person), and plan around it once it has stood there blocked_replan_s; "
                   "default true if people walk in the world")
-    unmapped_lookahead_m: float = param(0.4, positive=True, maximum=100.0,
+    unmapped_lookahead_m: float = param(_REPLAN.lookahead, positive=True, maximum=100.0,
                                         doc="[m] how far along the route ahead it looks")
-    blocked_replan_s: float = param(3.0, positive=True, maximum=86_400.0,
+    blocked_replan_s: float = param(_REPLAN.blocked_s, positive=True, maximum=86_400.0,
                                     doc="[s] blocked this long, it plans around what blocks it")
 
 

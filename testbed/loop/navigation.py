@@ -163,7 +163,8 @@ class Navigation:
         self.replan = scenario.replan
         self.goal = np.asarray(scenario.goal, dtype=float)
         self._goal_x, self._goal_y = self.goal.tolist()
-        check_robot_fits(scenario, world_footprint(scenario.world), robot_radius)
+        self._map = world_footprint(scenario.world)  # what the robot's map has
+        check_robot_fits(scenario, self._map, robot_radius)
         self.controller = build_controller(scenario, wheel_base, dt)
         self.plans: list[PlanRecord] = []
         self.cspace: ConfigurationSpace | None = None
@@ -187,7 +188,6 @@ class Navigation:
         self.wheel_base = wheel_base
         self.arrived_at: float | None = None  # [s]
         self._best_to_goal, self._best_at = np.inf, 0.0
-        self._map = world_footprint(scenario.world)  # what the robot's map has
         self.lidar_offset = (0.0, 0.0)  # [m] the lidar's mount in the base frame (nominal)
         self.blocked_since: float | None = None  # [s] something off the map in the way since
         self.blocking = np.zeros((0, 2))  # [m] where the scan last saw it

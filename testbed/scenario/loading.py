@@ -505,14 +505,15 @@ def _read_world(root: Fields, given: GeneratedWorldKeys | str, path: Path, here:
     return world_from_document(tomllib.loads(text), path), drawn
 
 
-def _with_people(root: Fields, world: World) -> World:
-    """The world with the scenario's ``[[people]]`` walking in it beside its own."""
+def _with_people(root: Fields, world: World, footprint: Footprint) -> World:
+    """The world with the scenario's ``[[people]]`` walking in it beside its own, clear of
+    its ``footprint``."""
     tables = root.tables("people")
     if not tables:
         return world
     keys = tuple(read_params(table, PersonKeys) for table in tables)
-    added = read_people(root, keys, world.bounds_min, world.bounds_max,
-                        world_footprint(world), len(world.people))
+    added = read_people(root, keys, world.bounds_min, world.bounds_max, footprint,
+                        len(world.people))
     return dataclasses.replace(world, people=world.people + added)
 
 
@@ -594,8 +595,8 @@ def load_scenario(source: str | os.PathLike[str], calibrated: bool = True,
         goal = k.goal
     waypoints = k.waypoints
     duration_s = k.duration_s
-    world = _with_people(root, world)
-    footprint = world_footprint(world)
+    footprint = world_footprint(world)  # the people walking in it are no part of it
+    world = _with_people(root, world, footprint)
     _check_place(root, "start", footprint, start)
     _check_place(root, "goal", footprint, goal)
     for i, point in enumerate(waypoints):

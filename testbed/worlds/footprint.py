@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from testbed.config.types import Box, Cylinder, Wall, World
+from testbed.config.types import Box, Cylinder, Landmark, Wall, World
 
 
 @dataclass(frozen=True)
@@ -115,11 +115,13 @@ def world_footprint(world: World, poles: bool = True) -> Footprint:
     landmark poles."""
     obstacles = obstacle_footprint(world.bounds_min, world.bounds_max, world.walls, world.boxes,
                                    world.cylinders)
-    if not poles:
-        return obstacles
-    return Footprint(world.bounds_min, world.bounds_max, obstacles.rectangles,
-                     obstacles.circles + tuple(Circle(m.position, m.radius)
-                                               for m in world.landmarks))
+    return with_poles(obstacles, world.landmarks) if poles else obstacles
+
+
+def with_poles(obstacles: Footprint, landmarks: Iterable[Landmark]) -> Footprint:
+    """The ``obstacles`` and the landmark poles together."""
+    return Footprint(obstacles.bounds_min, obstacles.bounds_max, obstacles.rectangles,
+                     obstacles.circles + tuple(Circle(m.position, m.radius) for m in landmarks))
 
 
 def placement_problem(footprint: Footprint, xy: ArrayLike, clearance: float, needed: float,

@@ -30,7 +30,7 @@ from testbed.config.types import (
     World,
 )
 from testbed.core.errors import ConfigError
-from testbed.worlds.footprint import Circle, Footprint, obstacle_footprint
+from testbed.worlds.footprint import Footprint, obstacle_footprint, with_poles
 
 MAX_COORDINATE_M = 1e4  # [m] how far from the origin a world's bounds may reach
 MAX_NAME = 128  # characters of a world's or a zone's name
@@ -161,7 +161,7 @@ def world_from_document(document: dict[str, Any], path: Path) -> World:
                 raise ConfigError(path, f"zones[{i}].min", f"zone {zone_name!r} overlaps zone "
                                   f"{other.name!r} (zones[{j}])")
         zones.append(FrictionZone(zone_name, zmin, zmax, z.friction))
-    people = read_people(root, keys.people, lo, hi, _with_poles(obstacles, landmarks))
+    people = read_people(root, keys.people, lo, hi, with_poles(obstacles, landmarks))
     return World(name, keys.description, path, lo, hi, keys.floor.friction, tuple(walls),
                  tuple(boxes), tuple(cylinders), tuple(landmarks), tuple(zones), source_map,
                  tuple(furniture), people)
@@ -231,12 +231,6 @@ def _check_poles(landmarks: list[Landmark], path: Path, obstacles: Footprint) ->
             raise ConfigError(path, f"landmarks[{j}].position",
                               f"landmark {pole.id} overlaps landmark {other.id} "
                               f"(landmarks[{overlaps[j]}])")
-
-
-def _with_poles(obstacles: Footprint, landmarks: list[Landmark]) -> Footprint:
-    """The obstacles and the landmark poles together (what a person must walk clear of)."""
-    return Footprint(obstacles.bounds_min, obstacles.bounds_max, obstacles.rectangles,
-                     obstacles.circles + tuple(Circle(m.position, m.radius) for m in landmarks))
 
 
 def world_files_read(world: World) -> list[tuple[str, Path]]:
