@@ -1,12 +1,14 @@
 """What each estimator costs per predict and per update, replaying one recorded sensor stream.
 
 Run on demand: ``python benchmarks/estimators.py``. One run of the ``paper`` scenario records
-the stream (encoder increments every tick, landmark observations every scan); each estimator
-then replays it REPEATS times, the estimators taking turns (so that the machine's speed,
-drifting during the run, weighs on all alike), and the median is printed. Also: the FAUKF's
-cost against the UKF's (budget: at most 1.15 times), and our UKF's predict-update cycle
-against filterpy's ``UnscentedKalmanFilter`` on the same stream with the same sigma points
-(goal: at least 5 times cheaper). All figures come from this one run, side by side.
+the stream (encoder increments every tick; every scan, the landmark observations and the whole
+scan); each estimator then replays it REPEATS times, the estimators taking turns (so that the
+machine's speed, drifting during the run, weighs on all alike), and the median is printed. An
+update is everything a scan costs the estimator: AMCL's is its scan's weighing (``update_scan``)
+with the landmarks' NIS. Also: the FAUKF's cost against the UKF's (budget: at most 1.15
+times), our UKF's predict-update cycle against filterpy's ``UnscentedKalmanFilter`` on the same
+stream with the same sigma points (goal: at least 5 times cheaper), and AMCL's scan update at
+500 particles and 60 beams (budget: at most 2 ms). All figures come from this one run.
 """
 
 from __future__ import annotations
@@ -30,10 +32,10 @@ REPEATS = 15
 
 
 def record_stream(scenario):
-    """Each control tick's wheel distances and, on a scan, the lidar's measurement."""
+    """Each control tick's wheel distances and, on a scan, the lidar's reading (its landmark
+    measurement and its whole scan)."""
     result = run_scenario(scenario)
-    scans = {round(r.t * scenario.rates.control_hz): r.measurement
-             for r in result.readings["lidar"]}
+    scans = {round(r.t * scenario.rates.control_hz): r for r in result.readings["lidar"]}
     stream = [(u, scans.get(k)) for k, u in enumerate(result.encoders)]
     assert sum(m is not None for _, m in stream) == len(result.scans)
     return stream
@@ -43,15 +45,18 @@ def replay_once(estimator, stream) -> tuple[float, float, int, int]:
     """Seconds spent in predict and in update over the stream, and the call counts."""
     p_time = u_time = 0.0
     predicts = updates = 0
-    for k, (u, measurement) in enumerate(stream):
+    weigh = getattr(estimator, "update_scan", None)
+    for k, (u, reading) in enumerate(stream):
         if k > 0:
             began = time.perf_counter()
             estimator.predict(u)
             p_time += time.perf_counter() - began
             predicts += 1
-        if measurement is not None:
+        if reading is not None:
             began = time.perf_counter()
-            estimator.update(measurement)
+            estimator.update(reading.measurement)
+            if weigh is not None:
+                weigh(reading.scan)
             u_time += time.perf_counter() - began
             updates += 1
     return p_time, u_time, predicts, updates
@@ -115,17 +120,18 @@ def main() -> None:
 
     def make(name):
         return lambda: build_estimators(config, start, 0.05, 0.02, noise, 0,
-                                        scenario.path)[name]
+                                        scenario.path, world=scenario.world)[name]
 
-    scans = [m for _, m in stream if m is not None]
+    scans = [r.measurement for _, r in stream if r is not None]
     print(f"stream: {len(stream)} ticks, {len(scans)} scans, "
           f"{sum(len(m) for m in scans)} landmark observations; median of {REPEATS} replays")
     print(f"{'estimator':<10} {'us/predict':>10} {'us/update':>10} {'total ms':>9}")
     makers: dict[str, Callable[[], object]] = {name: make(name) for name in config.names}
     makers["filterpy"] = lambda: FilterpyUKF(make("ukf")())
-    totals = {}
+    totals, per_update = {}, {}
     for name, (p, u, n_p, n_u) in replay(makers, stream).items():
         totals[name] = p + u
+        per_update[name] = u / n_u
         print(f"{name:<10} {p / n_p * 1e6:>10.1f} {u / n_u * 1e6:>10.1f} {(p + u) * 1e3:>9.2f}")
     ratio = totals["faukf"] / totals["ukf"]
     print(f"\nFAUKF / UKF time: {ratio:.3f} (budget 1.15: {'ok' if ratio <= 1.15 else 'OVER'}; "
@@ -133,6 +139,35 @@ def main() -> None:
     speedup = totals["filterpy"] / totals["ukf"]
     print(f"filterpy UKF / our UKF time: {speedup:.2f} (goal >= 5: "
           f"{'ok' if speedup >= 5 else 'SHORT'})")
+    cost = amcl_scan_update_ms(scenario)
+    print(f"AMCL scan update, 500 particles and 60 beams: {cost:.2f} ms (budget 2: "
+          f"{'ok' if cost <= 2.0 else 'OVER'}), {cost / 1e3 / per_update['ukf']:.0f} times the "
+          "UKF's update")
+
+
+def amcl_scan_update_ms(scenario) -> float:
+    """Median milliseconds of one AMCL scan update (motion, weighing, resampling) at exactly
+    500 particles and 60 beams that all return, in the scenario's world."""
+    from testbed.config.types import AmclParams
+    from testbed.estimators.amcl import AMCL
+    from testbed.worlds.grid import world_grid
+
+    params = AmclParams(min_particles=500, max_particles=500, max_beams=60, update_min_d=0.0)
+    grid = world_grid(scenario.world, scenario.estimators.map_resolution)
+    angles = np.linspace(-np.pi / 4, np.pi / 4, 60)
+    scan = models.LaserScan(0.0, angles, np.full(60, 0.3), np.ones(60, dtype=bool), 0.5,
+                            np.tile([0.02, 0.0, 0.0], (60, 1)))
+    times = []
+    for _ in range(REPEATS):
+        amcl = AMCL(np.array(scenario.start), np.diag([1e-4, 1e-4, 3e-4]), 0.05, grid, params,
+                    np.random.default_rng(0))
+        amcl.update_scan(scan)
+        began = time.perf_counter()
+        for _ in range(50):
+            amcl.predict(np.array([0.005, 0.005]))
+            amcl.update_scan(scan)
+        times.append((time.perf_counter() - began) / 50)
+    return 1e3 * statistics.median(times)
 
 
 if __name__ == "__main__":

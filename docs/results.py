@@ -50,9 +50,17 @@ SWEEPS: dict[str, tuple[str, int]] = {
     "sparse": ("sparse", 20),
     "clutter": ("clutter", 20),
     "crowd": ("crowd", 20),
+    "rooms": ("rooms", 20),
+    "paper_amcl_nav2": ("docs/results/variants/paper_amcl_nav2.toml", 20),
+    "rooms_kidnap": ("docs/results/variants/rooms_kidnap.toml", 20),
+    "rooms_global": ("docs/results/variants/rooms_global.toml", 20),
 }
 PERCEPTION = ("sparse", "clutter", "crowd")  # the sweeps with the scan detector
+LOST_BEFORE_M = 0.05  # [m] an estimator this far off before a fault was already lost
 FILTERS = ("ekf", "ukf", "faukf", "aukf")
+# the sweeps AMCL runs in, beside the Kalman filters (in rooms, in the loop, without them)
+AMCL_SWEEPS = ("paper", "noise_burst", "slippery", "faults", "sparse", "clutter", "crowd",
+               "rooms")
 VARIANTS = (("", "paper's (trace DOM, centroid)"), ("_per_axis", '`dom = "per_axis"`'),
             ("_weighted_average", '`defuzzify = "weighted_average"` (eq. 37)'))
 PAGES = (ROOT / "README.md", DOCS / "results" / "index.md", DOCS / "model" / "calibration.md",
@@ -147,7 +155,8 @@ def _fault_label(fault: dict) -> str:
 
 def faults_table() -> list[str]:
     """Each fault of the ``faults`` scenario: when, and how long each filter took to recover,
-    at seed 0 and over the sweep's seeds."""
+    at seed 0 and over the sweep's seeds. A filter already LOST_BEFORE_M off before a fault
+    reads "lost before" (its recovery time would measure a return to where it was)."""
     from testbed.config import resources
 
     with (resources.data_dir("scenario") / "faults.toml").open("rb") as handle:
@@ -155,21 +164,28 @@ def faults_table() -> list[str]:
     runs = st.runs_of(_folder("faults"))
     first = runs[0]
 
-    def seconds(value: float | None) -> str:
+    def seconds(fault: dict, name: str) -> str:
+        if fault["error_before_m"][name] > LOST_BEFORE_M:
+            return "lost before"
+        value = fault["recovery_s"][name]
         return "never" if value is None else f"{value:.1f}"
+
+    def recovered(k: int, name: str) -> int:
+        return sum(r["faults"][k]["recovery_s"][name] is not None
+                   and r["faults"][k]["error_before_m"][name] <= LOST_BEFORE_M for r in runs)
 
     others = [n for n in FILTERS if n != first["estimator_in_loop"]]
     lines = [f"| fault | when [s] | FAUKF recovery [s] | {', '.join(n.upper() for n in others)} "
-             f"recovery [s] | FAUKF recovered, seeds 0-{len(runs) - 1} |",
-             "| --- | --- | --- | --- | --- |"]
+             f"recovery [s] | AMCL recovery [s] | FAUKF recovered, seeds 0-{len(runs) - 1} "
+             "| AMCL recovered |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
     for k, (fault, given) in enumerate(zip(first["faults"], scheduled, strict=True)):
         when = (f"{fault['from_s']:g}" if fault["from_s"] == fault["to_s"]
                 else f"{fault['from_s']:g}-{fault['to_s']:g}")
-        recovered = sum(r["faults"][k]["recovery_s"]["faukf"] is not None for r in runs)
-        lines.append(f"| {_fault_label(given)} | {when} "
-                     f"| {seconds(fault['recovery_s']['faukf'])} "
-                     f"| {', '.join(seconds(fault['recovery_s'][n]) for n in others)} "
-                     f"| {recovered} of {len(runs)} |")
+        lines.append(f"| {_fault_label(given)} | {when} | {seconds(fault, 'faukf')} "
+                     f"| {', '.join(seconds(fault, n) for n in others)} "
+                     f"| {seconds(fault, 'amcl')} | {recovered(k, 'faukf')} of {len(runs)} "
+                     f"| {recovered(k, 'amcl')} of {len(runs)} |")
     return lines
 
 
@@ -214,6 +230,80 @@ def perception_table() -> list[str]:
     return lines
 
 
+def amcl_table() -> list[str]:
+    """AMCL against the EKF and the FAUKF on each sweep: accuracy, consistency, cost, and the
+    share of seeds on which it is the more accurate."""
+    lines = ["| sweep | AMCL rmse pos [mm] | EKF | FAUKF | AMCL ANEES pos (inside) | EKF's "
+             "| AMCL cpu [s] a run | EKF's | AMCL lower than the EKF on | Wilcoxon p |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for name in AMCL_SWEEPS:
+        folder = _folder(name)
+        estimators = st.summary_of(folder)["estimators"]
+        a, e, f = estimators["amcl"], estimators["ekf"], estimators["faukf"]
+        runs = st.runs_of(folder)
+        diffs = [r["estimators"]["amcl"]["rmse_pos"] - r["estimators"]["ekf"]["rmse_pos"]
+                 for r in runs]
+        wins = sum(d < 0 for d in diffs) / len(diffs)
+        lines.append(
+            f"| `{name}` | {1e3 * a['rmse_pos_mean']:.1f} +/- {1e3 * a['rmse_pos_std']:.1f} "
+            f"| {1e3 * e['rmse_pos_mean']:.1f} | {1e3 * f['rmse_pos_mean']:.1f} "
+            f"| {a['anees']:.3g} ({st.pct(a['anees_in_bounds'])}) "
+            f"| {e['anees']:.3g} ({st.pct(e['anees_in_bounds'])}) "
+            f"| {a['cpu_s_mean']:.3f} | {e['cpu_s_mean']:.3f} "
+            f"| {st.pct(wins)} of {len(diffs)} seeds | {st.wilcoxon_p(diffs):.2g} |")
+    return lines
+
+
+def amcl_defaults_table() -> list[str]:
+    """AMCL on ``paper`` with our defaults, with Nav2's laser model, and with Nav2's every
+    default: accuracy, consistency, and the seeds on which it lost the robot."""
+    folder = _folder("paper_amcl_nav2")
+    estimators = st.summary_of(folder)["estimators"]
+    runs = st.runs_of(folder)
+    lines = ["| AMCL | rmse pos [mm] | median [mm] | ANEES pos (inside) | seeds beyond 0.1 m "
+             "| cpu [s] a run |", "| --- | --- | --- | --- | --- | --- |"]
+    for name, label in (("amcl", "ours"), ("amcl_cube", "ours, with Nav2's cubed sum"),
+                        ("amcl_alpha", "ours, with Nav2's alphas"),
+                        ("amcl_nav2", "Nav2's every default")):
+        e = estimators[name]
+        rmse = sorted(r["estimators"][name]["rmse_pos"] for r in runs)
+        lost = sum(value > 0.1 for value in rmse)
+        lines.append(f"| {label} (`{name}`) | {1e3 * e['rmse_pos_mean']:.1f} "
+                     f"| {1e3 * rmse[len(rmse) // 2]:.1f} "
+                     f"| {e['anees']:.3g} ({st.pct(e['anees_in_bounds'])}) "
+                     f"| {lost} of {len(runs)} | {e['cpu_s_mean']:.3f} |")
+    return lines
+
+
+def kidnap_table() -> list[str]:
+    """The two answers to a kidnapped robot: in ``faults``, the FAUKF in the loop set again by
+    the relocaliser from the poles, AMCL beside it on its random particles; in
+    ``rooms_kidnap``, AMCL in the loop on its random particles, with no poles to help. A run
+    in which the estimator was already LOST_BEFORE_M off before the kidnap is counted apart
+    (the recovery time measures a return to where it was)."""
+    lines = ["| sweep | estimator | found again by | already lost before | recovered "
+             "| recovery [s], median (slowest) | goal reached | collisions |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for folder_name, names in (("faults", ("faukf", "amcl")), ("rooms_kidnap", ("amcl",))):
+        runs = st.runs_of(_folder(folder_name))
+        kidnap = [next(f for f in r["faults"] if f["kind"] == "kidnap") for r in runs]
+        goal = sum(r["goal_reached"] for r in runs)
+        collisions = sum(r["collisions"] for r in runs)
+        in_loop = runs[0]["estimator_in_loop"]
+        for name in names:
+            lost = [k["error_before_m"][name] > LOST_BEFORE_M for k in kidnap]
+            times = sorted(k["recovery_s"][name] for k, was in zip(kidnap, lost, strict=True)
+                           if not was and k["recovery_s"][name] is not None)
+            how = ("the relocaliser, from the poles" if name == in_loop and name != "amcl"
+                   else "its random particles")
+            where = "in the loop" if name == in_loop else "beside it"
+            spread = f"{times[len(times) // 2]:.1f} ({times[-1]:.1f})" if times else "-"
+            lines.append(f"| `{folder_name}` | {name} ({where}) | {how} | {sum(lost)} "
+                         f"| {len(times)} of {len(runs) - sum(lost)} | {spread} "
+                         f"| {goal} of {len(runs)} | {collisions} |")
+    return lines
+
+
 TABLES: dict[str, Callable[[], list[str]]] = {
     "readme": readme_table,
     "paper": sweep_block("paper"),
@@ -226,6 +316,11 @@ TABLES: dict[str, Callable[[], list[str]]] = {
     "faults-seed0": faults_seed0,
     "perception": perception_table,
     **{name: sweep_block(name) for name in PERCEPTION},
+    "rooms": sweep_block("rooms"),
+    "amcl": amcl_table,
+    "amcl-defaults": amcl_defaults_table,
+    "kidnap": kidnap_table,
+    "rooms_global": sweep_block("rooms_global"),
 }
 
 

@@ -8,9 +8,10 @@ the layout is made for: ``paper`` with its world tab in front (``docs/paper.png`
 its map tab (``docs/paper_map.png``, the layout sent beside the recording as a blueprint
 file), ``faults`` with its world tab (``docs/faults.png``), and the ROS-map walkthrough, a
 world imported from ``worlds/maps/rooms.yaml`` and a run across it, on its map tab with the
-occupancy grid under it (``docs/imported_map.png``). The viewer needs a display; on a
-machine without one, ``xvfb-run -a python docs/screenshots.py`` (Xvfb and a software Vulkan
-driver, such as Mesa's lavapipe).
+occupancy grid under it (``docs/imported_map.png``), and ``rooms``, AMCL in the loop, on its
+map tab with the likelihood field and the particles (``docs/amcl_rooms.png``). The viewer
+needs a display; on a machine without one, ``xvfb-run -a python docs/screenshots.py`` (Xvfb
+and a software Vulkan driver, such as Mesa's lavapipe).
 """
 
 from __future__ import annotations
@@ -31,7 +32,8 @@ WINDOW = "1280x800"
 # notifications: its log kept to errors, they are not raised
 QUIET_VIEWER = {**os.environ, "RUST_LOG": "error"}
 SHOTS = (("paper", "world", "paper.png"), ("paper", "map", "paper_map.png"),
-         ("faults", "world", "faults.png"), ("rooms_map", "map", "imported_map.png"))
+         ("faults", "world", "faults.png"), ("rooms_map", "map", "imported_map.png"),
+         ("rooms", "map", "amcl_rooms.png"))
 EXAMPLE_MAP = Path(__file__).resolve().parents[1] / "worlds" / "maps" / "rooms.yaml"
 # the walkthrough of docs/guides/ros-maps.md: a world imported from the example map, a run
 # across it

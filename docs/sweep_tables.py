@@ -51,6 +51,11 @@ def estimator_table(folder: Path) -> list[str]:
     return lines
 
 
+def wilcoxon_p(diffs: list[float]) -> float:
+    """The Wilcoxon signed-rank p of paired differences (1 if they are all zero)."""
+    return float(wilcoxon(diffs).pvalue) if any(diffs) else 1.0
+
+
 def pair_table(folder: Path) -> list[str]:
     """Every pair of estimators: on what share of seeds the first has the lower position
     RMSE, and the Wilcoxon signed-rank p of the paired differences."""
@@ -61,7 +66,7 @@ def pair_table(folder: Path) -> list[str]:
     for a, b in combinations(names, 2):
         diffs = [x - y for x, y in zip(rmse[a], rmse[b], strict=True)]
         wins = sum(d < 0 for d in diffs) / len(diffs)
-        p = wilcoxon(diffs).pvalue if any(diffs) else 1.0
+        p = wilcoxon_p(diffs)
         lines.append(f"| {a} against {b} | {pct(wins)} of {len(diffs)} seeds | {p:.2g} |")
     return lines
 

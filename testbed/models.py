@@ -219,3 +219,39 @@ class Measurement:
 
 RANGE_BEARING = MeasurementModel("range_bearing", 2, measure, measure_jacobian,
                                  range_bearing_residual, range_bearing_mean)
+
+
+@dataclass(frozen=True)
+class LaserScan:
+    """A 2-D laser scan as the robot's software has it: what a scan-matching estimator (AMCL)
+    weighs against a map, as a ROS ``sensor_msgs/LaserScan`` carries it, with each ray's pose.
+
+    Attributes
+    ----------
+    t : float
+        [s] when its first ray was taken (the time its landmark observations carry too).
+    angles : ndarray (n,)
+        [rad] each ray's direction from the lidar's heading, counter-clockwise.
+    ranges : ndarray (n,)
+        [m] what each ray measured; ``range_max`` where it returned nothing.
+    returned : ndarray (n,) of bool
+        Whether each ray returned (a ray that did not is no evidence of free space to the
+        likelihood-field model, as in ROS, where it reads ``range_max``).
+    range_max : float
+        [m] the lidar's range.
+    poses : ndarray (n, 3)
+        The lidar's pose [m, m, rad] when each ray was taken, in the base frame at the scan's
+        first ray: the lidar's mount (as the robot's drawing has it), moved by what the wheel
+        encoders counted while the scan was under way. All the mount when the scan is taken
+        at once.
+    """
+
+    t: float
+    angles: Array
+    ranges: Array
+    returned: NDArray[np.bool_]
+    range_max: float
+    poses: Array
+
+    def __len__(self) -> int:
+        return len(self.ranges)

@@ -201,8 +201,14 @@ def _calibration_inputs(scenario):
     return (scenario.world, scenario.robot, scenario.rates, scenario.controller, lidar)
 
 
-BORROWED = {"sparse": "clutter"}  # a world too sparse to calibrate in: the robot and lidar's
-# calibration from a world with poles enough (scenarios/sparse.toml says why)
+# scenarios that cannot calibrate themselves, the calibration each borrows and how many of the
+# inputs (world, robot, rates, controller, lidar) must match it, from the robot on
+BORROWED = {
+    "sparse": ("clutter", slice(1, None)),  # a world too sparse to calibrate in: the robot and
+    # lidar's calibration from a world with poles enough (scenarios/sparse.toml says why)
+    "rooms": ("paper", slice(1, 4)),  # no poles at all: the robot's kinematics and Q, measured
+    # with the paper's lidar (its R is of poles; scenarios/rooms.toml)
+}
 
 
 def test_each_shipped_scenario_uses_a_calibration_made_for_its_robot_lidar_and_world():
@@ -214,8 +220,8 @@ def test_each_shipped_scenario_uses_a_calibration_made_for_its_robot_lidar_and_w
         assert named in sources, f"{name} names no shipped calibration"
         made_from = load_scenario(sources[named], calibrated=False)
         ours, theirs = _calibration_inputs(load_scenario(path)), _calibration_inputs(made_from)
-        if BORROWED.get(name) == named:  # all but the world
-            assert ours[1:] == theirs[1:], name
+        if name in BORROWED and BORROWED[name][0] == named:
+            assert ours[BORROWED[name][1]] == theirs[BORROWED[name][1]], name
         else:
             assert ours == theirs, name
 

@@ -74,7 +74,7 @@ def test_a_run_exits_1_naming_each_expectation_it_failed(tmp_path, capsys):
     value = results["estimators"]["faukf"]["rmse_pos"]
     assert failed[0] == (f"testbed: expectation failed: expected estimators.faukf.rmse_pos < "
                          f"1e-06, got {value:.6g}")
-    assert len(failed) == 1 + 5  # and each estimator's final error
+    assert len(failed) == 1 + 6  # and each estimator's final error
     kind = _scenario(tmp_path, "kind", "goal_reached = true\ncollisions = 0\n")
     assert main(["run", str(kind), "--quiet", "--json", str(tmp_path / "k.json")]) == 0
 

@@ -49,7 +49,7 @@ def test_run_writes_results_json_with_the_documented_fields(short_run):
     assert result["goal_reached"] is True and result["collisions"] == 0
     assert result["physics_steps"] == round(result["sim_s"] * 250)
     assert 1.5 < result["distance_m"] < 2.0
-    assert list(result["estimators"]) == ["odometry", "ekf", "ukf", "faukf", "aukf"]
+    assert list(result["estimators"]) == ["odometry", "ekf", "ukf", "faukf", "aukf", "amcl"]
     assert result["estimator_in_loop"] == "faukf"
     for name, e in result["estimators"].items():
         for key in ("rmse_x", "rmse_y", "rmse_theta", "rmse_pos", "mae_x", "mae_y", "mae_theta",
@@ -57,12 +57,17 @@ def test_run_writes_results_json_with_the_documented_fields(short_run):
             assert np.isfinite(e[key]), (name, key)
         assert 0 < e["rmse_pos"] < 0.05
         assert e["cpu_s"] > 0
+        if name == "amcl":  # it weighs the scans; the landmarks give it a NIS, not an update
+            assert e["updates"] == 0 and e["nis_mean"] > 0
+            continue
         assert e["updates"] + e["rejected"] == (0 if name == "odometry"
                                                 else result["lidar"]["observations"])
     # each estimator's diagnostics: the adaptive filters' R, the FAUKF's degree of match
     assert result["estimators"]["odometry"]["diagnostics"] == {}
     assert set(result["estimators"]["aukf"]["diagnostics"]) == {"r_trace"}
     assert set(result["estimators"]["faukf"]["diagnostics"]) == {"dom", "alpha", "r_trace"}
+    assert set(result["estimators"]["amcl"]["diagnostics"]) == {"particles", "beams",
+                                                               "w_fast_slow"}
     r0 = 0.05**2 + math.radians(0.05) ** 2  # tr(R) the adaptive filters start from
     for name in ("faukf", "aukf"):  # both have moved R away from where it started
         r_trace = result["estimators"][name]["diagnostics"]["r_trace"]
@@ -175,10 +180,10 @@ def test_list_names_the_shipped_files_and_every_component(capsys):
     assert main(["list"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].startswith("scenarios: clutter, crowd, faults, noise_burst, office, paper,")
-    assert lines[1] == "worlds: cafe, office, paper_room, ward, warehouse"
+    assert lines[1] == "worlds: cafe, office, paper_room, rooms, ward, warehouse"
     assert lines[2] == ("calibrations: clutter, crowd, faults, office, paper, paper_literal, "
                         "warehouse")
-    assert lines[3:] == ["estimators: odometry, ekf, ukf, faukf, aukf",
+    assert lines[3:] == ["estimators: odometry, ekf, ukf, faukf, aukf, amcl",
                          "planners: rrtstar, informed_rrtstar, bitstar, prmstar",
                          "controllers: follower",
                          "sensors: encoders, lidar"]

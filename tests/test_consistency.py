@@ -24,6 +24,9 @@ from testbed.scenario.loading import find_scenario, load_scenario
 
 from .test_estimators import DT, L, landmark_measurement
 
+# every shipped estimator but AMCL, which weighs scans, not landmarks (its own stream:
+# tests/test_amcl.py)
+LANDMARK_FILTERS = tuple(name for name in DEFAULT_ESTIMATORS if name != "amcl")
 RUNS = 50
 STEPS = 600  # 12 s at 50 Hz
 SCAN_EVERY = 10  # 5 Hz
@@ -37,7 +40,9 @@ PROCESS_NOISE = ProcessNoiseConfig("wheel", 0.05, 0.001, wheel_k=3e-4, wheel_flo
 def _run(seed: int) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """One run: per estimator, the truth, its estimates and covariances at every step."""
     scenario = load_scenario(find_scenario("paper"))
-    config = dataclasses.replace(scenario.estimators, process_noise=PROCESS_NOISE)
+    config = dataclasses.replace(scenario.estimators, process_noise=PROCESS_NOISE,
+                                 run=tuple(s for s in scenario.estimators.run
+                                           if s.name in LANDMARK_FILTERS))
     rng = np.random.default_rng(seed)
     truth = np.array([0.0, 0.0, 0.0])
     P0 = np.diag(np.square(config.initial_sigma))
@@ -80,7 +85,7 @@ ADAPTIVE = ("faukf", "aukf")  # they move R, so on a stream that never calls for
 # per-step NEES wanders more than a fixed filter's: held to the mean, not to the share of steps
 
 
-@pytest.mark.parametrize("name", DEFAULT_ESTIMATORS)
+@pytest.mark.parametrize("name", LANDMARK_FILTERS)
 @pytest.mark.parametrize("dims", [2, 3])
 @pytest.mark.slow
 def test_every_filter_is_consistent_on_a_stream_drawn_from_its_own_models(runs, name, dims):

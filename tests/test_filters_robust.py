@@ -18,9 +18,12 @@ from .test_estimators import DT, LANDMARKS, L, landmark_measurement
 
 
 def paper_estimators(x0: np.ndarray) -> dict:
-    """The paper scenario's estimators, as a run builds them, outside a run."""
+    """The paper scenario's estimators on landmarks, as a run builds them, outside a run (AMCL,
+    which weighs scans, ignores landmarks: tests/test_amcl.py)."""
     scenario = load_scenario(find_scenario("paper"))
-    return build_estimators(scenario.estimators, x0, L, DT,
+    config = dataclasses.replace(scenario.estimators, run=tuple(
+        spec for spec in scenario.estimators.run if spec.name != "amcl"))
+    return build_estimators(config, x0, L, DT,
                             {models.RANGE_BEARING.name: lidar_noise(scenario)}, 0, scenario.path)
 
 

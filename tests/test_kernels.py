@@ -59,7 +59,8 @@ def two_floors(x: float, y: float) -> float:
 ], ids=["speed_turn", "wheel_per_friction"])
 def test_kernels_agree_with_the_numpy_code(recorded, noise):
     scenario, result, stream = recorded
-    config = dataclasses.replace(scenario.estimators, process_noise=noise)
+    config = dataclasses.replace(scenario.estimators, process_noise=noise, run=tuple(
+        spec for spec in scenario.estimators.run if spec.name != "amcl"))  # the Kalman ones
     x0 = result.estimates[config.in_loop][0]
 
     def build(fused: bool):

@@ -205,7 +205,7 @@ def test_association_is_set_for_all_and_for_one(write):
         """)
     chosen = dict(load_scenario(path).estimators.association)
     assert chosen == {"odometry": "nearest", "ekf": "nearest", "ukf": "nearest",
-                      "faukf": "jcbb", "aukf": "nearest"}
+                      "faukf": "jcbb", "aukf": "nearest", "amcl": "nearest"}
     assert dict(load_scenario("paper").estimators.association)["faukf"] == "known"
     assert dict(load_scenario("clutter", calibrated=False).estimators.association)[
         "faukf"] == "jcbb"

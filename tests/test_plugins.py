@@ -329,8 +329,8 @@ class EmptyPlan(NoPlan):
 PLUGIN_CASES = {
     "unknown name": ('[estimators]\nrun = ["ekf", "mine"]\nin_loop = "ekf"\n',
                      "estimators.run[1]",
-                     "no estimator named 'mine' (known: odometry, ekf, ukf, faukf, aukf); for a "
-                     'plug-in, set estimators.mine.class = "module:Class"'),
+                     "no estimator named 'mine' (known: odometry, ekf, ukf, faukf, aukf, amcl); "
+                     'for a plug-in, set estimators.mine.class = "module:Class"'),
     "no such module": ('[estimators]\nrun = ["mine"]\nin_loop = "mine"\n'
                        '[estimators.mine]\nclass = "nowhere:Filter"\n',
                        "estimators.mine.class", "no module named 'nowhere' in "),

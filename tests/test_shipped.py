@@ -41,6 +41,8 @@ def test_shipped_scenario_runs_without_collisions(shipped):
 def test_landmarks_are_seen_about_once_a_second(shipped):
     if shipped.scenario.faults:
         pytest.skip("its faults blind the lidar and stop the robot on purpose")
+    if not shipped.scenario.world.landmarks:
+        pytest.skip("a world without poles: it is localised on its map (AMCL)")
     seen = np.array([record.t for record in shipped.scans if len(record.observations)])
     windows = window_coverage(seen, float(shipped.times[-1]))  # as `worlds check` predicts it
     assert windows.longest_gap_s <= MAX_GAP_S, windows

@@ -61,7 +61,7 @@ def test_a_sweep_writes_every_run_and_a_summary(swept):
         assert e.anees_consistent == (e.anees_in_bounds >= 0.9)
     # the in-loop estimator against every other, paired over the same seeds
     assert list(summary.comparisons) == ["faukf_vs_odometry", "faukf_vs_ekf", "faukf_vs_ukf",
-                                         "faukf_vs_aukf"]
+                                         "faukf_vs_aukf", "faukf_vs_amcl"]
     assert summary.comparisons["faukf_vs_odometry"].win_rate == 1.0
     # diagnostics averaged over the runs, for the estimators that report them; on this short
     # route (about a dozen landmark observations) the FAUKF's window of 20 fills in few runs,
@@ -198,7 +198,8 @@ def test_a_sweep_can_write_each_run_s_trajectories(tmp_path):
     for seed in (0, 1):
         folder = tmp_path / "tum" / f"seed{seed}"
         assert sorted(p.name for p in folder.iterdir()) == [
-            "aukf.tum", "ekf.tum", "faukf.tum", "odometry.tum", "steps.csv", "truth.tum", "ukf.tum"]
+            "amcl.tum", "aukf.tum", "ekf.tum", "faukf.tum", "odometry.tum", "steps.csv",
+            "truth.tum", "ukf.tum"]
 
 
 @pytest.mark.slow

@@ -24,6 +24,7 @@ from testbed.config.registry import DEFAULT_IN_LOOP
 from testbed.config.types import (
     ASSOCIATIONS,
     DEFAULT_INITIAL_SIGMA,
+    DEFAULT_MAP_RESOLUTION,
     DEFAULT_PHYSICS_HZ,
     DEFAULT_SOLVER_ITERATIONS,
     DETECTORS,
@@ -548,6 +549,11 @@ class EstimatorsKeys:
                                         "[estimators.NAME] association sets one estimator's")
     jcbb_max_nodes: int = param(JCBB_MAX_NODES, minimum=1, maximum=10_000_000,
                                 doc="JCBB's bound on its search, in hypotheses visited")
+    map_resolution_m: float = param(DEFAULT_MAP_RESOLUTION, minimum=0.001, maximum=10.0,
+                                    doc="[m] the cells of the occupancy grid a world file is "
+                                        "rasterised into, for the estimators that weigh "
+                                        "scans against a map (amcl); a world imported from "
+                                        "a ROS map has its map's own")
 
 
 # -- scenario files: planning and control -----------------------------------------------------

@@ -317,6 +317,7 @@ ESTIMATORS = Registry("estimator", "testbed.estimators", {
     "ukf": "testbed.estimators:ukf",
     "faukf": "testbed.estimators:faukf",
     "aukf": "testbed.estimators:aukf",
+    "amcl": "testbed.estimators:amcl",
 }, protocol="testbed.estimators.base:Estimator")
 
 PLANNERS = Registry("planner", "testbed.planners", {
@@ -335,8 +336,8 @@ SENSORS = Registry("sensor", "testbed.sensors", {
     "lidar": "testbed.sensors.lidar:lidar",
 }, protocol="testbed.sensors.base:Sensor")
 
-# What a scenario runs when it does not say: every shipped estimator, the FAUKF in the loop
-# (the paper's), RRT* and the route follower.
+# What a scenario runs when it does not say: every shipped estimator (AMCL too: the baseline
+# indoor robots run), the FAUKF in the loop (the paper's), RRT* and the route follower.
 DEFAULT_ESTIMATORS = tuple(ESTIMATORS.shipped)
 DEFAULT_IN_LOOP = "faukf"
 DEAD_RECKONING = "odometry"  # the shipped estimator that is the motion model alone

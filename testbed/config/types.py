@@ -477,6 +477,10 @@ ASSOCIATIONS = ("known", "nearest", "jcbb")  # how detections are paired with th
 JCBB_MAX_NODES = 2000  # JCBB's bound on its search, in hypotheses visited
 
 
+DEFAULT_MAP_RESOLUTION = 0.01  # [m] a world file's occupancy grid: a fifth of the robot's
+# wheel base, the lidar rays' 1 cm noise
+
+
 @dataclass(frozen=True)
 class EstimatorsConfig:
     """What every estimator of a run shares, and which ones run."""
@@ -497,6 +501,7 @@ class EstimatorsConfig:
     watchdog: WatchdogConfig = WatchdogConfig()
     association: tuple[tuple[str, str], ...] = ()  # (estimator, one of ASSOCIATIONS); else known
     jcbb_max_nodes: int = JCBB_MAX_NODES  # JCBB's bound on its search
+    map_resolution: float = DEFAULT_MAP_RESOLUTION  # [m] a world file's occupancy grid's cells
 
     def association_of(self, name: str) -> str:
         """How the estimator ``name`` pairs the lidar's detections with the map's poles."""
@@ -601,6 +606,90 @@ class SageHusaParams:
 
     def __post_init__(self) -> None:
         check_r_factors(self.r_min_factor, self.r_max_factor)
+
+
+AMCL_LASER_MODELS = ("likelihood_field", "likelihood_field_prob")
+AMCL_INITIAL = ("draw", "global")
+
+
+@dataclass(frozen=True)
+class AmclParams:
+    """AMCL's settings (``[estimators.amcl]``; the method: ``docs/model/filters.md``), by
+    Nav2's names. The defaults are Nav2's (``nav2_amcl``, Humble and Jazzy) except where the
+    testbed's 0.05 m robot and its 0.5 m lidar need others: each such default says so."""
+
+    alpha1: float = param(0.02, minimum=0.0, maximum=100.0,
+                          doc="rotation noise from rotation, a variance factor (Nav2: 0.2; "
+                              "ours a tenth, for an odometry good to a fraction of a percent "
+                              "that a 0.5 m lidar must often carry alone)")
+    alpha2: float = param(0.02, minimum=0.0, maximum=100.0,
+                          doc="rotation noise from translation [rad^2/m^2] (Nav2: 0.2)")
+    alpha3: float = param(0.02, minimum=0.0, maximum=100.0,
+                          doc="translation noise from translation (Nav2: 0.2)")
+    alpha4: float = param(0.02, minimum=0.0, maximum=100.0,
+                          doc="translation noise from rotation [m^2/rad^2] (Nav2: 0.2)")
+    laser_model_type: str = param("likelihood_field_prob", choices=AMCL_LASER_MODELS,
+                                  doc="likelihood_field_prob: each particle weighted by the "
+                                      "product of its beams' likelihoods; "
+                                      "likelihood_field (Nav2's default): by 1 + the sum of "
+                                      "their cubes, too flat for a 0.5 m lidar to hold the "
+                                      "robot (docs/model/filters.md)")
+    z_hit: float = param(0.95, minimum=0.0, maximum=1.0,
+                         doc="weight of the hit term (Nav2: 0.5; ours keeps Nav2's balance "
+                             "with z_rand / range for a 0.5 m lidar instead of a 12 m one)")
+    z_rand: float = param(0.05, minimum=0.0, maximum=1.0,
+                          doc="weight of the random term, divided by the range (Nav2: 0.5)")
+    sigma_hit: float = param(0.02, positive=True, maximum=100.0,
+                             doc="[m] the hit term's standard deviation (Nav2: 0.2; ours "
+                                 "twice the rays' 1 cm noise)")
+    laser_likelihood_max_dist: float = param(0.2, positive=True, maximum=100.0,
+                                             doc="[m] the likelihood field's cap (Nav2: 2.0; "
+                                                 "ours keeps Nav2's 10 sigma_hit)")
+    laser_max_range: float = param(100.0, maximum=1e6,
+                                   doc="[m] beams at or beyond min(this, the lidar's range) "
+                                       "are skipped; <= 0: the lidar's (Nav2's)")
+    laser_min_range: float = param(-1.0, maximum=1e6,
+                                   doc="[m] beams at or below this read as max range; <= 0: "
+                                       "none (Nav2's)")
+    max_beams: int = param(60, minimum=2, maximum=100_000,
+                           doc="evenly spaced beams of each scan weighed (Nav2's)")
+    min_particles: int = param(500, minimum=1, maximum=1_000_000, doc="Nav2's")
+    max_particles: int = param(2000, minimum=1, maximum=1_000_000, doc="Nav2's")
+    pf_err: float = param(0.05, positive=True, maximum=1.0,
+                          doc="KLD sampling's bound on the error (Nav2's)")
+    pf_z: float = param(0.99, positive=True, maximum=10.0,
+                        doc="KLD sampling's normal quantile, used as the value it is, as "
+                            "Nav2 uses it (Nav2's)")
+    kld_bin_m: float = param(0.05, positive=True, maximum=100.0,
+                             doc="[m] KLD sampling's histogram bin in x and y (Nav2's is "
+                                 "fixed at 0.5; ours a tenth, for a 0.05 m robot)")
+    kld_bin_deg: float = param(10.0, positive=True, maximum=360.0,
+                               doc="[deg] and in heading (Nav2's, fixed)")
+    update_min_d: float = param(0.02, minimum=0.0, maximum=1e6,
+                                doc="[m] a scan is weighed once the odometry moved this far "
+                                    "along x or y (Nav2: 0.25; ours under half the 0.05 m "
+                                    "wheel base, for a 0.5 m lidar)")
+    update_min_a: float = param(0.2, minimum=0.0, maximum=100.0,
+                                doc="[rad] or turned this much (Nav2's)")
+    resample_interval: int = param(1, minimum=1, maximum=1_000_000,
+                                   doc="weighed scans between resamplings (Nav2's)")
+    recovery_alpha_slow: float = param(0.0, minimum=0.0, maximum=1.0,
+                                       doc="the slow average's rate of the weights; 0 (and "
+                                           "recovery_alpha_fast 0): no random particles "
+                                           "(Nav2's)")
+    recovery_alpha_fast: float = param(0.0, minimum=0.0, maximum=1.0,
+                                       doc="the fast average's rate (Nav2's; ROS 1's docs "
+                                           "suggest 0.001 and 0.1)")
+    initial: str = param("draw", choices=AMCL_INITIAL,
+                         doc="draw: max_particles from N(x0, P0), the start every estimator "
+                             "has; global: spread uniformly over the map's free cells")
+
+    def __post_init__(self) -> None:
+        if self.min_particles > self.max_particles:
+            raise ValueError(f"min_particles: must not exceed max_particles "
+                             f"({self.max_particles}), not {self.min_particles}")
+        if self.z_hit + self.z_rand <= 0.0:
+            raise ValueError("z_hit: z_hit and z_rand must not both be 0")
 
 
 # -- planning, replanning and control ---------------------------------------------------------

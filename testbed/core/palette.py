@@ -22,6 +22,7 @@ FALSE_RETURN: Colour = (255, 255, 255)  # a false detection (a chair's leg, a fa
 WRONG_PAIRING: Colour = (255, 40, 40)  # a detection the in-loop estimator paired wrongly
 UNPAIRED: Colour = (150, 150, 150)  # a detection of a pole that it left unpaired
 PERSON: Colour = (120, 200, 255)  # someone walking through the world
+BEAM_RGBA: tuple[int, int, int, int] = (255, 120, 200, 160)  # a beam AMCL weighed
 RELOCALISED: Colour = (255, 230, 0)  # the in-loop estimate moved by a relocalisation
 LEFT: Colour = (235, 120, 30)  # the left wheel's series: measured
 LEFT_LIGHT: Colour = (250, 200, 140)  # and commanded
@@ -34,6 +35,7 @@ EKF: Colour = (230, 140, 20)
 UKF: Colour = (60, 120, 230)
 FAUKF: Colour = (0, 200, 220)
 AUKF: Colour = (170, 60, 200)
+AMCL: Colour = (60, 190, 110)
 MORE_ESTIMATORS: tuple[Colour, ...] = ((240, 90, 120), (150, 210, 70), (250, 210, 60),
                                        (120, 110, 255), (120, 70, 30), (255, 150, 200))
 

@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from testbed.config.types import FuzzyParams, SageHusaParams
+from testbed.config.types import AmclParams, FuzzyParams, SageHusaParams
 from testbed.estimators.adapt import FuzzyAdaptation, SageHusaAdaptation
+from testbed.estimators.amcl import AMCL
 from testbed.estimators.base import Estimator, EstimatorBase, EstimatorSetup
 from testbed.estimators.ekf import EKF
 from testbed.estimators.fuzzy import MamdaniFIS, Trapezoid
@@ -19,8 +20,8 @@ from testbed.estimators.odometry import Odometry
 from testbed.estimators.ukf import AUKF, FAUKF, UKF, SigmaPoints
 from testbed.models import RANGE_BEARING
 
-__all__ = ["AUKF", "EKF", "FAUKF", "UKF", "Estimator", "EstimatorBase", "EstimatorSetup",
-           "Odometry", "aukf", "ekf", "faukf", "fuzzy_system", "odometry", "ukf"]
+__all__ = ["AMCL", "AUKF", "EKF", "FAUKF", "UKF", "Estimator", "EstimatorBase", "EstimatorSetup",
+           "Odometry", "amcl", "aukf", "ekf", "faukf", "fuzzy_system", "odometry", "ukf"]
 
 
 def fuzzy_system(params: FuzzyParams) -> MamdaniFIS:
@@ -73,3 +74,9 @@ def aukf(setup: EstimatorSetup, params: SageHusaParams) -> AUKF:
     return AUKF(setup.x0, setup.P0, setup.wheel_base, setup.motion, setup.process_cov,
                 _sigma_points(setup), setup.gate_probability, adaptation, RANGE_BEARING.name,
                 R0)
+
+
+def amcl(setup: EstimatorSetup, params: AmclParams) -> AMCL:
+    """Adaptive Monte Carlo localisation on the whole scan against the world's occupancy
+    grid, Nav2's model by its names."""
+    return AMCL(setup.x0, setup.P0, setup.wheel_base, setup.occupancy(), params, setup.rng)

@@ -15,7 +15,7 @@ from typing import Protocol
 import numpy as np
 
 from testbed import models
-from testbed.config.types import SigmaPointsConfig
+from testbed.config.types import DEFAULT_MAP_RESOLUTION, SigmaPointsConfig, World
 from testbed.core.palette import Colour
 from testbed.estimators.common import (
     Array,
@@ -25,6 +25,7 @@ from testbed.estimators.common import (
     sound_covariance,
 )
 from testbed.models import Measurement
+from testbed.worlds.grid import OccupancyGrid, world_grid
 
 
 @dataclass(frozen=True)
@@ -63,6 +64,10 @@ class EstimatorSetup:
         ``motion(x, u, L)``, the midpoint motion model (:func:`testbed.models.motion`).
     motion_jacobians : callable
         ``motion_jacobians(x, u, L) -> (F, G)``, its Jacobians in x and u.
+    world : World or None
+        The world as the robot's map has it (its walls, boxes, poles; its ROS map if it was
+        imported from one), and ``map_resolution`` [m] the cells it is rasterised into:
+        :meth:`occupancy` is the grid.
     """
 
     name: str
@@ -77,6 +82,15 @@ class EstimatorSetup:
     rng: np.random.Generator
     motion: MotionModel = field(default=models.motion)
     motion_jacobians: MotionJacobians = field(default=models.motion_jacobians)
+    world: World | None = None
+    map_resolution: float = DEFAULT_MAP_RESOLUTION
+
+    def occupancy(self) -> OccupancyGrid:
+        """The world's occupancy grid (:func:`testbed.worlds.grid.world_grid`, made once per
+        world and resolution); ``occupancy().field(max_distance)`` is its likelihood field."""
+        if self.world is None:
+            raise ValueError("this run gave its estimators no world to make a map of")
+        return world_grid(self.world, self.map_resolution)
 
 
 class Estimator(Protocol):
@@ -137,6 +151,14 @@ class Estimator(Protocol):
         ``mean``) and in a sweep. Values that are not finite are left out.
     colour : (r, g, b)
         Its colour in the recording, 0-255; default: one handed out.
+    update_scan(scan)
+        Weigh a whole :class:`~testbed.models.LaserScan` (ranges, angles, each ray's pose)
+        against the map (``setup.occupancy()``): called after :meth:`update` with the same
+        reading's landmark observations, for an estimator that has it (AMCL).
+    cloud() -> (particles, weights, beams)
+        For a sampling estimator, what the recording draws after each scan: its particles
+        (n, 3) (a subsample of a few hundred), their weights (n,), and the beams it weighed
+        (b, 2, 2), each from the lidar to its end [m].
     associates : bool
         True if it pairs the lidar's detections with its map itself. Otherwise the run pairs
         them for it, from its ``x``, ``P`` and ``R``, as ``[estimators] association`` says

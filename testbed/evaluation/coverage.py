@@ -438,8 +438,11 @@ def route_coverage(route: ArrayLike, world: World, lidar: LidarConfig, mount: Li
 
 def coverage_problems(coverage: Coverage, limits: CoverageLimits = CoverageLimits()) -> list[str]:
     """What is wrong with a route's coverage, a line each: too few windows with a pole in view,
-    too long a stretch without one, a pole the robot may brush; empty if nothing is."""
-    problems = []
+    too long a stretch without one, a pole the robot may brush; empty if nothing is, and in a
+    world without poles (localised on its map, not on landmarks: AMCL)."""
+    problems: list[str] = []
+    if not len(coverage.landmark_ids):
+        return problems
     if coverage.share < limits.min_share:
         problems.append(f"a pole is in view in {coverage.share:.0%} of the "
                         f"{WINDOW_S:g} s windows, fewer than {limits.min_share:.0%}")
@@ -487,6 +490,10 @@ def coverage_lines(coverage: Coverage, limits: CoverageLimits = CoverageLimits()
         f"poles the robot may brush (surface within {coverage.brush_within_m:.3f} m of the "
         f"route): {near}",
     ]
+    if not len(coverage.landmark_ids):
+        lines.append("no poles: the world has none, so the filters on landmarks are dead "
+                     "reckoning here; AMCL localises on its map")
+        return lines
     faults = []
     if w.share < limits.min_share:
         faults.append("a pole is in view too seldom")

@@ -41,6 +41,14 @@ def nees(truth: NDArray[np.float64], estimate: NDArray[np.float64],
     return mahalanobis2(e, np.asarray(covariance)[:, :dims, :dims])
 
 
+def error_before(times: NDArray[np.float64], errors: NDArray[np.float64], began: float,
+                 before_s: float = 3.0) -> float:
+    """The RMSE of the position error ``errors`` (k,) [m] over the ``before_s`` before
+    ``began`` (sim time [s]); 0 if no sample falls there."""
+    before = errors[(times >= began - before_s) & (times < began)]
+    return float(np.sqrt(np.mean(before**2))) if len(before) else 0.0
+
+
 def recovery_time(times: NDArray[np.float64], errors: NDArray[np.float64], began: float,
                   ended: float, before_s: float = 3.0, floor_m: float = 0.02,
                   hold_s: float = 1.0) -> float | None:
@@ -49,9 +57,7 @@ def recovery_time(times: NDArray[np.float64], errors: NDArray[np.float64], began
     that over the ``before_s`` before the fault ``began``, and stays there ``hold_s``; 0 if it
     never left; None if it never came back (or the run ended before it could be seen to
     stay)."""
-    before = errors[(times >= began - before_s) & (times < began)]
-    rmse = float(np.sqrt(np.mean(before**2))) if len(before) else 0.0
-    bound = max(2.0 * rmse, floor_m)
+    bound = max(2.0 * error_before(times, errors, began, before_s), floor_m)
     after = times >= ended - 1e-9
     t, e = times[after], errors[after]
     outside = np.flatnonzero(e > bound)

@@ -18,7 +18,13 @@ from numpy.typing import NDArray
 
 from testbed import models
 from testbed.config import registry
-from testbed.config.types import ComponentSpec, EstimatorsConfig, ProcessNoiseConfig, WatchdogConfig
+from testbed.config.types import (
+    ComponentSpec,
+    EstimatorsConfig,
+    ProcessNoiseConfig,
+    WatchdogConfig,
+    World,
+)
 from testbed.core.errors import ConfigError
 from testbed.core.streams import stream
 from testbed.estimators import association
@@ -34,10 +40,14 @@ from testbed.estimators.common import (
     process_covariance,
 )
 from testbed.loop.watchdog import Relocaliser, Watchdog, best_prior_nis
-from testbed.models import RANGE_BEARING, UNIDENTIFIED, Measurement
+from testbed.models import RANGE_BEARING, UNIDENTIFIED, LaserScan, Measurement
 from testbed.sensors.base import Reading
 
 Array = NDArray[np.float64]
+
+
+UNSURE_START_M = 0.1  # [m] an in-loop estimate that starts with a position sd above this (a
+# global localisation) holds the robot, turning to look, until it is as sure as a relocalised one
 
 
 @dataclass(frozen=True)
@@ -118,15 +128,18 @@ def initial_estimate(config: EstimatorsConfig, start: Array, seed: int) -> Array
 
 def estimator_setups(config: EstimatorsConfig, x0: Array, wheel_base: float, dt: float,
                      noise: Mapping[str, Array], seed: int,
-                     friction: Friction = friction_unknown) -> list[EstimatorSetup]:
+                     friction: Friction = friction_unknown,
+                     world: World | None = None) -> list[EstimatorSetup]:
     """What each estimator of ``config.run`` is given: the same for all, but name and stream.
     ``friction`` is the floor's friction the robot is told it has at a point (for a process
-    noise model that grows with 1/mu)."""
+    noise model that grows with 1/mu); ``world`` the map (its occupancy grid at
+    ``config.map_resolution``)."""
     P0 = np.diag(np.square(config.initial_sigma))
     q: ProcessCovariance = process_covariance(input_noise(config.process_noise, wheel_base, dt),
                                               models.motion_jacobians, wheel_base, friction)
     return [EstimatorSetup(spec.name, x0, P0, wheel_base, dt, q, noise, config.gate_probability,
-                           config.sigma_points, stream(seed, "estimators", spec.name))
+                           config.sigma_points, stream(seed, "estimators", spec.name),
+                           world=world, map_resolution=config.map_resolution)
             for spec in config.run]
 
 
@@ -144,10 +157,12 @@ def build_estimator(spec: ComponentSpec, setup: EstimatorSetup, file: Path) -> E
 
 def build_estimators(config: EstimatorsConfig, x0: Array, wheel_base: float, dt: float,
                      noise: Mapping[str, Array], seed: int, file: Path,
-                     friction: Friction = friction_unknown) -> dict[str, Estimator]:
+                     friction: Friction = friction_unknown,
+                     world: World | None = None) -> dict[str, Estimator]:
     """The estimators of ``config.run``, by name in that order, all starting from ``x0``
-    (also for replaying a recorded stream through them outside a run)."""
-    setups = estimator_setups(config, x0, wheel_base, dt, noise, seed, friction)
+    (also for replaying a recorded stream through them outside a run), with the ``world``
+    for those that weigh scans against its map."""
+    setups = estimator_setups(config, x0, wheel_base, dt, noise, seed, friction, world)
     return {setup.name: build_estimator(spec, setup, file)
             for spec, setup in zip(config.run, setups, strict=True)}
 
@@ -213,6 +228,17 @@ class DiagnosticSeries:
 
 
 @dataclass(frozen=True)
+class Cloud:
+    """What a sampling estimator showed of itself after a scan (its ``cloud()``): its
+    particles (or a subsample of them) and their weights, and the beams it weighed."""
+
+    t: float  # [s] the scan's time
+    particles: Array  # (n, 3) [m, m, rad]
+    weights: Array  # (n,)
+    beams: Array  # (b, 2, 2) [m] each beam from the lidar to its end, from the estimate
+
+
+@dataclass(frozen=True)
 class Relocalisation:
     """The in-loop estimator set again from the landmarks: when it was judged lost, when the
     fix came, and the estimate before and after [m, m, rad]."""
@@ -274,10 +300,16 @@ class Estimation:
         self.relocaliser = relocaliser
         self.relocalisations: list[Relocalisation] = []
         self._resume = (config.resume_sigma_m**2, config.resume_sigma**2)
-        self._settling = False  # set again, and not yet sure enough of itself to drive on
+        # set again, or started knowing nothing (a global localisation), and not yet sure
+        # enough of itself to drive on
+        P = np.asarray(self.in_loop.P, dtype=float)
+        self._settling = bool(max(P[0, 0], P[1, 1]) > UNSURE_START_M**2)
         # the robot has moved since the last scan judged lost or not: scans taken standing
         # still (waiting for a person) see the same thing again and are not judged anew
         self._moved = True
+        # each sampling estimator's cloud after each scan, when kept (for a recording)
+        self.keep_clouds = False
+        self.clouds: dict[str, list[Cloud]] = {name: [] for name in estimators}
 
     @property
     def holding_since(self) -> float:
@@ -291,9 +323,10 @@ class Estimation:
 
     @property
     def holding(self) -> bool:
-        """Whether the in-loop estimator is lost, or set again but not yet sure enough of
-        itself (its position's and heading's standard deviations above ``resume_sigma_m``
-        and ``resume_sigma_deg``): the robot should not drive on its estimate."""
+        """Whether the in-loop estimator is lost, or set again (or started with a position
+        sd above :data:`UNSURE_START_M`) but not yet sure enough of itself (its position's and
+        heading's standard deviations above ``resume_sigma_m`` and ``resume_sigma_deg``):
+        the robot should not drive on its estimate."""
         return self.relocalising or self._settling
 
     def process(self, k: int, readings: list[Reading]) -> None:
@@ -346,6 +379,32 @@ class Estimation:
                 P = np.asarray(self.in_loop.P)
                 self._settling = not (max(P[0, 0], P[1, 1]) <= self._resume[0]
                                       and P[2, 2] <= self._resume[1])
+        for reading in readings:
+            if reading.scan is not None:
+                self._weigh_scan(reading.scan)
+                if self._settling and not self.relocalising:
+                    P = np.asarray(self.in_loop.P)
+                    self._settling = not (max(P[0, 0], P[1, 1]) <= self._resume[0]
+                                          and P[2, 2] <= self._resume[1])
+
+    def _weigh_scan(self, scan: LaserScan) -> None:
+        """Give a whole scan to every estimator that weighs scans (``update_scan``)."""
+        for name, estimator in self.estimators.items():
+            weigh = getattr(estimator, "update_scan", None)
+            if not callable(weigh):
+                continue
+            began = time.process_time()
+            weigh(scan)
+            self.cpu[name] += time.process_time() - began
+            if name in self.plugins:
+                self._check(name, "update_scan")
+            self._note_diagnostics(name, estimator, scan.t)
+            show = getattr(estimator, "cloud", None)
+            if self.keep_clouds and callable(show):
+                particles, weights, beams = show()
+                self.clouds[name].append(Cloud(scan.t, np.asarray(particles, dtype=float),
+                                               np.asarray(weights, dtype=float),
+                                               np.asarray(beams, dtype=float).reshape(-1, 2, 2)))
 
     def _paired(self, name: str, estimator: Any, measurement: Measurement,
                 scan: bool) -> Measurement:

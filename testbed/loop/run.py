@@ -87,7 +87,8 @@ class ClosedLoop:
                            if watchdog.relocalise and not steer_by_truth else None)
             self.estimation = Estimation(
                 build_estimators(scenario.estimators, x0, wheel_base, dt, self.sensing.noise,
-                                 seed, scenario.path, scenario.assumed_friction_at),
+                                 seed, scenario.path, scenario.assumed_friction_at,
+                                 scenario.world),
                 scenario.estimators.in_loop, watchdog, relocaliser,
                 frozenset(spec.name for spec in scenario.estimators.run
                           if spec.source != "testbed"),

@@ -16,6 +16,7 @@ from testbed.config.types import WHEELS, Scenario, World
 from testbed.core import palette
 from testbed.core.geometry import path_length
 from testbed.evaluation.metrics import (
+    error_before,
     error_summary,
     nees,
     nis_consistency,
@@ -312,7 +313,9 @@ def fault_summaries(result: RunResult) -> list[FaultSummary]:
                          from_s=fault.from_s, to_s=fault.to_s,
                          recovery_s={name: recovery_time(result.times, error, fault.from_s,
                                                          fault.to_s)
-                                     for name, error in errors.items()})
+                                     for name, error in errors.items()},
+                         error_before_m={name: error_before(result.times, error, fault.from_s)
+                                         for name, error in errors.items()})
             for fault in result.scenario.faults]
 
 

@@ -40,14 +40,21 @@ os.environ.setdefault("RUST_LOG", "off")
 import rerun as rr
 import rerun.blueprint as rrb
 
-from testbed.config.types import FURNITURE_TOP_M, WHEELS, Fault, Scenario, World
+from testbed.config.types import (
+    DEFAULT_MAP_RESOLUTION,
+    FURNITURE_TOP_M,
+    WHEELS,
+    Fault,
+    Scenario,
+    World,
+)
 from testbed.core import palette
 from testbed.core.geometry import quaternion_from_yaw
 from testbed.core.network import RERUN_VIEWER_PORT, rerun_viewer_url
 from testbed.evaluation.coverage import Coverage
 from testbed.evaluation.metrics import nees, pose_errors
 from testbed.evaluation.summary import RunSummary
-from testbed.loop.estimation import DiagnosticSeries, Pairing
+from testbed.loop.estimation import Cloud, DiagnosticSeries, Pairing
 from testbed.loop.navigation import PlanRecord
 from testbed.loop.run import ClosedLoop
 from testbed.loop.trace import RunResult, estimator_colours
@@ -58,10 +65,13 @@ from testbed.planning.cspace import ConfigurationSpace, inflated_outlines
 from testbed.sensors.lidar import ScanRecord
 from testbed.sim.people import BODY_RADIUS_M, LEG_HEIGHT_M, Walk, legs_at, pose_at
 from testbed.worlds.footprint import rectangle_of
+from testbed.worlds.grid import LikelihoodField, OccupancyGrid, world_grid
 
 TIMELINE = "sim_time"
+DRAWN_GRID_CELLS = 4_000_000  # a world's occupancy grid in a recording: 20 x 20 m at 1 cm
 FLOOR_Z = 0.001  # [m] flat things sit just above the floor so that they stay visible
 PATH_Z = 0.05  # [m] trajectories are drawn at lidar height
+FIELD_Z = 0.01  # [m] a likelihood field, over the occupancy grid
 
 
 def _flat(points: np.ndarray, z: float) -> np.ndarray:
@@ -86,8 +96,10 @@ def covariance_ellipses(covariances: np.ndarray, sigmas: float = 2.0) -> tuple[n
 
 
 def log_world(rec: rr.RecordingStream, world: World,
-              landmark_colours: Sequence[palette.Colour] | None = None) -> None:
-    """The world's static geometry under ``world/map``; the poles each in its colour of
+              landmark_colours: Sequence[palette.Colour] | None = None,
+              map_resolution: float = DEFAULT_MAP_RESOLUTION) -> None:
+    """The world's static geometry under ``world/map``, with its occupancy grid (its map's
+    own, or the world rasterised at ``map_resolution`` [m]); the poles each in its colour of
     ``landmark_colours`` (in the world's order; default: all the landmarks' colour)."""
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     (x0, y0), (x1, y1) = world.bounds_min, world.bounds_max
@@ -126,8 +138,10 @@ def log_world(rec: rr.RecordingStream, world: World,
             labels=[f"L{m.id}" for m in world.landmarks], show_labels=False,
             colors=[palette.LANDMARK] if landmark_colours is None else list(landmark_colours),
             fill_mode="solid"), static=True)
-    if world.source_map is not None:
-        log_occupancy(rec, world.source_map)
+    (x0, y0), (x1, y1) = world.bounds_min, world.bounds_max
+    # drawn at most DRAWN_GRID_CELLS: a larger world's grid coarser
+    drawn = max(map_resolution, math.sqrt((x1 - x0) * (y1 - y0) / DRAWN_GRID_CELLS))
+    log_occupancy(rec, world_grid(world, drawn))
     if world.zones:
         rec.log("world/map/zones", rr.Boxes3D(
             mins=[(*z.min, 0.0) for z in world.zones],
@@ -136,13 +150,9 @@ def log_world(rec: rr.RecordingStream, world: World,
             colors=[palette.ZONE_RGBA], fill_mode="solid"), static=True)
 
 
-def log_occupancy(rec: rr.RecordingStream, map_yaml: Path) -> None:
-    """The map a world was imported from, as an occupancy grid on the floor under its
-    geometry (``world/map/occupancy``), in RViz's map colours: free white, occupied black,
-    unknown grey-green."""
-    from testbed.worlds.occupancy import read_map
-
-    grid = read_map(map_yaml)
+def log_occupancy(rec: rr.RecordingStream, grid: OccupancyGrid) -> None:
+    """A world's occupancy grid on the floor under its geometry (``world/map/occupancy``), in
+    RViz's map colours: free white, occupied black, unknown grey-green."""
     rows, cols = grid.cells.shape
     rec.log("world/map/occupancy", rr.GridMap(
         data=np.ascontiguousarray(grid.cells[::-1]).view(np.uint8).tobytes(),  # top row first
@@ -150,6 +160,63 @@ def log_occupancy(rec: rr.RecordingStream, map_yaml: Path) -> None:
                                          channel_datatype="U8"),
         cell_size=grid.resolution, translation=[grid.origin[0], grid.origin[1], FLOOR_Z / 2],
         colormap=rr.components.Colormap.RvizMap), static=True)
+
+
+def log_likelihood_field(rec: rr.RecordingStream, name: str, field: LikelihoodField) -> None:
+    """An estimator's likelihood field over the map (``map/NAME/likelihood_field``, shown on
+    the map tab only): bright where a beam's end is near an obstacle, dark at the cap."""
+    rows, cols = field.distance.shape
+    shade = np.rint(255.0 * (1.0 - field.distance / field.max_distance)).astype(np.uint8)
+    rec.log(f"world/likelihood_field/{name}", rr.GridMap(
+        data=np.ascontiguousarray(shade[::-1]).tobytes(),
+        format=rr.components.ImageFormat(width=cols, height=rows, color_model="L",
+                                         channel_datatype="U8"),
+        cell_size=field.resolution, translation=[field.origin[0], field.origin[1], FIELD_Z],
+        opacity=0.7, colormap=rr.components.Colormap.Inferno), static=True)
+
+
+def weight_colours(weights: NDArray[np.float64]) -> NDArray[np.uint8]:
+    """A colour for each particle's weight against the heaviest: dark blue through green to
+    yellow (Viridis' ends and middle)."""
+    top = float(np.max(weights)) if len(weights) else 1.0
+    share = np.sqrt(np.clip(weights / top if top > 0 else weights, 0.0, 1.0))[:, None]
+    low, mid, high = (np.array(c, dtype=float) for c in ((68, 1, 84), (33, 145, 140),
+                                                         (253, 231, 37)))
+    colour = np.where(share < 0.5, low + (mid - low) * 2 * share,
+                      mid + (high - mid) * (2 * share - 1))
+    return np.rint(colour).astype(np.uint8)
+
+
+def log_clouds(rec: rr.RecordingStream, name: str, clouds: Sequence[Cloud]) -> None:
+    """A sampling estimator's particles after each scan (``world/estimates/NAME/particles``,
+    coloured by weight, each with a short stroke along its heading) and the beams it weighed
+    (``.../beams``)."""
+    if not clouds:
+        return
+    index = [rr.TimeColumn(TIMELINE, duration=[c.t for c in clouds])]
+    points = np.concatenate([np.column_stack([c.particles[:, :2],
+                                              np.full(len(c.particles), PATH_Z)])
+                             for c in clouds])
+    colours = np.concatenate([weight_colours(c.weights) for c in clouds])
+    sizes = [len(c.particles) for c in clouds]
+    rec.send_columns(f"world/estimates/{name}/particles", indexes=index,
+                     columns=rr.Points3D.columns(positions=points,
+                                                 radii=np.full(len(points), 0.004),
+                                                 colors=colours).partition(sizes))
+    heading = np.concatenate([c.particles[:, 2] for c in clouds])
+    tips = points + 0.02 * np.column_stack([np.cos(heading), np.sin(heading),
+                                            np.zeros(len(heading))])
+    rec.send_columns(f"world/estimates/{name}/headings", indexes=index,
+                     columns=rr.LineStrips3D.columns(
+                         strips=np.stack([points, tips], axis=1),
+                         radii=np.full(len(points), 0.0008), colors=colours).partition(sizes))
+    beams = np.concatenate([np.concatenate([c.beams, np.full((*c.beams.shape[:2], 1), PATH_Z)],
+                                           axis=2) for c in clouds])
+    rec.send_columns(f"world/estimates/{name}/beams", indexes=index,
+                     columns=rr.LineStrips3D.columns(
+                         strips=beams, radii=np.full(len(beams), 0.001),
+                         colors=np.tile(palette.BEAM_RGBA, (len(beams), 1)),
+                     ).partition([len(c.beams) for c in clouds]))
 
 
 WHEEL_JOINTS = ("left_wheel_joint", "right_wheel_joint")
@@ -203,7 +270,7 @@ def log_start(rec: rr.RecordingStream, scenario: Scenario, cspace: Configuration
     """What is known before the first tick: the world, the robot's model, the goal, the
     planner's footprint, a fixed route, and each estimator's series style; returns the
     robot's wheel joints (:func:`log_robot_urdf`)."""
-    log_world(rec, scenario.world)
+    log_world(rec, scenario.world, map_resolution=scenario.estimators.map_resolution)
     joints = log_robot_urdf(rec, scenario.robot.urdf)
     rec.log("world/goal", rr.Points3D(np.array([[*scenario.goal, FLOOR_Z]]),
                                       radii=scenario.controller.goal_tolerance,
@@ -514,6 +581,12 @@ class RunRecorder:
         self._rows = self._plans = self._scans = 0  # sent so far
         self._diagnostics: dict[tuple[str, str], int] = {}
         self._joints = log_start(self.rec, scenario, loop.navigation.cspace, self.colours)
+        loop.estimation.keep_clouds = True  # for each sampling estimator's particles
+        self._clouds = {name: 0 for name in loop.estimation.estimators}  # sent so far
+        for name, estimator in loop.estimation.estimators.items():
+            field = getattr(estimator, "field", None)
+            if isinstance(field, LikelihoodField):
+                log_likelihood_field(self.rec, name, field)
         self._wheel_radii = np.array(loop.sim.robot.nominal.wheel_radii)
         self._rolled = np.zeros(2)  # [rad] each wheel's angle, as its encoder counted it
 
@@ -550,6 +623,9 @@ class RunRecorder:
         self._scans = len(scans)
         log_diagnostics(self.rec, self.loop.estimation.diagnostics, self.colours,
                         self._diagnostics)
+        for name, clouds in self.loop.estimation.clouds.items():
+            log_clouds(self.rec, name, clouds[self._clouds[name]:])
+            self._clouds[name] = len(clouds)
 
     def finish(self, result: RunResult) -> None:
         """The run is over: the last chunk, the paths, the summary, the full layout."""
@@ -702,7 +778,8 @@ def _world_views(world: World, robot: str | None = None) -> tuple[rrb.Spatial3DV
     span = max(x1 - x0, y1 - y0)
     hidden = [] if robot is None else [f"- $origin/robot/urdf/{robot}/collision_geometries/**"]
     world_view = rrb.Spatial3DView(
-        origin="world", name="world", contents=["+ $origin/**", "- $origin/plan/**", *hidden],
+        origin="world", name="world", contents=["+ $origin/**", "- $origin/plan/**",
+                                                "- $origin/likelihood_field/**", *hidden],
         eye_controls=rrb.EyeControls3D(position=(centre[0], centre[1] - 0.55 * span, 0.95 * span),
                                        look_target=centre, eye_up=(0, 0, 1)))
     map_view = rrb.Spatial3DView(

@@ -298,7 +298,7 @@ def _read_estimators(f: Fields, lidar: LidarConfig, folder: Path, limit_s: float
         range_bias=range_bias, bearing_bias=bearing_bias,
         calibration=None if calibration is None else calibration.path,
         watchdog=_watchdog(k.watchdog), association=association,
-        jcbb_max_nodes=k.jcbb_max_nodes)
+        jcbb_max_nodes=k.jcbb_max_nodes, map_resolution=k.map_resolution_m)
 
 
 def _associations(f: Fields, shared: str | None, names: list[str],

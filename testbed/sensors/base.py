@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from testbed.config.types import Scenario
-from testbed.models import Measurement
+from testbed.models import LaserScan, Measurement
 from testbed.sim.robot import Robot
 from testbed.sim.scene import SceneBodies
 
@@ -41,6 +41,9 @@ class Reading:
         For the estimators' update.
     raw : any
         What the sensor saw, for the recording (the lidar's scan); None if nothing.
+    scan : LaserScan or None
+        The whole scan, for the estimators that weigh scans against the map (an
+        ``update_scan`` method: AMCL), after the measurement's update; None if none.
     """
 
     sensor: str
@@ -48,6 +51,7 @@ class Reading:
     odometry: NDArray[np.float64] | None = None
     measurement: Measurement | None = None
     raw: Any = None
+    scan: LaserScan | None = None
 
 
 @dataclass(frozen=True)

@@ -41,7 +41,9 @@ from testbed.core.streams import stream
 from testbed.models import (
     RANGE_BEARING,
     UNIDENTIFIED,
+    LaserScan,
     Measurement,
+    motion,
     poles_reported,
     range_bearing_residual,
     wrap_angle,
@@ -294,8 +296,15 @@ class LidarSensor:
                  R: NDArray[np.float64], rng: np.random.Generator,
                  bias: tuple[float, float] = (0.0, 0.0), faults: tuple[Fault, ...] = (),
                  fault_rng: np.random.Generator | None = None,
-                 scan_interval_s: float = 0.2) -> None:
+                 scan_interval_s: float = 0.2,
+                 odometry: tuple[float, float, float] | None = None) -> None:
+        """``odometry``: the left and right wheel radii and the wheel base [m] the robot's
+        software knows, with which the scan's rays are placed by what the wheel encoders
+        counted while it was under way (default: the drawing's)."""
         self.lidar = lidar
+        nominal = lidar.robot.nominal
+        self.odometry = odometry if odometry is not None else (
+            nominal.wheel_radius, nominal.wheel_radius, nominal.wheel_base)
         self.scan_interval_s = scan_interval_s  # [s] from one scan's start to the next's
         self.faults = tuple(f for f in faults
                             if f.kind in ("lidar_blackout", "spurious_landmarks", "lidar_bias"))
@@ -309,7 +318,9 @@ class LidarSensor:
         self.rng = rng
         self._positions = {m.id: m.position for m in landmarks}
         self._ticks = 0  # reads so far
-        self._poses: list[tuple[float, NDArray[np.float64], float]] = []  # the scan under way
+        # the scan under way: at each tick, the time, the lidar's true position and yaw, and
+        # the wheel joints' angles (what the encoders count)
+        self._poses: list[tuple[float, NDArray[np.float64], float, NDArray[np.float64]]] = []
         self._waiting: deque[tuple[float, Reading]] = deque()  # (due, reading)
 
     @property
@@ -322,12 +333,13 @@ class LidarSensor:
         self._ticks += 1
         if self._poses or starts:
             origin, heading = self.lidar.pose()
+            wheels = self.lidar.robot.wheel_angles() if config.scan_time > 0 else np.zeros(2)
             if self._poses:  # a scan under way: one more pose, and the end if it is time
-                self._poses.append((t, origin, heading))
+                self._poses.append((t, origin, heading, wheels))
                 if t >= self._poses[0][0] + config.scan_time - 1e-9:
                     self._finish_scan()
             if starts:
-                self._poses = [(t, origin, heading)]
+                self._poses = [(t, origin, heading, wheels)]
                 if config.scan_time == 0:
                     self._finish_scan()
         if self._waiting and self._waiting[0][0] <= t + 1e-9:
@@ -340,9 +352,11 @@ class LidarSensor:
         times = np.array([s[0] for s in self._poses])
         began = float(times[0])
         n = len(self.lidar.angles)
+        mount = np.array([*self.lidar.robot.nominal.lidar_offset[:2], 0.0])
         if len(self._poses) == 1:
             origins = np.tile(self._poses[0][1], (n, 1))
             headings = np.full(n, self._poses[0][2])
+            ray_poses = np.tile(mount, (n, 1))
         else:
             ray_times = began + config.scan_time * np.linspace(0.0, 1.0, n)
             positions = np.array([s[1] for s in self._poses])
@@ -350,6 +364,7 @@ class LidarSensor:
             origins = np.column_stack([np.interp(ray_times, times, positions[:, i])
                                        for i in range(3)])
             headings = np.interp(ray_times, times, yaws)
+            ray_poses = self._ray_poses(ray_times, times, mount)
         self._poses = []
         scan = self.lidar.cast(origins, headings, self.rng)
         seen = self.lidar.observe(scan)
@@ -366,8 +381,43 @@ class LidarSensor:
         measurement = Measurement(RANGE_BEARING, z, at, self.R, observed.ids, began)
         reading = Reading(self.name, began, measurement=measurement,
                           raw=ScanRecord(began, scan, observed, spurious, kinds,
-                                         self.lidar.in_view(scan)))
+                                         self.lidar.in_view(scan)),
+                          scan=self._laser_scan(began, scan, ray_poses, kinds))
         self._waiting.append((began + config.latency, reading))
+
+    def _ray_poses(self, ray_times: NDArray[np.float64], times: NDArray[np.float64],
+                   mount: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The lidar's pose at each ray in the base frame at the scan's start, from the
+        wheel angles the encoders counted at each tick of the scan (dead reckoning with the
+        radii and wheel base the software knows), interpolated between the ticks."""
+        left, right, wheel_base = self.odometry
+        wheels = np.array([s[3] for s in self._poses])
+        rolled = np.diff(wheels, axis=0) * np.array([left, right])
+        base = np.zeros((len(wheels), 3))
+        for i, u in enumerate(rolled):
+            base[i + 1] = motion(base[i], u, wheel_base)
+        yaw = np.unwrap(base[:, 2])
+        bx, by, byaw = (np.interp(ray_times, times, base[:, 0]),
+                        np.interp(ray_times, times, base[:, 1]), np.interp(ray_times, times, yaw))
+        c, s = np.cos(byaw), np.sin(byaw)
+        return np.column_stack([bx + c * mount[0] - s * mount[1],
+                                by + s * mount[0] + c * mount[1], byaw + mount[2]])
+
+    def _laser_scan(self, began: float, scan: Scan, poses: NDArray[np.float64],
+                    faults: tuple[str, ...]) -> LaserScan:
+        """The scan as the robot's software receives it: ranges, angles and which rays
+        returned, each ray's pose from the encoders, with the ``lidar_bias`` fault's offsets
+        in force (a blackout's blank scan is already blank). The calibration's bias is the
+        pole observations' and is not taken off the rays."""
+        ranges, angles = scan.ranges, scan.angles
+        range_bias, bearing_bias = (fault_effects.lidar_bias(self.faults, began)
+                                    if "lidar_bias" in faults else (0.0, 0.0))
+        if range_bias:
+            ranges = np.where(scan.hit, np.clip(ranges + range_bias, 0.0,
+                                                self.lidar.config.max_range), ranges)
+        if bearing_bias:
+            angles = angles + bearing_bias
+        return LaserScan(began, angles, ranges, scan.hit, self.lidar.config.max_range, poses)
 
     def _with_faults(self, t: float, scan: Scan, observed: Observations,
                      ) -> tuple[Scan, Observations, NDArray[np.bool_] | None, tuple[str, ...]]:
@@ -409,10 +459,13 @@ def lidar(setup: SensorSetup) -> LidarSensor:
     draws, and every shipped result, stay what they were."""
     scenario, config = setup.scenario, setup.scenario.estimators
     ray_caster = Lidar(setup.client, setup.robot, setup.scene, scenario.lidar)
+    nominal = setup.robot.nominal
+    left, right = config.kinematics.radii(nominal.wheel_radius)
     return LidarSensor(ray_caster, scenario.rates.ticks_per_scan, scenario.world.landmarks,
                        lidar_noise(scenario), stream(setup.seed, "sensors"),
                        (config.range_bias, config.bearing_bias), scenario.faults,
-                       stream(setup.seed, "faults"), 1.0 / scenario.rates.lidar_hz)
+                       stream(setup.seed, "faults"), 1.0 / scenario.rates.lidar_hz,
+                       (left, right, config.kinematics.base(nominal.wheel_base)))
 
 
 def lidar_noise(scenario: Scenario) -> NDArray[np.float64]:
