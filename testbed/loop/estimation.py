@@ -376,16 +376,18 @@ class Estimation:
             if self.relocalising and len(measurement):
                 self._relocalise(measurement)
             elif self._settling:
-                P = np.asarray(self.in_loop.P)
-                self._settling = not (max(P[0, 0], P[1, 1]) <= self._resume[0]
-                                      and P[2, 2] <= self._resume[1])
+                self._settling = not self._sure_enough()
         for reading in readings:
             if reading.scan is not None:
                 self._weigh_scan(reading.scan)
                 if self._settling and not self.relocalising:
-                    P = np.asarray(self.in_loop.P)
-                    self._settling = not (max(P[0, 0], P[1, 1]) <= self._resume[0]
-                                          and P[2, 2] <= self._resume[1])
+                    self._settling = not self._sure_enough()
+
+    def _sure_enough(self) -> bool:
+        """Whether the in-loop estimate is sure enough to drive on: its position's and
+        heading's standard deviations within ``resume_sigma_m`` and ``resume_sigma_deg``."""
+        P = np.asarray(self.in_loop.P)
+        return bool(max(P[0, 0], P[1, 1]) <= self._resume[0] and P[2, 2] <= self._resume[1])
 
     def _weigh_scan(self, scan: LaserScan) -> None:
         """Give a whole scan to every estimator that weighs scans (``update_scan``)."""
