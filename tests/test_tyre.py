@@ -79,6 +79,71 @@ def test_the_implicit_force_is_the_brush_s_at_the_slip_it_leaves():
         assert (fx, fy) == pytest.approx((gx, gy), abs=1e-9)
 
 
+def _residual_by_brush_force(apart, bx, by, speed, mu, load, w, dt):
+    """The solve's residual as its docstring writes it: brush_force at each point, summed."""
+    def residual(ex, ey):
+        found = [brush_force((ex + ax) / speed, (ey + ay) / speed, mu, load, TYRE)
+                 for ax, ay in apart]
+        return (ex - bx - dt * w[0] * sum(f[0] for f in found),
+                ey - by - dt * w[1] * sum(f[1] for f in found))
+    return residual
+
+
+def test_the_solve_s_written_out_brush_is_brush_force_to_the_last_bit():
+    # the solve writes brush_force out in its residual, for speed: the same bits, for the
+    # points of a tread, with every branch (no slip, the linear end, the sliding limit)
+    from testbed.sim.tyre import implicit_tread_forces
+
+    rng = np.random.default_rng(4)
+    w, dt = (133.0, 40.0), 1 / 250
+    cases = [([(0.0, 0.0), (0.0, 0.0)], 0.3), ([(0.002, 0.0)], 0.3),
+             ([(1.0, 0.3), (1.0, 0.31)], 0.2)]
+    cases += [([tuple(p) for p in rng.normal(0, s, (k, 2))], float(rng.uniform(0.01, 1.0)))
+              for s in (1e-4, 1e-2, 1.0) for k in (1, 2, 4)]
+    for slips, speed in cases:
+        drifts = [(0.0, 0.0)] * len(slips)
+        fast = implicit_tread_forces(slips, drifts, speed, 0.4, LOAD / len(slips), w, dt, TYRE)
+        reference = _solve_with_brush_force(slips, speed, LOAD / len(slips), w, dt)
+        assert fast == reference, (slips, speed)
+
+
+def _solve_with_brush_force(slips, speed, load, w, dt):
+    """implicit_tread_forces as it was before its residual was written out."""
+    speed = max(abs(speed), TYRE.rolling_floor_m_s)
+    bx, by = slips[0]
+    apart = [(fx - bx, fy - by) for fx, fy in slips]
+    if all(fx == 0.0 and fy == 0.0 for fx, fy in slips):
+        return [(0.0, 0.0)] * len(slips)
+    residual = _residual_by_brush_force(apart, bx, by, speed, 0.4, load, w, dt)
+    ex, ey = bx, by
+    rx, ry = residual(ex, ey)
+    scale = max(abs(fx) + abs(fy) for fx, fy in slips)
+    for _ in range(12):
+        if abs(rx) + abs(ry) <= 1e-13 * scale:
+            break
+        h = 1e-7 * (scale + speed)
+        columns = []
+        for dx, dy in ((h, 0.0), (0.0, h)):
+            ax, ay = residual(ex + dx, ey + dy)
+            cx, cy = residual(ex - dx, ey - dy)
+            columns.append(((ax - cx) / (2 * h), (ay - cy) / (2 * h)))
+        (j11, j21), (j12, j22) = columns
+        det = j11 * j22 - j12 * j21
+        if det == 0.0:
+            break
+        step_x = -(j22 * rx - j12 * ry) / det
+        step_y = -(-j21 * rx + j11 * ry) / det
+        size = abs(rx) + abs(ry)
+        for _ in range(30):
+            nx, ny = residual(ex + step_x, ey + step_y)
+            if abs(nx) + abs(ny) < size:
+                break
+            step_x, step_y = 0.5 * step_x, 0.5 * step_y
+        ex, ey, rx, ry = ex + step_x, ey + step_y, nx, ny
+    return [brush_force((ex + ax) / speed, (ey + ay) / speed, 0.4, load, TYRE)
+            for ax, ay in apart]
+
+
 LAUNCH = Path(__file__).parent / "data" / "launch.toml"
 
 

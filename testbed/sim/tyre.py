@@ -107,9 +107,25 @@ def implicit_tread_forces(slip_velocities: Sequence[tuple[float, float]],
         return [brush_force((ex + ax) / speed, (ey + ay) / speed, mu, point_load, tyre)
                 for ax, ay in apart]
 
+    # the residual runs some thirty times a step for each tyre: brush_force written out in it,
+    # the same arithmetic in the same order (so the same bits), without a call and a list per
+    # point; the forces summed from 0 left to right, as sum() does
+    stiff_x, stiff_y = tyre.longitudinal * point_load, tyre.cornering * point_load
+    limit = mu * point_load
+    third = 3.0 * limit
+
     def residual(ex: float, ey: float) -> tuple[float, float]:
-        found = forces(ex, ey)
-        fx, fy = sum(f[0] for f in found), sum(f[1] for f in found)
+        fx: float = 0  # an int, as sum() starts: 0 + -0.0 is 0.0
+        fy: float = 0
+        for ax, ay in apart:
+            ux, uy = stiff_x * ((ex + ax) / speed), stiff_y * ((ey + ay) / speed)
+            linear = math.hypot(ux, uy)
+            if linear == 0.0:
+                fx, fy = fx + 0.0, fy + 0.0
+                continue
+            q = linear / third
+            magnitude = limit if q >= 1.0 else limit * (3.0 * q - 3.0 * q * q + q * q * q)
+            fx, fy = fx + -magnitude * ux / linear, fy + -magnitude * uy / linear
         return ex - bx - dt * wx * fx, ey - by - dt * wy * fy
 
     ex, ey = bx, by
