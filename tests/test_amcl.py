@@ -365,8 +365,8 @@ def test_the_recording_shows_the_grid_the_field_the_particles_and_their_count(tm
     rows = recording_entities(rrd)
     assert rows.get("/world/map/occupancy") == 1
     assert rows.get("/world/likelihood_field/amcl") == 1
-    scans = rows.get("/world/estimates/amcl/particles", 0)
-    assert scans >= 8 and rows.get("/world/estimates/amcl/beams") == scans
+    scans = rows.get("/world/amcl/particles", 0)
+    assert scans >= 8 and rows.get("/world/amcl/beams") == scans
     assert rows.get("/diagnostics/amcl/particles", 0) >= 8  # the count over time, a plot
     paper = tmp_path / "paper.rrd"  # a world file's grid, rasterised, under every recording
     assert main(["worlds", "show", str(ROOT / "worlds" / "paper_room.toml"), "--record",

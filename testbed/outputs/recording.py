@@ -188,7 +188,7 @@ def weight_colours(weights: NDArray[np.float64]) -> NDArray[np.uint8]:
 
 
 def log_clouds(rec: rr.RecordingStream, name: str, clouds: Sequence[Cloud]) -> None:
-    """A sampling estimator's particles after each scan (``world/estimates/NAME/particles``,
+    """A sampling estimator's particles after each scan (``world/NAME/particles``,
     coloured by weight, each with a short stroke along its heading) and the beams it weighed
     (``.../beams``)."""
     if not clouds:
@@ -199,20 +199,20 @@ def log_clouds(rec: rr.RecordingStream, name: str, clouds: Sequence[Cloud]) -> N
                              for c in clouds])
     colours = np.concatenate([weight_colours(c.weights) for c in clouds])
     sizes = [len(c.particles) for c in clouds]
-    rec.send_columns(f"world/estimates/{name}/particles", indexes=index,
+    rec.send_columns(f"world/{name}/particles", indexes=index,
                      columns=rr.Points3D.columns(positions=points,
                                                  radii=np.full(len(points), 0.004),
                                                  colors=colours).partition(sizes))
     heading = np.concatenate([c.particles[:, 2] for c in clouds])
     tips = points + 0.02 * np.column_stack([np.cos(heading), np.sin(heading),
                                             np.zeros(len(heading))])
-    rec.send_columns(f"world/estimates/{name}/headings", indexes=index,
+    rec.send_columns(f"world/{name}/headings", indexes=index,
                      columns=rr.LineStrips3D.columns(
                          strips=np.stack([points, tips], axis=1),
                          radii=np.full(len(points), 0.0008), colors=colours).partition(sizes))
     beams = np.concatenate([np.concatenate([c.beams, np.full((*c.beams.shape[:2], 1), PATH_Z)],
                                            axis=2) for c in clouds])
-    rec.send_columns(f"world/estimates/{name}/beams", indexes=index,
+    rec.send_columns(f"world/{name}/beams", indexes=index,
                      columns=rr.LineStrips3D.columns(
                          strips=beams, radii=np.full(len(beams), 0.001),
                          colors=np.tile(palette.BEAM_RGBA, (len(beams), 1)),

@@ -151,7 +151,7 @@ def rasterised(world: World, resolution: float) -> OccupancyGrid:
     return OccupancyGrid(cells, resolution, lo)
 
 
-@functools.lru_cache(maxsize=16)
+@functools.lru_cache(maxsize=4)  # a field of a 30 m world at 1 cm is 72 MB
 def world_grid(world: World, resolution: float = DEFAULT_MAP_RESOLUTION) -> OccupancyGrid:
     """The world's occupancy grid: its map's own, if it was imported from one, else the world
     rasterised at ``resolution`` [m]. Kept per world and resolution."""
