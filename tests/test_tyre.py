@@ -12,7 +12,7 @@ import pytest
 from testbed.config.types import Tyre
 from testbed.experiments.slip import launch, on_uniform_floor
 from testbed.scenario.loading import load_scenario
-from testbed.sim.tyre import brush_force, implicit_force, slip_of_force
+from testbed.sim.tyre import brush_force, implicit_force, newton_root, slip_of_force
 
 TYRE = Tyre()
 LOAD = 1.2  # [N] about one wheel's share of this robot's weight
@@ -108,38 +108,16 @@ def test_the_solve_s_written_out_brush_is_brush_force_to_the_last_bit():
 
 
 def _solve_with_brush_force(slips, speed, load, w, dt):
-    """implicit_tread_forces as it was before its residual was written out."""
+    """implicit_tread_forces with its residual from brush_force, as before it was written
+    out."""
     speed = max(abs(speed), TYRE.rolling_floor_m_s)
     bx, by = slips[0]
     apart = [(fx - bx, fy - by) for fx, fy in slips]
     if all(fx == 0.0 and fy == 0.0 for fx, fy in slips):
         return [(0.0, 0.0)] * len(slips)
     residual = _residual_by_brush_force(apart, bx, by, speed, 0.4, load, w, dt)
-    ex, ey = bx, by
-    rx, ry = residual(ex, ey)
     scale = max(abs(fx) + abs(fy) for fx, fy in slips)
-    for _ in range(12):
-        if abs(rx) + abs(ry) <= 1e-13 * scale:
-            break
-        h = 1e-7 * (scale + speed)
-        columns = []
-        for dx, dy in ((h, 0.0), (0.0, h)):
-            ax, ay = residual(ex + dx, ey + dy)
-            cx, cy = residual(ex - dx, ey - dy)
-            columns.append(((ax - cx) / (2 * h), (ay - cy) / (2 * h)))
-        (j11, j21), (j12, j22) = columns
-        det = j11 * j22 - j12 * j21
-        if det == 0.0:
-            break
-        step_x = -(j22 * rx - j12 * ry) / det
-        step_y = -(-j21 * rx + j11 * ry) / det
-        size = abs(rx) + abs(ry)
-        for _ in range(30):
-            nx, ny = residual(ex + step_x, ey + step_y)
-            if abs(nx) + abs(ny) < size:
-                break
-            step_x, step_y = 0.5 * step_x, 0.5 * step_y
-        ex, ey, rx, ry = ex + step_x, ey + step_y, nx, ny
+    ex, ey = newton_root(residual, bx, by, 1e-7 * (scale + speed), 1e-13 * scale, 12)
     return [brush_force((ex + ax) / speed, (ey + ay) / speed, 0.4, load, TYRE)
             for ax, ay in apart]
 

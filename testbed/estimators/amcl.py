@@ -51,11 +51,6 @@ from testbed.worlds.grid import LikelihoodField, OccupancyGrid
 DRAWN_SUBSAMPLE = 500  # particles the recording shows at most
 
 
-def angle_diff(a: Array | float, b: Array | float) -> Array:
-    """``a - b`` [rad] the short way round, in (-pi, pi]."""
-    return wrap_angle(np.asarray(a, dtype=float) - b)
-
-
 def odometry_move(before: Array, after: Array) -> tuple[float, float, float]:
     """The odometry's move from pose ``before`` to ``after`` (odom frame) as ``(rot1, trans,
     rot2)``: turn to face the way it went, go straight, turn to the final heading. Below 1 cm

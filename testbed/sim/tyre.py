@@ -28,7 +28,7 @@ contact that nothing else pushes.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from testbed.config.types import Tyre
 
@@ -128,13 +128,24 @@ def implicit_tread_forces(slip_velocities: Sequence[tuple[float, float]],
             fx, fy = fx + -magnitude * ux / linear, fy + -magnitude * uy / linear
         return ex - bx - dt * wx * fx, ey - by - dt * wy * fy
 
-    ex, ey = bx, by
-    rx, ry = residual(ex, ey)
     scale = max(abs(fx) + abs(fy) for fx, fy in free)
+    ex, ey = newton_root(residual, bx, by, 1e-7 * (scale + speed), 1e-13 * scale, iterations)
+    return forces(ex, ey)
+
+
+Residual = Callable[[float, float], tuple[float, float]]
+
+
+def newton_root(residual: Residual, ex: float, ey: float, h: float, tolerance: float,
+                iterations: int) -> tuple[float, float]:
+    """The root of a 2-D ``residual`` from ``(ex, ey)`` by Newton's method, its Jacobian by
+    central differences of step ``h``: stops once ``|rx| + |ry|`` is within ``tolerance``,
+    after ``iterations``, or at a singular Jacobian; a step that would not reduce the residual
+    is halved (up to 30 times)."""
+    rx, ry = residual(ex, ey)
     for _ in range(iterations):
-        if abs(rx) + abs(ry) <= 1e-13 * scale:
+        if abs(rx) + abs(ry) <= tolerance:
             break
-        h = 1e-7 * (scale + speed)
         columns = []
         for dx, dy in ((h, 0.0), (0.0, h)):
             ax, ay = residual(ex + dx, ey + dy)
@@ -153,4 +164,4 @@ def implicit_tread_forces(slip_velocities: Sequence[tuple[float, float]],
                 break
             step_x, step_y = 0.5 * step_x, 0.5 * step_y
         ex, ey, rx, ry = ex + step_x, ey + step_y, nx, ny
-    return forces(ex, ey)
+    return ex, ey
