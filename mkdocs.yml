@@ -73,4 +73,5 @@ nav:
       - Calibration: model/calibration.md
       - Planning: model/planning.md
   - Results: results/index.md
+  - What a run costs: costs.md
   - Development: development.md

@@ -10,11 +10,13 @@ side by side in this one process (medians of ``REPEATS`` interleaved repeats):
 - **+ recording**: the loop with its Rerun recording streamed to a file as it runs.
 
 It prints both ratios to bare physics: the budget is 1.5 for the loop and 2.0 with the
-recording (issue 11, P2). One more loop, with every PyBullet call timed, says where the loop's
-time goes: **stepping**, the **other PyBullet calls** the loop needs (the motors' torque-speed
-line each physics step, the encoders, the monitor's contact queries, the lidar's rays), and the
-**Python** around them. ``floor`` is stepping plus the other calls over bare: what the loop
-would cost if all of its Python took no time at all.
+recording (issue 11, P2), and the loop against the floor below, whose budget is 1.3 (issue 30:
+the floor alone is 1.6-1.8 times bare, so 1.5 times bare cannot be met). One more loop, with
+every PyBullet call timed, says where the loop's time goes: **stepping**, the **other PyBullet
+calls** the loop needs (the motors' torque-speed line each physics step, the encoders, the
+monitor's contact queries, the lidar's rays), and the **Python** around them. ``floor`` is
+stepping plus the other calls over bare: what the loop would cost if all of its Python took no
+time at all.
 
 Two more columns say what perception costs of the loop: **detect**, the scan detector's share
 (finding poles in each scan, with ``detector = "scan"``), and **pair**, the share spent
@@ -47,6 +49,7 @@ from testbed.sim.simulation import Simulation
 
 REPEATS = 5
 LOOP_BUDGET, RECORDING_BUDGET = 1.5, 2.0
+FLOOR_BUDGET = 1.3  # loop / floor (issue 30: the floor alone is 1.6-1.8 times bare)
 
 
 # the calls of the loop that change the physics' state (the others read it)
@@ -182,8 +185,9 @@ def bare_cost(scenario, steps: int) -> float:
 def main(names: list[str]) -> int:
     print(f"{'scenario':<14} {'steps':>6} {'bare s':>7} {'loop s':>7} {'+rec s':>6} "
           f"{'loop/bare':>9} {'+rec/bare':>9} {'stepping':>8} {'calls':>6} {'Python':>6} "
-          f"{'floor':>5} {'moving':>6} {'loop/moving':>11} {'detect':>6} {'pair':>5}")
-    worst_loop = worst_recorded = worst_floor = worst_moving = 0.0
+          f"{'floor':>5} {'loop/floor':>10} {'moving':>6} {'loop/moving':>11} {'detect':>6} "
+          f"{'pair':>5}")
+    worst_loop = worst_recorded = worst_floor = worst_moving = worst_over_floor = 0.0
     with tempfile.TemporaryDirectory() as folder:
         for name in names or resources.shipped_names("scenario"):
             scenario = load_scenario(find_scenario(name))
@@ -206,6 +210,8 @@ def main(names: list[str]) -> int:
             stepping_s, calls_s = statistics.median(steppings), statistics.median(calls)
             ratio, recorded = loop_s / bare_s, recorded_s / bare_s
             floor = (stepping_s + calls_s) / bare_s
+            over_floor = loop_s / (stepping_s + calls_s)
+            worst_over_floor = max(worst_over_floor, over_floor)
             worst_loop, worst_recorded = max(worst_loop, ratio), max(worst_recorded, recorded)
             worst_floor, worst_moving = max(worst_floor, floor), max(worst_moving,
                                                                      loop_s / moving_s)
@@ -214,7 +220,8 @@ def main(names: list[str]) -> int:
             print(f"{name:<14} {steps:>6} {bare_s:>7.3f} {loop_s:>7.3f} {recorded_s:>6.3f} "
                   f"{ratio:>9.2f} {recorded:>9.2f} "
                   + " ".join(f"{share:>{w}.0%}" for share, w in zip(shares, (8, 6, 6), strict=True))
-                  + f" {floor:>5.2f} {moving_s / bare_s:>6.2f} {loop_s / moving_s:>11.2f}"
+                  + f" {floor:>5.2f} {over_floor:>10.2f} {moving_s / bare_s:>6.2f}"
+                  f" {loop_s / moving_s:>11.2f}"
                   f" {statistics.median(detecting) / loop_s:>6.1%}"
                   f" {statistics.median(pairing) / loop_s:>5.1%}")
     verdict = "ok" if worst_loop <= LOOP_BUDGET else "OVER"
@@ -224,6 +231,9 @@ def main(names: list[str]) -> int:
           f"{verdict})")
     print(f"worst floor (stepping and the other PyBullet calls, no Python) / bare: "
           f"{worst_floor:.2f}")
+    verdict = "ok" if worst_over_floor <= FLOOR_BUDGET else "OVER"
+    print(f"worst loop / floor (what the loop's Python adds): {worst_over_floor:.2f} "
+          f"(budget {FLOOR_BUDGET}: {verdict})")
     print(f"worst loop / bare physics in the loop's own motion: {worst_moving:.2f}")
     return 0
 

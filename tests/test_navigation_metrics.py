@@ -10,7 +10,9 @@ from itertools import pairwise
 import numpy as np
 import pytest
 
+from testbed.core.stats import chi2_quantile
 from testbed.evaluation.metrics import (
+    cubic_fit_third_derivative,
     nis_consistency,
     path_curvature,
     path_jerk,
@@ -84,6 +86,29 @@ def test_jerk_and_curvature_of_a_circle_and_a_line():
     assert path_curvature(line) == pytest.approx(0.0, abs=1e-12)
     # standing still, then turning on the spot, adds nothing
     assert path_curvature(np.zeros((50, 2))) == 0.0
+
+
+@pytest.mark.parametrize(("n", "window"), [(5, 5), (6, 5), (57, 9), (400, 11), (2000, 51)])
+def test_the_cubic_fits_derivative_is_scipys_savitzky_golay(n: int, window: int) -> None:
+    from scipy.signal import savgol_filter
+
+    samples = np.cumsum(np.random.default_rng(n).normal(size=(n, 2)), axis=0)
+    ours = cubic_fit_third_derivative(samples, window, 0.04)
+    theirs = savgol_filter(samples, window, 3, deriv=3, delta=0.04, axis=0)
+    assert ours.shape == theirs.shape
+    np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-9 * np.max(np.abs(theirs)))
+
+
+def test_the_chi_square_quantile_is_scipy_stats():
+    from scipy.stats import chi2
+
+    probabilities = np.array([0.0, 1e-9, 0.025, 0.5, 0.95, 0.975, 0.999, 1.0])
+    for dof in (1, 2, 3, 7.5, 60, 4000):
+        np.testing.assert_allclose(chi2_quantile(probabilities, dof),
+                                   chi2.ppf(probabilities, dof), rtol=1e-12)
+    assert chi2_quantile(0.95, 2) == pytest.approx(5.991464547107979, rel=1e-12)
+    assert isinstance(chi2_quantile(0.95, 2), float)
+    assert chi2_quantile([0.025, 0.975], np.array([2, 3])).shape == (2,)
 
 
 def _around_disc(distance: float, radius: float) -> float:

@@ -87,6 +87,24 @@ def test_every_shipped_planner_finds_a_clear_path(name):
     assert straight <= result.length < 2.0 * straight  # quality is benchmarks/planning.py's
 
 
+def test_rrtstar_samples_informed_and_rewires_by_radius_as_its_settings_say():
+    # each setting reaches OMPL: the four combinations grow four different trees
+    scenario = load_scenario(find_scenario("paper"))
+    spec = scenario.planner.spec
+    assert not spec.params.informed and spec.params.k_nearest  # the defaults: as OMPL's
+    cspace = configuration_space(scenario, ROBOT_RADIUS)
+    trees = {}
+    for informed, k_nearest in itertools.product((True, False), repeat=2):
+        params = dataclasses.replace(spec.params, iterations=3000, informed=informed,
+                                     k_nearest=k_nearest)
+        result = plan(cspace, scenario.start[:2], scenario.goal,
+                      dataclasses.replace(spec, params=params), plan_seed(2, 0))
+        assert result.exact and result.iterations == 3000
+        trees[informed, k_nearest] = result.tree
+    for a, b in itertools.combinations(trees.values(), 2):
+        assert a.shape != b.shape or not np.array_equal(a, b)
+
+
 @pytest.mark.slow
 def test_rrtstar_comes_within_two_percent_of_the_shortest_path_on_the_hardest_route():
     # paper_route4 threads between poles; with 4000 iterations and OMPL's simplification only

@@ -710,6 +710,10 @@ class OmplParams:
 
     iterations: int = param(8000, minimum=1, maximum=1_000_000,
                             doc="counting budget (reproducible)")
+    informed: bool = param(False, doc="RRT*: once a path is found, sample only where a "
+                                      "shorter one could lie (OMPL's informed sampling)")
+    k_nearest: bool = param(True, doc="RRT* and Informed RRT*: rewire the k nearest vertices; "
+                                      "false: those within the rewiring radius")
     time_s: float = param(0.0, minimum=0.0, maximum=600.0,
                           doc="> 0: a wall-clock budget instead (not reproducible)")
     simplify: bool = param(True, doc="OMPL's PathSimplifier.simplifyMax after planning")

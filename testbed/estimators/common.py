@@ -9,9 +9,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.stats import chi2
 
 from testbed.core.linalg import floor_eigenvalues
+from testbed.core.stats import chi2_quantile
 
 Array = NDArray[np.float64]
 MotionModel = Callable[[Array, Array, float], Array]
@@ -146,7 +146,7 @@ def process_covariance(noise: InputNoise, jacobians: MotionJacobians, wheel_base
 @functools.cache
 def gate_threshold(probability: float | None, dof: int = 2) -> float:
     """Squared Mahalanobis distance below which an innovation is accepted (None: no gate)."""
-    return np.inf if probability is None else float(chi2.ppf(probability, dof))
+    return np.inf if probability is None else chi2_quantile(probability, dof)
 
 
 def blocks(matrix: Array, m: int, dim: int = 2) -> Array:

@@ -36,7 +36,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.stats import wilcoxon
 
 from testbed.core.errors import TestbedError, printable, quoted
 from testbed.core.files import MEGABYTE, UnreadableFile, read_text_bounded
@@ -261,7 +260,12 @@ def _verdict(name: str, baseline: dict[int, dict[str, Any]],
             low, high = (float(q) for q in np.quantile(resampled, [alpha / 2, 1 - alpha / 2]))
         differences = y - x
         tied = bool(np.all(differences == 0))  # Wilcoxon has nothing to rank
-        p = 1.0 if tied else float(wilcoxon(y, x, alternative="greater").pvalue)
+        if tied:
+            p = 1.0
+        else:
+            from scipy.stats import wilcoxon  # here: scipy.stats takes a second to import
+
+            p = float(wilcoxon(y, x, alternative="greater").pvalue)
         means = (float(np.mean(x)), float(np.mean(y)), float(np.mean(differences)))
         worse_on = float(np.mean(differences > 0))
     measurable = all(math.isfinite(v) for v in (*means, change, low, high, p))

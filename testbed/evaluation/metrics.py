@@ -6,10 +6,9 @@ from itertools import pairwise
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.signal import savgol_filter
-from scipy.stats import chi2
 
 from testbed.core.linalg import mahalanobis2
+from testbed.core.stats import chi2_quantile
 from testbed.models import wrap_angle
 
 
@@ -136,7 +135,7 @@ def nis_consistency(nis: NDArray[np.float64], dof: NDArray[np.int64],
     if len(nis) == 0:
         return None, None
     tail = (1.0 - probability) / 2.0
-    low, high = chi2.ppf(tail, dof), chi2.ppf(1.0 - tail, dof)
+    low, high = chi2_quantile(tail, dof), chi2_quantile(1.0 - tail, dof)
     return float(np.mean(nis / dof)), float(np.mean((nis >= low) & (nis <= high)))
 
 
@@ -154,8 +153,26 @@ def path_jerk(times: NDArray[np.float64], positions: NDArray[np.float64],
         window = len(p) if len(p) % 2 else len(p) - 1
     if window < 5:
         return 0.0
-    jerk = savgol_filter(p, window, 3, deriv=3, delta=dt, axis=0)
+    jerk = cubic_fit_third_derivative(p, window, dt)
     return float(np.sum(jerk**2) * dt)
+
+
+def cubic_fit_third_derivative(samples: NDArray[np.float64], window: int, dt: float
+                               ) -> NDArray[np.float64]:
+    """The third derivative of ``samples`` (n, k), spaced ``dt`` apart, from a least-squares
+    cubic over each odd ``window`` of them (the Savitzky-Golay filter of
+    ``scipy.signal.savgol_filter(samples, window, 3, deriv=3, delta=dt, axis=0)``, whose
+    import would pull in ``scipy.stats``). A cubic's third derivative is the same all along it,
+    so the first and last half windows take the fit of the first and last whole window, as
+    scipy's default ``mode="interp"`` gives."""
+    half = window // 2
+    offsets = dt * np.arange(-half, half + 1, dtype=float)
+    # the cubic's t^3 coefficient is a fixed weighting of the window; its third derivative 6 a3
+    weights = 6.0 * np.linalg.pinv(np.vander(offsets, 4, increasing=True))[3]
+    windows = np.lib.stride_tricks.sliding_window_view(samples, window, axis=0)
+    inner = windows @ weights  # (n - window + 1, k)
+    return np.concatenate([np.repeat(inner[:1], half, axis=0), inner,
+                           np.repeat(inner[-1:], half, axis=0)])
 
 
 def path_curvature(positions: NDArray[np.float64], step_m: float = 0.01) -> float:

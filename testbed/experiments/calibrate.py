@@ -54,7 +54,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import least_squares, minimize
-from scipy.stats import chi2
 
 from testbed import __version__
 from testbed.config import resources
@@ -69,6 +68,7 @@ from testbed.config.types import (
     World,
 )
 from testbed.core.errors import TestbedError
+from testbed.core.stats import chi2_quantile
 from testbed.evaluation.metrics import nees
 from testbed.experiments.manoeuvres import odometry_in_loop
 from testbed.loop.estimation import Estimation, build_estimators, initial_estimate
@@ -559,7 +559,7 @@ def fit(scenario: Scenario, drives: Sequence[Drive], nominal_radius: float,
         "robots_radius_spread": _round(common),
         "negative_log_likelihood": _round(nll),
         "window_nees_mean": _round(float(window.mean())),
-        "window_nees_inside_95": _round(float(np.mean(window <= chi2.ppf(0.95, 2)))),
+        "window_nees_inside_95": _round(float(np.mean(window <= chi2_quantile(0.95, 2)))),
         "tuning_filter": TUNING_ESTIMATOR,
         "variance_scales_slip_common": list(scales),
         "replayed_nees_position_pose_unscaled": [_round(v, 4) for v in before],

@@ -32,7 +32,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.stats import chi2, wilcoxon
 
 from testbed import __version__
 from testbed.config.types import Scenario
@@ -40,6 +39,7 @@ from testbed.core.errors import Interrupted, TestbedError, printable
 from testbed.core.files import MEGABYTE, read_text_bounded
 from testbed.core.network import unreachable
 from testbed.core.processes import end_with_parent
+from testbed.core.stats import chi2_quantile
 from testbed.evaluation.metrics import nees
 from testbed.evaluation.summary import (
     AssociationSummary,
@@ -354,7 +354,7 @@ def anees_test(per_run: list[np.ndarray], dims: int) -> dict[str, Any]:
     steps = min(len(a) for a in per_run)
     runs = len(per_run)
     averaged = np.mean([a[:steps] for a in per_run], axis=0)
-    low, high = chi2.ppf([0.025, 0.975], dims * runs) / runs
+    low, high = chi2_quantile([0.025, 0.975], dims * runs) / runs
     inside = float(np.mean((averaged >= low) & (averaged <= high)))
     return {"anees": float(np.mean(averaged)), "low": float(low), "high": float(high),
             "in_bounds": inside, "consistent": inside >= CONSISTENT_SHARE,
@@ -368,6 +368,8 @@ def _mean_std(values: list[float]) -> tuple[float, float]:
 
 def compare(ours: str, other: str, results: list[RunSummary]) -> Comparison:
     """Paired comparison of two estimators' position RMSE over the runs."""
+    from scipy.stats import wilcoxon  # here: scipy.stats takes a second to import
+
     a = np.array([r.estimators[ours].rmse_pos for r in results])
     b = np.array([r.estimators[other].rmse_pos for r in results])
     p_value = float(wilcoxon(a, b).pvalue) if np.any(a != b) and len(a) > 1 else 1.0

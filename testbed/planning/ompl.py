@@ -75,6 +75,11 @@ def _plan_here(cspace: ConfigurationSpace, start: tuple[float, float],
     planner = getattr(og, ompl_name)(si)
     if config.range_m > 0 and hasattr(planner, "setRange"):
         planner.setRange(config.range_m)
+    if config.informed and ompl_name == "RRTstar" and tuple(start) != tuple(goal):
+        # (OMPL's informed sampler has no ellipse to sample in with start and goal one point)
+        planner.setInformedSampling(True)
+    if hasattr(planner, "setKNearest"):
+        planner.setKNearest(config.k_nearest)
     planner.setProblemDefinition(problem)
     planner.setup()
     count = [0]
