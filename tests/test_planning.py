@@ -105,6 +105,17 @@ def test_rrtstar_samples_informed_and_rewires_by_radius_as_its_settings_say():
         assert a.shape != b.shape or not np.array_equal(a, b)
 
 
+def test_informed_rrtstar_plans_a_goal_where_it_starts():
+    # OMPL's informed sampler has no ellipse when start and goal are one point: not asked for
+    scenario = load_scenario(find_scenario("paper"))
+    spec = scenario.planner.spec
+    params = dataclasses.replace(spec.params, iterations=50, informed=True)
+    cspace = configuration_space(scenario, ROBOT_RADIUS)
+    start = (float(scenario.start[0]), float(scenario.start[1]))
+    result = plan(cspace, start, start, dataclasses.replace(spec, params=params), plan_seed(0, 0))
+    assert result.exact and result.length == 0.0
+
+
 @pytest.mark.slow
 def test_rrtstar_comes_within_two_percent_of_the_shortest_path_on_the_hardest_route():
     # paper_route4 threads between poles; with 4000 iterations and OMPL's simplification only

@@ -1,8 +1,8 @@
 """The chi-square quantile the gates, the consistency checks and the tables share.
 
 It is ``2 P^-1(k / 2, p)``, with ``P^-1`` the inverse of the regularised lower incomplete gamma
-function, from ``scipy.special``: the formula ``scipy.stats.chi2.ppf`` evaluates, to the same
-bits, without importing ``scipy.stats``, which costs about a second, most of a run's start-up.
+function, from ``scipy.special``: the formula ``scipy.stats.chi2.ppf`` evaluates, without
+importing ``scipy.stats``, which a run otherwise needs for nothing else.
 """
 
 from __future__ import annotations

@@ -263,7 +263,7 @@ def _verdict(name: str, baseline: dict[int, dict[str, Any]],
         if tied:
             p = 1.0
         else:
-            from scipy.stats import wilcoxon  # here: scipy.stats takes a second to import
+            from scipy.stats import wilcoxon  # here: only a comparison needs scipy.stats
 
             p = float(wilcoxon(y, x, alternative="greater").pvalue)
         means = (float(np.mean(x)), float(np.mean(y)), float(np.mean(differences)))

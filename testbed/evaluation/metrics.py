@@ -161,10 +161,10 @@ def cubic_fit_third_derivative(samples: NDArray[np.float64], window: int, dt: fl
                                ) -> NDArray[np.float64]:
     """The third derivative of ``samples`` (n, k), spaced ``dt`` apart, from a least-squares
     cubic over each odd ``window`` of them (the Savitzky-Golay filter of
-    ``scipy.signal.savgol_filter(samples, window, 3, deriv=3, delta=dt, axis=0)``, whose
-    import would pull in ``scipy.stats``). A cubic's third derivative is the same all along it,
-    so the first and last half windows take the fit of the first and last whole window, as
-    scipy's default ``mode="interp"`` gives."""
+    ``scipy.signal.savgol_filter(samples, window, 3, deriv=3, delta=dt, axis=0)``;
+    ``scipy.signal`` would import ``scipy.stats`` with it). A cubic's third derivative is the
+    same all along it, so the first and last half windows take the fit of the first and last
+    whole window, as scipy's default ``mode="interp"`` gives."""
     half = window // 2
     offsets = dt * np.arange(-half, half + 1, dtype=float)
     # the cubic's t^3 coefficient is a fixed weighting of the window; its third derivative 6 a3

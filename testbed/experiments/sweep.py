@@ -368,7 +368,7 @@ def _mean_std(values: list[float]) -> tuple[float, float]:
 
 def compare(ours: str, other: str, results: list[RunSummary]) -> Comparison:
     """Paired comparison of two estimators' position RMSE over the runs."""
-    from scipy.stats import wilcoxon  # here: scipy.stats takes a second to import
+    from scipy.stats import wilcoxon  # here: only a comparison needs scipy.stats
 
     a = np.array([r.estimators[ours].rmse_pos for r in results])
     b = np.array([r.estimators[other].rmse_pos for r in results])
