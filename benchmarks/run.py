@@ -34,6 +34,7 @@ PHASES = ("imports", "set-up", "planning", "loop", "summary", "results file")
 # the phases, timed in a fresh interpreter: printed as one JSON line
 PHASE_SCRIPT = """
 import json, sys, time
+from pathlib import Path
 began = time.perf_counter()
 from testbed.cli.jobs import run_job  # noqa: F401  (the run's imports, as the CLI makes them)
 from testbed.loop.run import ClosedLoop
@@ -47,7 +48,7 @@ with ClosedLoop(scenario) as loop:
     ran = time.perf_counter()
     result = loop.result()
     summed = time.perf_counter()
-write_json(__import__("pathlib").Path(sys.argv[2]), result.summary.to_json())
+write_json(Path(sys.argv[2]), result.summary.to_json())
 written = time.perf_counter()
 planning = result.summary.planning_s
 print(json.dumps({"imports": imported - began, "set-up": set_up - imported - planning,
