@@ -169,6 +169,10 @@ def test_recovery_time():
     late = bumped.copy()
     late[(times >= 5.0) & (times < 9.5)] = 0.3
     assert recovery_time(times, late, 4.0, 5.0) is None  # too little run left to tell
+    # a recovery after the next fault began is that fault's: bumped is back at 6 s, held to 7
+    assert recovery_time(times, bumped, 4.0, 5.0, until=7.05) == pytest.approx(1.0)
+    assert recovery_time(times, bumped, 4.0, 5.0, until=6.8) is None  # not held before it
+    assert recovery_time(times, quiet, 4.0, 5.0, until=5.0) is None  # nothing seen between
 
 
 class _Innovations:

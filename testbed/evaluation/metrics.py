@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from itertools import pairwise
 
 import numpy as np
@@ -50,15 +51,18 @@ def error_before(times: NDArray[np.float64], errors: NDArray[np.float64], began:
 
 def recovery_time(times: NDArray[np.float64], errors: NDArray[np.float64], began: float,
                   ended: float, before_s: float = 3.0, floor_m: float = 0.02,
-                  hold_s: float = 1.0) -> float | None:
+                  hold_s: float = 1.0, until: float | None = None) -> float | None:
     """Seconds from a fault's end (``ended``, sim time [s]) until the position error
     ``errors`` (k,) [m] at ``times`` (k,) is back within ``max(2 rmse, floor_m)``, ``rmse``
     that over the ``before_s`` before the fault ``began``, and stays there ``hold_s``; 0 if it
     never left; None if it never came back (or the run ended before it could be seen to
-    stay)."""
+    stay). ``until`` [s], the next fault's start: what comes after it is that fault's to
+    answer for, so a recovery must be seen, held, before it."""
     bound = max(2.0 * error_before(times, errors, began, before_s), floor_m)
-    after = times >= ended - 1e-9
+    after = (times >= ended - 1e-9) & (times < (math.inf if until is None else until) - 1e-9)
     t, e = times[after], errors[after]
+    if len(t) == 0:
+        return None  # nothing of it seen: the run, or the next fault, came first
     outside = np.flatnonzero(e > bound)
     if len(outside) == 0:
         return 0.0

@@ -222,9 +222,10 @@ class RobotSummary:
 class FaultSummary:
     """One of the scenario's faults as the run met it, and how long each estimator took to
     recover from it (:func:`testbed.evaluation.metrics.recovery_time`: seconds from its end
-    until the position error is back within twice its RMSE over the 3 s before, or 2 cm, for 1 s;
-    None: never). ``error_before_m`` is that RMSE [m]: an estimator already lost before the
-    fault is back within twice it at once, and "recovers" in 0 s from nothing."""
+    until the position error is back within twice its RMSE over the 3 s before, or 2 cm, for
+    1 s, seen before the next fault begins; None: never). ``error_before_m`` is that RMSE [m]:
+    an estimator already lost before the fault is back within twice it at once, and
+    "recovers" in 0 s from nothing."""
 
     kind: str
     wheel: str | None  # encoder_freeze, wheel_stall: "left" or "right"
