@@ -11,9 +11,13 @@ Run on demand: ``python benchmarks/run.py [--scenario NAME] [--repeats N] [--aga
   file. What is left of the end-to-end time is the interpreter's own start and exit.
 
 With ``--against DIR``, a checkout of another version of the project (today's main, say: ``git
-worktree add /tmp/main main``), each measurement is also made with that checkout's code first
-on the Python path, interleaved with ours, and the ratios are printed: both are measured in the
-one run, on the one machine.
+worktree add /tmp/main main``), each measurement is also made with that checkout's code,
+interleaved with ours, and the ratios are printed: both are measured in the one run, on the
+one machine. Each version first runs once untimed, which compiles its bytecode as a user's
+first run does (even where ``PYTHONDONTWRITEBYTECODE`` is set). Each runs in its own
+checkout's folder (``python -m`` and ``-c`` put the working folder first on the path, ahead
+of ``PYTHONPATH``), and each phase run says which ``testbed`` it imported, which must be its
+checkout's.
 """
 
 from __future__ import annotations
@@ -30,12 +34,14 @@ import time
 from pathlib import Path
 
 PHASES = ("imports", "set-up", "planning", "loop", "summary", "results file")
+HERE = Path(__file__).resolve().parent.parent  # this checkout
 
 # the phases, timed in a fresh interpreter: printed as one JSON line
 PHASE_SCRIPT = """
 import json, sys, time
 from pathlib import Path
 began = time.perf_counter()
+import testbed
 from testbed.cli.jobs import run_job  # noqa: F401  (the run's imports, as the CLI makes them)
 from testbed.loop.run import ClosedLoop
 from testbed.outputs.export import write_json
@@ -51,36 +57,41 @@ with ClosedLoop(scenario) as loop:
 write_json(Path(sys.argv[2]), result.summary.to_json())
 written = time.perf_counter()
 planning = result.summary.planning_s
-print(json.dumps({"imports": imported - began, "set-up": set_up - imported - planning,
-                  "planning": planning, "loop": ran - set_up, "summary": summed - ran,
-                  "results file": written - summed}))
+print(json.dumps({"testbed": testbed.__file__, "imports": imported - began,
+                  "set-up": set_up - imported - planning, "planning": planning,
+                  "loop": ran - set_up, "summary": summed - ran, "results file": written - summed}))
 """
 
 
-def _environment(checkout: Path | None) -> dict[str, str]:
+def _environment(checkout: Path) -> dict[str, str]:
     env = dict(os.environ)
-    if checkout is not None:
-        env["PYTHONPATH"] = os.pathsep.join([str(checkout), env.get("PYTHONPATH", "")])
+    env.pop("PYTHONDONTWRITEBYTECODE", None)  # a user's runs import compiled bytecode
+    env["PYTHONPATH"] = os.pathsep.join([str(checkout), env.get("PYTHONPATH", "")])
     return env
 
 
-def _end_to_end(scenario: str, checkout: Path | None, out: Path) -> tuple[float, float]:
+def _end_to_end(scenario: str, checkout: Path, out: Path) -> tuple[float, float]:
     """Wall and CPU seconds of one ``testbed run``, in a fresh process."""
     command = [sys.executable, "-m", "testbed", "run", scenario, "--quiet", "--json", str(out)]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     began = time.perf_counter()
-    subprocess.run(command, env=_environment(checkout), check=True, stdout=subprocess.DEVNULL)
+    subprocess.run(command, env=_environment(checkout), cwd=checkout, check=True,
+                   stdout=subprocess.DEVNULL)
     wall = time.perf_counter() - began
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     return wall, cpu
 
 
-def _phases(scenario: str, checkout: Path | None, out: Path) -> dict[str, float]:
+def _phases(scenario: str, checkout: Path, out: Path) -> dict[str, float]:
     done = subprocess.run([sys.executable, "-c", PHASE_SCRIPT, scenario, str(out)],
-                          env=_environment(checkout), check=True, capture_output=True, text=True)
-    phases: dict[str, float] = json.loads(done.stdout.strip().splitlines()[-1])
-    return phases
+                          env=_environment(checkout), cwd=checkout, check=True,
+                          capture_output=True, text=True)
+    phases = json.loads(done.stdout.strip().splitlines()[-1])
+    imported = Path(phases.pop("testbed")).resolve()
+    if not imported.is_relative_to(checkout):
+        sys.exit(f"benchmarks/run.py: the run in {checkout} imported {imported}")
+    return {phase: float(seconds) for phase, seconds in phases.items()}
 
 
 def main() -> None:
@@ -90,7 +101,7 @@ def main() -> None:
     parser.add_argument("--against", type=Path, default=None,
                         help="a checkout of another version, measured beside this one")
     args = parser.parse_args()
-    versions: dict[str, Path | None] = {"this": None}
+    versions: dict[str, Path] = {"this": HERE}
     if args.against is not None:
         versions["against"] = args.against.resolve()
     walls: dict[str, list[float]] = {v: [] for v in versions}
@@ -98,6 +109,8 @@ def main() -> None:
     phases: dict[str, list[dict[str, float]]] = {v: [] for v in versions}
     with tempfile.TemporaryDirectory() as folder:
         out = Path(folder) / "results.json"
+        for checkout in versions.values():  # untimed: each writes its bytecode, as a user's
+            _phases(args.scenario, checkout, out)  # first run does
         for _ in range(args.repeats):  # interleaved, so that a drift in the machine's speed
             for version, checkout in versions.items():  # falls on both alike
                 wall, cpu = _end_to_end(args.scenario, checkout, out)

@@ -79,47 +79,49 @@ def test_the_implicit_force_is_the_brush_s_at_the_slip_it_leaves():
         assert (fx, fy) == pytest.approx((gx, gy), abs=1e-9)
 
 
-def _residual_by_brush_force(apart, bx, by, speed, mu, load, w, dt):
-    """The solve's residual as its docstring writes it: brush_force at each point, summed."""
-    def residual(ex, ey):
-        found = [brush_force((ex + ax) / speed, (ey + ay) / speed, mu, load, TYRE)
-                 for ax, ay in apart]
-        return (ex - bx - dt * w[0] * sum(f[0] for f in found),
-                ey - by - dt * w[1] * sum(f[1] for f in found))
-    return residual
-
-
-def test_the_solve_s_written_out_brush_is_brush_force_to_the_last_bit():
-    # the solve writes brush_force out in its residual, for speed: the same bits, for the
-    # points of a tread, with every branch (no slip, the linear end, the sliding limit)
-    from testbed.sim.tyre import implicit_tread_forces
-
+def _tread_cases():
     rng = np.random.default_rng(4)
-    w, dt = (133.0, 40.0), 1 / 250
     cases = [([(0.0, 0.0), (0.0, 0.0)], 0.3), ([(0.002, 0.0)], 0.3),
-             ([(1.0, 0.3), (1.0, 0.31)], 0.2)]
+             ([(1.0, 0.3), (1.0, 0.31)], 0.2), ([(1e-12, -3e-13)], 0.3)]
     cases += [([tuple(p) for p in rng.normal(0, s, (k, 2))], float(rng.uniform(0.01, 1.0)))
               for s in (1e-4, 1e-2, 1.0) for k in (1, 2, 4)]
-    for slips, speed in cases:
-        drifts = [(0.0, 0.0)] * len(slips)
-        fast = implicit_tread_forces(slips, drifts, speed, 0.4, LOAD / len(slips), w, dt, TYRE)
-        reference = _solve_with_brush_force(slips, speed, LOAD / len(slips), w, dt)
-        assert fast == reference, (slips, speed)
+    return cases
 
 
-def _solve_with_brush_force(slips, speed, load, w, dt):
-    """implicit_tread_forces with its residual from brush_force, as before it was written
-    out."""
-    speed = max(abs(speed), TYRE.rolling_floor_m_s)
-    bx, by = slips[0]
-    apart = [(fx - bx, fy - by) for fx, fy in slips]
-    if all(fx == 0.0 and fy == 0.0 for fx, fy in slips):
-        return [(0.0, 0.0)] * len(slips)
-    residual = _residual_by_brush_force(apart, bx, by, speed, 0.4, load, w, dt)
-    scale = max(abs(fx) + abs(fy) for fx, fy in slips)
-    ex, ey = newton_root(residual, bx, by, 1e-7 * (scale + speed), 1e-13 * scale, 12)
-    return [brush_force((ex + ax) / speed, (ey + ay) / speed, 0.4, load, TYRE)
-            for ax, ay in apart]
+def test_each_tread_point_s_force_is_the_brush_s_at_the_slip_the_step_leaves():
+    # the solve writes the brush out with its derivative, for speed: its forces are
+    # brush_force's at the slips they leave at the end of the step, through every branch (no
+    # slip, the linear end, the sliding limit)
+    from testbed.sim.tyre import implicit_tread_forces
+
+    w, dt = (133.0, 40.0), 1 / 250
+    for slips, speed in _tread_cases():
+        load = LOAD / len(slips)
+        fast = implicit_tread_forces(slips, [(0.0, 0.0)] * len(slips), speed, 0.4, load, w,
+                                     dt, TYRE)
+        speed = max(abs(speed), TYRE.rolling_floor_m_s)
+        total_x, total_y = sum(f[0] for f in fast), sum(f[1] for f in fast)
+        left = [(vx + dt * w[0] * total_x, vy + dt * w[1] * total_y) for vx, vy in slips]
+        brush = [brush_force(lx / speed, ly / speed, 0.4, load, TYRE) for lx, ly in left]
+        np.testing.assert_allclose(fast, brush, rtol=0, atol=1e-9 * 0.4 * load)
+
+
+def test_newton_stops_at_the_root_and_halves_a_step_that_overshoots():
+    calls = []
+
+    def cubic(x, y):  # x^3 - 8 = 0 and y = 2 x: Newton from far overshoots at first
+        calls.append((x, y))
+        return x**3 - 8.0, y - 2.0 * x, 3.0 * x * x, 0.0, -2.0, 1.0
+
+    x, y = newton_root(cubic, [(0.1, 0.0)], 1e-12, 60)
+    assert x == pytest.approx(2.0, abs=1e-12) and y == pytest.approx(4.0, abs=1e-12)
+    assert len(calls) < 60
+    # a singular Jacobian stops it where it is
+    assert newton_root(lambda x, y: (1.0, 1.0, 0.0, 0.0, 0.0, 0.0), [(3.0, 4.0)], 1e-12, 5) == (
+        3.0, 4.0)
+    # of two starts, it goes from the one with the smaller residual
+    assert newton_root(lambda x, y: (x - 1.0, y, 1.0, 0.0, 0.0, 1.0), [(9.0, 0.0), (1.0, 0.0)],
+                       1e-12, 0) == (1.0, 0.0)
 
 
 LAUNCH = Path(__file__).parent / "data" / "launch.toml"

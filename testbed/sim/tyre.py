@@ -89,7 +89,7 @@ def implicit_tread_forces(slip_velocities: Sequence[tuple[float, float]],
 
         e = v_0 + d_0 + dt w sum_i brush(e + (v_i + d_i) - (v_0 + d_0))
 
-    solved by Newton's method, its Jacobian by central differences, from ``e = v_0 + d_0``.
+    solved by Newton's method, its Jacobian the brush's own derivative, from ``e = v_0 + d_0``.
     The brush's force never grows against the slip, so the equation has one root; a step that
     would not reduce the residual is halved. ``iterations`` bounds the work."""
     speed = max(abs(rolling_speed), tyre.rolling_floor_m_s)
@@ -107,61 +107,78 @@ def implicit_tread_forces(slip_velocities: Sequence[tuple[float, float]],
         return [brush_force((ex + ax) / speed, (ey + ay) / speed, mu, point_load, tyre)
                 for ax, ay in apart]
 
-    # the residual runs some thirty times a step for each tyre: brush_force written out in it,
-    # the same arithmetic in the same order (so the same bits), without a call and a list per
-    # point; the forces summed from 0 left to right, as sum() does
-    stiff_x, stiff_y = tyre.longitudinal * point_load, tyre.cornering * point_load
+    # the residual and its Jacobian run a few times a step for each tyre: the brush written
+    # out in them as F = -(1 - q + q^2 / 3) u below the limit (mu N q (3 - 3 q + q^2) along
+    # u / |u|, as brush_force has it) and -mu N u / |u| beyond, with u the force were the
+    # patch all grip and q = |u| / (3 mu N)
+    gain_x = tyre.longitudinal * point_load / speed  # [N s/m] u per slip velocity, each way
+    gain_y = tyre.cornering * point_load / speed
     limit = mu * point_load
     third = 3.0 * limit
+    kx, ky = dt * wx, dt * wy  # [m/s per N] slip velocity per force over the step
 
-    def residual(ex: float, ey: float) -> tuple[float, float]:
-        fx: float = 0  # an int, as sum() starts: 0 + -0.0 is 0.0
-        fy: float = 0
+    def residual(ex: float, ey: float) -> tuple[float, float, float, float, float, float]:
+        fx = fy = 0.0  # the tread's force
+        dxx = dxy = dyy = 0.0  # its derivatives by u (symmetric), each point's summed
         for ax, ay in apart:
-            ux, uy = stiff_x * ((ex + ax) / speed), stiff_y * ((ey + ay) / speed)
-            linear = math.hypot(ux, uy)
-            if linear == 0.0:
-                fx, fy = fx + 0.0, fy + 0.0
-                continue
+            ux, uy = gain_x * (ex + ax), gain_y * (ey + ay)
+            linear = math.sqrt(ux * ux + uy * uy)
             q = linear / third
-            magnitude = limit if q >= 1.0 else limit * (3.0 * q - 3.0 * q * q + q * q * q)
-            fx, fy = fx + -magnitude * ux / linear, fy + -magnitude * uy / linear
-        return ex - bx - dt * wx * fx, ey - by - dt * wy * fy
+            if q >= 1.0:  # the whole patch slides: F = -limit u / |u|
+                h = limit / linear
+                slope = -h / linear  # dh/d|u|
+            else:
+                h = 1.0 - q + q * q / 3.0
+                slope = (2.0 * q / 3.0 - 1.0) / third
+            fx -= h * ux
+            fy -= h * uy
+            # dF/du = -(h I + (dh/d|u|) u u^T / |u|); at u = 0, -I
+            bend = slope / linear if linear > 0.0 else 0.0
+            dxx -= h + bend * ux * ux
+            dxy -= bend * ux * uy
+            dyy -= h + bend * uy * uy
+        return (ex - bx - kx * fx, ey - by - ky * fy,
+                1.0 - kx * dxx * gain_x, -kx * dxy * gain_y,
+                -ky * dxy * gain_x, 1.0 - ky * dyy * gain_y)
 
+    # Newton from where it starts matters: from a sliding tyre's slip (the force at its limit,
+    # the residual's slope near one) a step overshoots far past a root that the grip puts near
+    # zero. So it starts from the better of the slip as it is and the root were every point
+    # all grip (F = -u, a linear equation)
+    n = len(apart)
+    grip = ((bx - kx * gain_x * sum(ax for ax, _ in apart)) / (1.0 + n * kx * gain_x),
+            (by - ky * gain_y * sum(ay for _, ay in apart)) / (1.0 + n * ky * gain_y))
     scale = max(abs(fx) + abs(fy) for fx, fy in free)
-    ex, ey = newton_root(residual, bx, by, 1e-7 * (scale + speed), 1e-13 * scale, iterations)
+    ex, ey = newton_root(residual, ((bx, by), grip), 1e-13 * scale, iterations)
     return forces(ex, ey)
 
 
-Residual = Callable[[float, float], tuple[float, float]]
+Residual = Callable[[float, float], tuple[float, float, float, float, float, float]]
 
 
-def newton_root(residual: Residual, ex: float, ey: float, h: float, tolerance: float,
+def newton_root(residual: Residual, starts: Sequence[tuple[float, float]], tolerance: float,
                 iterations: int) -> tuple[float, float]:
-    """The root of a 2-D ``residual`` from ``(ex, ey)`` by Newton's method, its Jacobian by
-    central differences of step ``h``: stops once ``|rx| + |ry|`` is within ``tolerance``,
-    after ``iterations``, or at a singular Jacobian; a step that would not reduce the residual
-    is halved (up to 30 times)."""
-    rx, ry = residual(ex, ey)
+    """The root of a 2-D ``residual`` by Newton's method, from whichever of ``starts`` has the
+    smallest residual: ``residual(x, y)`` gives ``(rx, ry, j11, j12, j21, j22)``, the residual
+    and its Jacobian. Stops once ``|rx| + |ry|`` is within ``tolerance``, after
+    ``iterations``, or at a singular Jacobian; a step that would not reduce the residual is
+    halved (up to 30 times)."""
+    tried = [(residual(x, y), (x, y)) for x, y in starts]
+    (rx, ry, j11, j12, j21, j22), (ex, ey) = min(tried, key=lambda t: abs(t[0][0]) + abs(t[0][1]))
     for _ in range(iterations):
-        if abs(rx) + abs(ry) <= tolerance:
+        size = abs(rx) + abs(ry)
+        if size <= tolerance:
             break
-        columns = []
-        for dx, dy in ((h, 0.0), (0.0, h)):
-            ax, ay = residual(ex + dx, ey + dy)
-            cx, cy = residual(ex - dx, ey - dy)
-            columns.append(((ax - cx) / (2 * h), (ay - cy) / (2 * h)))
-        (j11, j21), (j12, j22) = columns
         det = j11 * j22 - j12 * j21
         if det == 0.0:
             break
         step_x = -(j22 * rx - j12 * ry) / det
         step_y = -(-j21 * rx + j11 * ry) / det
-        size = abs(rx) + abs(ry)
         for _ in range(30):  # halve a step that does not reduce the residual
-            nx, ny = residual(ex + step_x, ey + step_y)
-            if abs(nx) + abs(ny) < size:
+            found = residual(ex + step_x, ey + step_y)
+            if abs(found[0]) + abs(found[1]) < size:
                 break
             step_x, step_y = 0.5 * step_x, 0.5 * step_y
-        ex, ey, rx, ry = ex + step_x, ey + step_y, nx, ny
+        ex, ey = ex + step_x, ey + step_y
+        rx, ry, j11, j12, j21, j22 = found
     return ex, ey
