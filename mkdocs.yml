@@ -56,10 +56,12 @@ nav:
       - Using it in CI: guides/ci.md
       - Plug-ins: guides/plugins.md
       - A new sensor: guides/new-sensor.md
+      - Use it with ROS 2: guides/ros2.md
   - Reference:
       - Scenario files: reference/scenario-files.md
       - World files: reference/world-files.md
       - Results files: reference/results.md
+      - ROS 2 bag topics: reference/bag-topics.md
       - Output files and recordings: reference/outputs.md
       - The command line: reference/command-line.md
       - The Python API: reference/python-api.md

@@ -7,7 +7,9 @@
 - ``docs/reference/results.md``: every field of a run's results and a sweep's summary, from
   the typed results of ``testbed/evaluation/summary.py`` and the comments beside them;
 - ``docs/reference/command-line.md``: every verb of ``testbed`` and its options, from the
-  argument parser.
+  argument parser;
+- ``docs/reference/bag-topics.md``: every topic of the ROS 2 bag ``testbed run --bag``
+  writes, from ``testbed/outputs/bag.py``'s ``TOPICS``.
 
 From the repository root::
 
@@ -329,11 +331,27 @@ def cli_page() -> list[str]:
     return lines
 
 
+def bag_page() -> list[str]:
+    from testbed.outputs.bag import BAG_VERSION, DEPTH, LATCHED, TOPICS
+
+    latched = " and ".join(f"`{topic}`" for topic in LATCHED)
+    lines = ["# ROS 2 bag topics", "", GENERATED, "",
+             "What `testbed run --bag DIR` writes: a rosbag2 folder, MCAP storage, metadata "
+             f"version {BAG_VERSION} (Humble and Jazzy read it), messages as Humble defines "
+             f"them. {latched} are latched (transient local, depth 1); every other topic is "
+             f"reliable and volatile, depth {DEPTH}. Stamps are the simulation's "
+             "time from 0. How to use it: [Use it with ROS 2](../guides/ros2.md).", "",
+             "| topic | type | what it holds |", "| --- | --- | --- |"]
+    lines += [f"| `{topic}` | `{kind}` | {_cell(what)} |" for topic, (kind, what) in TOPICS.items()]
+    return lines
+
+
 PAGES = {
     "scenario-files.md": scenario_page,
     "world-files.md": world_page,
     "results.md": results_page,
     "command-line.md": cli_page,
+    "bag-topics.md": bag_page,
 }
 
 

@@ -139,12 +139,13 @@ def default_json_path(scenario_name: str, seed: int) -> Path:
 def run_job(scenario: str | None, seed: int | None = None, record: Path | None = None,
             json_path: Path | None = None, tum_dir: Path | None = None,
             progress: Progress | None = None, csv_path: Path | None = None,
-            viewer: str | None = None) -> tuple[RunResult, Path]:
+            viewer: str | None = None, bag: Path | None = None) -> tuple[RunResult, Path]:
     """Load a scenario (shipped name or path; None: the default), run it, and write the
-    results JSON (default ``results/NAME-seedN.json``), the TUM trajectories and the per-step
-    CSV. The recording (to the file ``record``, to the viewer at the gRPC URL ``viewer``, or
-    both) streams while the run runs; a run that fails or is interrupted leaves it valid up
-    to that point. Returns the result and where the JSON went."""
+    results JSON (default ``results/NAME-seedN.json``), the TUM trajectories, the per-step
+    CSV and the ROS 2 bag (a new folder, :mod:`testbed.outputs.bag`). The recording (to the
+    file ``record``, to the viewer at the gRPC URL ``viewer``, or both) streams while the run
+    runs; a run that fails or is interrupted leaves it valid up to that point. Returns the
+    result and where the JSON went."""
     _check_seed(seed)
     loaded = load_scenario(find_scenario(scenario))
     json_path = json_path or default_json_path(loaded.name,
@@ -156,6 +157,11 @@ def run_job(scenario: str | None, seed: int | None = None, record: Path | None =
         outputs.append(("--tum", tum_dir, True))
         outputs += [("--tum", tum_dir / f"{name}.tum", False)
                     for name in ("truth", *(spec.name for spec in loaded.estimators.run))]
+    if bag is not None:
+        from testbed.outputs.bag import check_bag_target
+
+        check_bag_target(bag)
+        outputs.append(("--bag", bag, True))
     check_outputs(outputs, files_read(loaded))
     try:
         with ClosedLoop(loaded, seed, progress=progress) as loop:
@@ -190,6 +196,10 @@ def run_job(scenario: str | None, seed: int | None = None, record: Path | None =
     _writing(json_path, lambda: write_json(json_path, result.summary.to_json()))
     _writing(tum_dir or csv_path or json_path,
              lambda: write_trajectories(result, tum_dir, csv_path))
+    if bag is not None:
+        from testbed.outputs.bag import write_bag  # rosbags is only loaded when asked
+
+        _writing(bag, lambda: write_bag(result, bag))
     if unrecorded is not None:
         raise TestbedError(f"{unrecorded}; the results are in {json_path}")
     return result, json_path

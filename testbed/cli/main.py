@@ -80,7 +80,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     progress = None if args.quiet else _terminal_progress(args.scenario or "paper")
     try:
         result, json_path = run_job(args.scenario, args.seed, args.record, args.json, args.tum,
-                                    progress, args.csv, _viewer(args))
+                                    progress, args.csv, _viewer(args), args.bag)
     finally:
         if progress is not None:
             _clear_progress()
@@ -93,6 +93,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         written.append(f"steps {args.csv}")
     if args.record:
         written.append(f"recording {args.record}")
+    if args.bag:
+        written.append(f"ROS 2 bag {args.bag}/")
     print("wrote " + ", ".join(written))
     from testbed.evaluation.expect import check
 
@@ -356,6 +358,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="write truth.tum and one NAME.tum per estimator")
     run.add_argument("--csv", type=Path, metavar="FILE",
                      help="write one row per control tick: truth, estimates, errors")
+    run.add_argument("--bag", type=Path, metavar="DIR",
+                     help="write the run as a ROS 2 bag (rosbag2, MCAP) in the new folder DIR "
+                          "(pip install 'testbed[ros]')")
     viewer = run.add_mutually_exclusive_group()
     viewer.add_argument("--connect", nargs="?", const=rerun_viewer_url(), metavar="URL",
                         help="stream the recording to a running Rerun viewer (default: "
