@@ -6,15 +6,18 @@ base_link`` is the wheel odometry, ``map -> odom`` what the estimator adds to it
 pose as ``map -> base_link_truth``, and the robot's own frames from its URDF: ``lidar_link``
 (static) and the two wheels, turned by the angles their encoders count. Axes and units follow
 REP 103. Stamps are the simulation's time from 0, which ``/clock`` carries for
-``use_sim_time``. Every topic, its message type and what it holds are listed in the guide "Use
-it with ROS 2" (``docs/guides/ros2.md``) and in :data:`TOPICS`.
+``use_sim_time``. Every topic, its message type and what it holds are in :data:`TOPICS`, from
+which the docs' page "ROS 2 bag topics" is generated; how to use the bag is the guide "Use it
+with ROS 2" (``docs/guides/ros2.md``).
 """
 
 from __future__ import annotations
 
+import heapq
 import math
 import os
 import shutil
+import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator
 from pathlib import Path
@@ -86,13 +89,11 @@ def check_bag_target(target: Path) -> None:
 
 def write_bag(result: RunResult, target: Path) -> None:
     """Write the run as a rosbag2 folder ``target`` (MCAP storage, metadata version 8). It is
-    written under the same name in a folder beside ``target`` and moved into place when
-    whole, so a failure leaves nothing at ``target``."""
+    written under its own name in a new hidden folder beside ``target`` and moved into place
+    when whole, so a failure leaves nothing at ``target``, and nothing there before is
+    touched."""
     check_bag_target(target)
-    beside = target.with_name(f".{target.name}.part-{os.getpid()}")
-    if os.path.lexists(beside):
-        shutil.rmtree(beside)
-    beside.mkdir()
+    beside = Path(tempfile.mkdtemp(prefix=".bag-part-", dir=target.absolute().parent))
     try:
         _write(result, beside / target.name)
         os.rename(beside / target.name, target)
@@ -195,100 +196,100 @@ def _write(result: RunResult, folder: Path) -> None:
 
     times = result.times
     nominal = result.summary.robot.nominal
-    radii = (nominal.wheel_radius_l_m, nominal.wheel_radius_r_m)
-    in_loop = result.summary.estimator_in_loop
-    odometry = result.estimates.get(DEAD_RECKONING)
-    body = result.estimates.get(in_loop, odometry)
-    odom = odometry if odometry is not None else np.zeros_like(body)
-    map_to_odom = _relative(body, odom) if body is not None else np.zeros((len(times), 3))
+    radii = np.array([nominal.wheel_radius_l_m, nominal.wheel_radius_r_m])
+    wheel_base = nominal.wheel_base_m
+    body = result.estimates[result.summary.estimator_in_loop]
+    odom = result.estimates.get(DEAD_RECKONING, np.zeros_like(body))  # none: odom is map
+    odom_covariance = result.covariances.get(DEAD_RECKONING, np.zeros((len(times), 3, 3)))
+    map_to_odom = _relative(body, odom)
     rolled = np.cumsum(result.encoders, axis=0)  # [m] each wheel's distance from t_0
     steps = np.diff(np.concatenate([[0.0], times]))
     steps[0] = steps[1] if len(steps) > 1 else 1.0
     speeds = result.encoders / steps[:, None]  # [m/s] each wheel, over the tick before
     origins = _urdf_origins(result.scenario.robot.urdf)
     lidar_origin = origins.get("lidar_joint", (0.0, 0.0, 0.0))
+    truth_3d = result.truth_3d
 
-    messages: list[tuple[int, str, Any]] = []  # (log time, topic, message)
+    def once() -> Iterator[tuple[int, str, Any]]:
+        yield 0, "/tf_static", m["tf2_msgs/msg/TFMessage"](transforms=[
+            transform(0.0, "base_link", "lidar_link", *lidar_origin, yaw(0.0))])
+        cells, width, height, x0, y0 = _occupancy(result)
+        yield 0, "/map", m["nav_msgs/msg/OccupancyGrid"](
+            header=header(0.0, "map"),
+            info=m["nav_msgs/msg/MapMetaData"](map_load_time=stamp(0.0),
+                                               resolution=MAP_RESOLUTION, width=width,
+                                               height=height, origin=pose(x0, y0, 0.0)),
+            data=cells)
 
-    def add(t: float, topic: str, message: Any) -> None:
-        messages.append((_ns(t), topic, message))
+    def plans() -> Iterator[tuple[int, str, Any]]:
+        for record in result.plans:
+            yield _ns(record.t), "/plan", m["nav_msgs/msg/Path"](
+                header=header(record.t, "map"),
+                poses=[m["geometry_msgs/msg/PoseStamped"](header=header(record.t, "map"),
+                                                          pose=pose(x, y, 0.0))
+                       for x, y in record.plan.path])
 
-    add(0.0, "/tf_static", m["tf2_msgs/msg/TFMessage"](transforms=[
-        transform(0.0, "base_link", "lidar_link", *lidar_origin, yaw(0.0))]))
-    cells, width, height, x0, y0 = _occupancy(result)
-    add(0.0, "/map", m["nav_msgs/msg/OccupancyGrid"](
-        header=header(0.0, "map"),
-        info=m["nav_msgs/msg/MapMetaData"](map_load_time=stamp(0.0), resolution=MAP_RESOLUTION,
-                                           width=width, height=height,
-                                           origin=pose(x0, y0, 0.0)),
-        data=cells))
-    for record in result.plans:
-        add(record.t, "/plan", m["nav_msgs/msg/Path"](
-            header=header(record.t, "map"),
-            poses=[m["geometry_msgs/msg/PoseStamped"](header=header(record.t, "map"),
-                                                      pose=pose(x, y, 0.0))
-                   for x, y in record.plan.path]))
-    wheel_base = nominal.wheel_base_m
-    for k, t in enumerate(times):
-        t = float(t)
-        add(t, "/clock", m["rosgraph_msgs/msg/Clock"](clock=stamp(t)))
-        angles = rolled[k] / np.array(radii)
-        frames = [transform(t, "odom", "base_link", odom[k, 0], odom[k, 1], 0.0,
-                            yaw(odom[k, 2])),
-                  transform(t, "map", "odom", map_to_odom[k, 0], map_to_odom[k, 1], 0.0,
-                            yaw(map_to_odom[k, 2])),
-                  transform(t, "map", "base_link_truth", result.truth_3d[k, 0],
-                            result.truth_3d[k, 1], result.truth_3d[k, 2],
-                            m["geometry_msgs/msg/Quaternion"](
-                                x=float(result.truth_3d[k, 3]), y=float(result.truth_3d[k, 4]),
-                                z=float(result.truth_3d[k, 5]), w=float(result.truth_3d[k, 6])))]
-        for joint, angle in zip((LEFT_WHEEL, RIGHT_WHEEL), angles, strict=True):
-            x, y, z = origins.get(joint, (0.0, 0.0, 0.0))
-            frames.append(transform(t, "base_link", joint.removesuffix("_joint"), x, y, z,
-                                    about_y(float(angle))))
-        add(t, "/tf", m["tf2_msgs/msg/TFMessage"](transforms=frames))
-        left, right = speeds[k]
-        twist = m["geometry_msgs/msg/Twist"](linear=vector((left + right) / 2, 0.0, 0.0),
-                                             angular=vector(0.0, 0.0, (right - left) / wheel_base))
-        odometry_covariance = (result.covariances[DEAD_RECKONING][k] if DEAD_RECKONING in
-                               result.covariances else np.zeros((3, 3)))
-        add(t, "/odom", m["nav_msgs/msg/Odometry"](
-            header=header(t, "odom"), child_frame_id="base_link",
-            pose=m["geometry_msgs/msg/PoseWithCovariance"](
-                pose=pose(*odom[k]), covariance=_covariance_6(odometry_covariance)),
-            twist=m["geometry_msgs/msg/TwistWithCovariance"](twist=twist,
-                                                             covariance=np.zeros(36))))
-        add(t, "/joint_states", m["sensor_msgs/msg/JointState"](
-            header=header(t, ""), name=[LEFT_WHEEL, RIGHT_WHEEL],
-            position=np.asarray(angles, dtype=np.float64),
-            velocity=np.asarray(speeds[k] / np.array(radii), dtype=np.float64),
-            effort=np.zeros(0)))
-        command_l, command_r = result.wheel_commands[k]
-        add(t, "/cmd_vel", m["geometry_msgs/msg/Twist"](
-            linear=vector((command_l + command_r) / 2, 0.0, 0.0),
-            angular=vector(0.0, 0.0, (command_r - command_l) / wheel_base)))
-        for name, estimate in result.estimates.items():
-            add(t, f"/estimates/{name}", m["geometry_msgs/msg/PoseWithCovarianceStamped"](
-                header=header(t, "map"),
+    def ticks() -> Iterator[tuple[int, str, Any]]:
+        for k, tick in enumerate(times):
+            t, ns = float(tick), _ns(float(tick))
+            yield ns, "/clock", m["rosgraph_msgs/msg/Clock"](clock=stamp(t))
+            angles = rolled[k] / radii
+            frames = [transform(t, "odom", "base_link", odom[k, 0], odom[k, 1], 0.0,
+                                yaw(odom[k, 2])),
+                      transform(t, "map", "odom", map_to_odom[k, 0], map_to_odom[k, 1], 0.0,
+                                yaw(map_to_odom[k, 2])),
+                      transform(t, "map", "base_link_truth", truth_3d[k, 0], truth_3d[k, 1],
+                                truth_3d[k, 2], m["geometry_msgs/msg/Quaternion"](
+                                    x=float(truth_3d[k, 3]), y=float(truth_3d[k, 4]),
+                                    z=float(truth_3d[k, 5]), w=float(truth_3d[k, 6])))]
+            for joint, angle in zip((LEFT_WHEEL, RIGHT_WHEEL), angles, strict=True):
+                x, y, z = origins.get(joint, (0.0, 0.0, 0.0))
+                frames.append(transform(t, "base_link", joint.removesuffix("_joint"), x, y, z,
+                                        about_y(float(angle))))
+            yield ns, "/tf", m["tf2_msgs/msg/TFMessage"](transforms=frames)
+            left, right = speeds[k]
+            twist = m["geometry_msgs/msg/Twist"](
+                linear=vector((left + right) / 2, 0.0, 0.0),
+                angular=vector(0.0, 0.0, (right - left) / wheel_base))
+            yield ns, "/odom", m["nav_msgs/msg/Odometry"](
+                header=header(t, "odom"), child_frame_id="base_link",
                 pose=m["geometry_msgs/msg/PoseWithCovariance"](
-                    pose=pose(*estimate[k]),
-                    covariance=_covariance_6(result.covariances[name][k]))))
-        add(t, "/truth", m["geometry_msgs/msg/PoseStamped"](
-            header=header(t, "map"), pose=pose(*result.truth[k])))
-    scan_time = result.scenario.lidar.scan_time
-    for reading in result.readings.get("lidar", []):
-        for topic, message in _lidar_messages(reading, scan_time, m, header, pose, vector):
-            add(reading.t, topic, message)
+                    pose=pose(*odom[k]), covariance=_covariance_6(odom_covariance[k])),
+                twist=m["geometry_msgs/msg/TwistWithCovariance"](twist=twist,
+                                                                 covariance=np.zeros(36)))
+            yield ns, "/joint_states", m["sensor_msgs/msg/JointState"](
+                header=header(t, ""), name=[LEFT_WHEEL, RIGHT_WHEEL],
+                position=np.asarray(angles, dtype=np.float64),
+                velocity=np.asarray(speeds[k] / radii, dtype=np.float64), effort=np.zeros(0))
+            command_l, command_r = result.wheel_commands[k]
+            yield ns, "/cmd_vel", m["geometry_msgs/msg/Twist"](
+                linear=vector((command_l + command_r) / 2, 0.0, 0.0),
+                angular=vector(0.0, 0.0, (command_r - command_l) / wheel_base))
+            for name, estimate in result.estimates.items():
+                yield ns, f"/estimates/{name}", m["geometry_msgs/msg/PoseWithCovarianceStamped"](
+                    header=header(t, "map"),
+                    pose=m["geometry_msgs/msg/PoseWithCovariance"](
+                        pose=pose(*estimate[k]),
+                        covariance=_covariance_6(result.covariances[name][k])))
+            yield ns, "/truth", m["geometry_msgs/msg/PoseStamped"](
+                header=header(t, "map"), pose=pose(*result.truth[k]))
 
-    messages.sort(key=lambda item: item[0])  # stable: same-time messages keep their order
+    def scans() -> Iterator[tuple[int, str, Any]]:
+        scan_time = result.scenario.lidar.scan_time
+        for reading in result.readings.get("lidar", []):
+            for topic, message in _lidar_messages(reading, scan_time, m, header, pose, vector):
+                yield _ns(reading.t), topic, message
+
+    # each source comes in time order, and merging them keeps it: a long run's messages are
+    # made and written one at a time, never held all at once
+    merged = heapq.merge(once(), plans(), ticks(), scans(), key=lambda item: item[0])
     with Writer(folder, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP) as writer:
         connections: dict[str, Any] = {}
-        for topic in dict.fromkeys(topic for _, topic, _ in messages):
-            kind = TOPICS["/estimates/NAME" if topic.startswith("/estimates/") else topic][0]
-            connections[topic] = writer.add_connection(
-                topic, kind, typestore=store,
-                offered_qos_profiles=[qos(topic in LATCHED)])
-        for ns, topic, message in messages:
+        for ns, topic, message in merged:
+            if topic not in connections:
+                kind = TOPICS["/estimates/NAME" if topic.startswith("/estimates/") else topic][0]
+                connections[topic] = writer.add_connection(
+                    topic, kind, typestore=store, offered_qos_profiles=[qos(topic in LATCHED)])
             connection = connections[topic]
             writer.write(connection, ns, store.serialize_cdr(message, connection.msgtype))
 
