@@ -311,19 +311,17 @@ def fault_summaries(result: RunResult) -> list[FaultSummary]:
     errors = {name: np.hypot(*(estimate[:, :2] - result.truth[:, :2]).T)
               for name, estimate in result.estimates.items()}
     faults = result.scenario.faults
-
-    def next_start(ended: float) -> float | None:
-        return min((f.from_s for f in faults if f.from_s > ended), default=None)
-
-    return [FaultSummary(kind=fault.kind, wheel=WHEELS[fault.wheel] if fault.wheel >= 0 else None,
-                         from_s=fault.from_s, to_s=fault.to_s,
-                         recovery_s={name: recovery_time(result.times, error, fault.from_s,
-                                                         fault.to_s,
-                                                         until=next_start(fault.to_s))
-                                     for name, error in errors.items()},
-                         error_before_m={name: error_before(result.times, error, fault.from_s)
-                                         for name, error in errors.items()})
-            for fault in result.scenario.faults]
+    summaries = []
+    for fault in faults:
+        until = min((f.from_s for f in faults if f.from_s > fault.to_s), default=None)
+        summaries.append(FaultSummary(
+            kind=fault.kind, wheel=WHEELS[fault.wheel] if fault.wheel >= 0 else None,
+            from_s=fault.from_s, to_s=fault.to_s,
+            recovery_s={name: recovery_time(result.times, error, fault.from_s, fault.to_s,
+                                            until=until) for name, error in errors.items()},
+            error_before_m={name: error_before(result.times, error, fault.from_s)
+                            for name, error in errors.items()}))
+    return summaries
 
 
 def robot_summary(robot: Robot) -> RobotSummary:
