@@ -29,14 +29,12 @@ from numpy.typing import NDArray
 from testbed.config.registry import DEAD_RECKONING
 from testbed.core.errors import TestbedError
 from testbed.loop.trace import RunResult
-from testbed.models import UNIDENTIFIED
-from testbed.planning.cspace import ConfigurationSpace
-from testbed.worlds.footprint import world_footprint
+from testbed.models import UNIDENTIFIED, wrap_angle
+from testbed.sim.robot import LEFT_WHEEL, LIDAR, RIGHT_WHEEL
+from testbed.worlds.grid import world_grid
 
 Array = NDArray[np.float64]
 BAG_VERSION: Literal[8] = 8  # rosbag2's metadata version: Humble reads it, Jazzy too
-MAP_RESOLUTION = 0.02  # [m] the /map grid's cells
-LEFT_WHEEL, RIGHT_WHEEL = "left_wheel_joint", "right_wheel_joint"
 LATCHED = ("/tf_static", "/map")  # offered transient local, depth 1, as ROS latches them
 DEPTH = 10  # the queue every other topic offers (reliable, volatile)
 
@@ -54,7 +52,8 @@ TOPICS: dict[str, tuple[str, str]] = {
               "stamped with the scan's first ray"),
     "/landmarks": ("visualization_msgs/msg/MarkerArray", "the landmark observations the "
                    "estimators got from each scan, as cylinders in base_link, ns their id"),
-    "/map": ("nav_msgs/msg/OccupancyGrid", "the world's footprint, latched"),
+    "/map": ("nav_msgs/msg/OccupancyGrid", "the map the estimators weigh scans against (the "
+             "world rasterised, or the ROS map it came from), latched"),
     "/plan": ("nav_msgs/msg/Path", "the first plan and each replan, in map"),
     "/cmd_vel": ("geometry_msgs/msg/Twist", "the speed and turn rate commanded, each tick"),
     "/estimates/NAME": ("geometry_msgs/msg/PoseWithCovarianceStamped", "each estimator's pose "
@@ -121,7 +120,7 @@ def _relative(outer: Array, inner: Array) -> Array:
     c, s = np.cos(dtheta), np.sin(dtheta)
     x = outer[:, 0] - (c * inner[:, 0] - s * inner[:, 1])
     y = outer[:, 1] - (s * inner[:, 0] + c * inner[:, 1])
-    return np.stack([x, y, np.arctan2(np.sin(dtheta), np.cos(dtheta))], axis=1)
+    return np.stack([x, y, wrap_angle(dtheta)], axis=1)
 
 
 def _covariance_6(planar: Array) -> Array:
@@ -130,17 +129,6 @@ def _covariance_6(planar: Array) -> Array:
     index = [0, 1, 5]
     full[np.ix_(index, index)] = planar
     return full.ravel()
-
-
-def _occupancy(result: RunResult) -> tuple[NDArray[np.int8], int, int, float, float]:
-    """The world's footprint as an occupancy grid: its cells (row-major, x fastest), width,
-    height and the corner of its first cell. A cell is occupied where its centre is in an
-    obstacle or on the bounds' edge."""
-    space = ConfigurationSpace(world_footprint(result.scenario.world), 0.0, MAP_RESOLUTION)
-    grid = space.grid  # (nx, ny) the clearance at each cell's centre
-    occupied = np.where(grid.T <= 0.0, 100, 0).astype(np.int8)
-    corner = np.asarray(space.origin, dtype=float) - MAP_RESOLUTION / 2
-    return occupied.ravel(), grid.shape[0], grid.shape[1], float(corner[0]), float(corner[1])
 
 
 def _write(result: RunResult, folder: Path) -> None:
@@ -190,6 +178,11 @@ def _write(result: RunResult, folder: Path) -> None:
             transform=m["geometry_msgs/msg/Transform"](translation=vector(x, y, z),
                                                         rotation=rotation))
 
+    def twist(left: float, right: float) -> Any:
+        """The body's speed and turn rate from the wheels' rim speeds [m/s]."""
+        return m["geometry_msgs/msg/Twist"](linear=vector((left + right) / 2, 0.0, 0.0),
+                                            angular=vector(0.0, 0.0, (right - left) / wheel_base))
+
     def about_y(angle: float) -> Any:
         return m["geometry_msgs/msg/Quaternion"](x=0.0, y=math.sin(angle / 2), z=0.0,
                                                   w=math.cos(angle / 2))
@@ -207,19 +200,20 @@ def _write(result: RunResult, folder: Path) -> None:
     steps[0] = steps[1] if len(steps) > 1 else 1.0
     speeds = result.encoders / steps[:, None]  # [m/s] each wheel, over the tick before
     origins = _urdf_origins(result.scenario.robot.urdf)
-    lidar_origin = origins.get("lidar_joint", (0.0, 0.0, 0.0))
+    lidar_origin = origins.get(LIDAR, (0.0, 0.0, 0.0))
     truth_3d = result.truth_3d
 
     def once() -> Iterator[tuple[int, str, Any]]:
         yield 0, "/tf_static", m["tf2_msgs/msg/TFMessage"](transforms=[
             transform(0.0, "base_link", "lidar_link", *lidar_origin, yaw(0.0))])
-        cells, width, height, x0, y0 = _occupancy(result)
+        grid = world_grid(result.scenario.world, result.scenario.estimators.map_resolution)
+        height, width = grid.cells.shape  # row 0 at the bottom, as ROS has it
         yield 0, "/map", m["nav_msgs/msg/OccupancyGrid"](
             header=header(0.0, "map"),
             info=m["nav_msgs/msg/MapMetaData"](map_load_time=stamp(0.0),
-                                               resolution=MAP_RESOLUTION, width=width,
-                                               height=height, origin=pose(x0, y0, 0.0)),
-            data=cells)
+                                               resolution=grid.resolution, width=width,
+                                               height=height, origin=pose(*grid.origin, 0.0)),
+            data=np.ascontiguousarray(grid.cells, dtype=np.int8).ravel())
 
     def plans() -> Iterator[tuple[int, str, Any]]:
         for record in result.plans:
@@ -247,24 +241,17 @@ def _write(result: RunResult, folder: Path) -> None:
                 frames.append(transform(t, "base_link", joint.removesuffix("_joint"), x, y, z,
                                         about_y(float(angle))))
             yield ns, "/tf", m["tf2_msgs/msg/TFMessage"](transforms=frames)
-            left, right = speeds[k]
-            twist = m["geometry_msgs/msg/Twist"](
-                linear=vector((left + right) / 2, 0.0, 0.0),
-                angular=vector(0.0, 0.0, (right - left) / wheel_base))
             yield ns, "/odom", m["nav_msgs/msg/Odometry"](
                 header=header(t, "odom"), child_frame_id="base_link",
                 pose=m["geometry_msgs/msg/PoseWithCovariance"](
                     pose=pose(*odom[k]), covariance=_covariance_6(odom_covariance[k])),
-                twist=m["geometry_msgs/msg/TwistWithCovariance"](twist=twist,
+                twist=m["geometry_msgs/msg/TwistWithCovariance"](twist=twist(*speeds[k]),
                                                                  covariance=np.zeros(36)))
             yield ns, "/joint_states", m["sensor_msgs/msg/JointState"](
                 header=header(t, ""), name=[LEFT_WHEEL, RIGHT_WHEEL],
                 position=np.asarray(angles, dtype=np.float64),
                 velocity=np.asarray(speeds[k] / radii, dtype=np.float64), effort=np.zeros(0))
-            command_l, command_r = result.wheel_commands[k]
-            yield ns, "/cmd_vel", m["geometry_msgs/msg/Twist"](
-                linear=vector((command_l + command_r) / 2, 0.0, 0.0),
-                angular=vector(0.0, 0.0, (command_r - command_l) / wheel_base))
+            yield ns, "/cmd_vel", twist(*result.wheel_commands[k])
             for name, estimate in result.estimates.items():
                 yield ns, f"/estimates/{name}", m["geometry_msgs/msg/PoseWithCovarianceStamped"](
                     header=header(t, "map"),
