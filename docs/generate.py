@@ -278,7 +278,10 @@ def results_page() -> list[str]:
             "## A run's results", "", _docstring(summary.RunSummary), "", *head,
             *results_table(summary.RunSummary), "",
             "## A sweep's summary", "", _docstring(summary.SweepSummary), "", *head,
-            *results_table(summary.SweepSummary), ""]
+            *results_table(summary.SweepSummary), "",
+            "## A replay's results", "", _docstring(summary.ReplaySummary) + " Default "
+            "`results/NAME-replay-seedN.json`; each estimator's row is a run's.", "",
+            *head, *results_table(summary.ReplaySummary), ""]
 
 
 # -- the command line -------------------------------------------------------------------------
@@ -332,15 +335,29 @@ def cli_page() -> list[str]:
 
 
 def bag_page() -> list[str]:
-    from testbed.outputs.bag import BAG_VERSION, DEPTH, LATCHED, TOPICS
+    from testbed.outputs.bag import (
+        BAG_VERSION,
+        CUSTOM_KEYS,
+        DEPTH,
+        LATCHED,
+        OBSERVATION_FIELDS,
+        TOPICS,
+    )
 
     latched = " and ".join(f"`{topic}`" for topic in LATCHED)
+    custom = ", ".join(f"`{key}`" for key in CUSTOM_KEYS)
+    point = ", ".join(f"`{name}` ({kind[1:]})" for name, kind in OBSERVATION_FIELDS)
     lines = ["# ROS 2 bag topics", "", GENERATED, "",
-             "What `testbed run --bag DIR` writes: a rosbag2 folder, MCAP storage, metadata "
+             "What `testbed run --bag DIR` (and `testbed sweep --bag DIR`, one `DIR/seedN` a "
+             "run) writes: a rosbag2 folder, MCAP storage, metadata "
              f"version {BAG_VERSION} (Humble and Jazzy read it), messages as Humble defines "
              f"them. {latched} are latched (transient local, depth 1); every other topic is "
              f"reliable and volatile, depth {DEPTH}. Stamps are the simulation's "
-             "time from 0. How to use it: [Use it with ROS 2](../guides/ros2.md).", "",
+             "time from 0, each message's header stamped with the time it describes and logged "
+             "when the robot's software got it. The metadata's `custom_data` names the run "
+             f"({custom}), which `testbed replay` reads. An `/observations` point is, packed "
+             f"in this order, {point}. How to use it: "
+             "[Use it with ROS 2](../guides/ros2.md).", "",
              "| topic | type | what it holds |", "| --- | --- | --- |"]
     lines += [f"| `{topic}` | `{kind}` | {_cell(what)} |" for topic, (kind, what) in TOPICS.items()]
     return lines

@@ -9,7 +9,8 @@ The front door: a run, a sweep, and the files they read, in one import::
 
 :func:`run` returns a :class:`RunResult` (every trajectory, reading and plan of the run, and
 its typed :class:`RunSummary`); :func:`sweep` runs many seeds in parallel and returns a
-:class:`SweepSummary`; :func:`load_scenario` and :func:`load_world` read and check a file by
+:class:`SweepSummary`; :func:`replay` runs the estimators on a ROS 2 bag and returns a
+:class:`ReplayResult`; :func:`load_scenario` and :func:`load_world` read and check a file by
 shipped name or path. The names here are imported when first used, so ``import testbed`` costs
 next to nothing; the sub-packages hold the rest (``docs/development.md`` draws their layers).
 """
@@ -26,6 +27,9 @@ __version__ = "0.1.0"
 _EXPORTS = {
     "run": "testbed.api",
     "sweep": "testbed.api",
+    "replay": "testbed.api",
+    "ReplayResult": "testbed.loop.replay",
+    "ReplaySummary": "testbed.evaluation.summary",
     "load_scenario": "testbed.scenario.loading",
     "load_world": "testbed.worlds.loading",
     "RunResult": "testbed.loop.trace",
@@ -37,16 +41,18 @@ _EXPORTS = {
     "TestbedError": "testbed.core.errors",
 }
 
-__all__ = ["ConfigError", "RunResult", "RunSummary", "Scenario", "SweepSummary", "TestbedError",
-           "World", "__version__", "load_scenario", "load_world", "run", "sweep"]
+__all__ = ["ConfigError", "ReplayResult", "ReplaySummary", "RunResult", "RunSummary", "Scenario",
+           "SweepSummary", "TestbedError", "World", "__version__", "load_scenario", "load_world",
+           "replay", "run", "sweep"]
 
 if TYPE_CHECKING:
     from typing import Any
 
-    from testbed.api import run, sweep
+    from testbed.api import replay, run, sweep
     from testbed.config.types import Scenario, World
     from testbed.core.errors import ConfigError, TestbedError
-    from testbed.evaluation.summary import RunSummary, SweepSummary
+    from testbed.evaluation.summary import ReplaySummary, RunSummary, SweepSummary
+    from testbed.loop.replay import ReplayResult
     from testbed.loop.trace import RunResult
     from testbed.scenario.loading import load_scenario
     from testbed.worlds.loading import load_world

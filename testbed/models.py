@@ -242,8 +242,8 @@ class LaserScan:
     poses : ndarray (n, 3)
         The lidar's pose [m, m, rad] when each ray was taken, in the base frame at the scan's
         first ray: the lidar's mount (as the robot's drawing has it), moved by the wheels'
-        turning while the scan was under way (their joint angles, which the encoders read,
-        before their counts' quantisation). All the mount when the scan is taken at once.
+        turning while the scan was under way (their joint angles as the encoders count them).
+        All the mount when the scan is taken at once.
     """
 
     t: float

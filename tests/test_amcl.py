@@ -335,7 +335,10 @@ def test_the_scan_reaches_amcl_with_each_ray_s_pose_through_the_loop():
         true_local = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]])
         from_mount = scan.poses[:, :2] - scan.poses[0, :2]
         assert np.max(np.abs(from_mount - true_local)) < 0.003
-        assert np.array_equal(scan.ranges, truth.ranges)
+        # the ranges that returned in single precision, as a lidar's driver gives them
+        assert np.array_equal(scan.ranges, np.where(
+            truth.hit, truth.ranges.astype(np.float32).astype(float), truth.ranges))
+        assert not np.array_equal(scan.ranges, truth.ranges)
 
 
 # -- in the loop --------------------------------------------------------------------------------

@@ -97,6 +97,7 @@ def test_the_frames_chain_map_odom_base_link_and_the_truth_beside_them(paper_bag
 
 def test_the_numbers_are_the_run_s(paper_bag):
     result, _, messages = paper_bag
+    nominal = result.summary.robot.nominal
     truth = np.array([[m.ros_msg.pose.position.x, m.ros_msg.pose.position.y,
                        _yaw(m.ros_msg.pose.orientation)] for m in messages["/truth"]])
     np.testing.assert_allclose(truth[:, :2], result.truth[:, :2], rtol=0, atol=1e-12)
@@ -115,13 +116,14 @@ def test_the_numbers_are_the_run_s(paper_bag):
     np.testing.assert_allclose(np.asarray(scan.ranges)[returned],
                                reading.scan.ranges[reading.scan.returned], rtol=1e-6)
     assert scan.range_max == pytest.approx(reading.scan.range_max)
-    # the wheels' joint angles are what the encoders counted, over the nominal radii
-    joints = messages["/joint_states"][-1].ros_msg
-    rolled = result.encoders.sum(axis=0)
-    nominal = result.summary.robot.nominal
-    assert list(joints.name) == ["left_wheel_joint", "right_wheel_joint"]
-    assert list(joints.position) == pytest.approx(
-        [rolled[0] / nominal.wheel_radius_l_m, rolled[1] / nominal.wheel_radius_r_m])
+    # the wheels' joint angles are what the encoders counted: their differences, times the
+    # radii the encoders know, are the wheel distances the estimators were given, exactly
+    joints = np.array([m.ros_msg.position for m in messages["/joint_states"]])
+    assert list(messages["/joint_states"][0].ros_msg.name) == ["left_wheel_joint",
+                                                               "right_wheel_joint"]
+    radii = np.array(result.scenario.estimators.kinematics.radii(
+        (nominal.wheel_radius_l_m + nominal.wheel_radius_r_m) / 2))
+    assert np.array_equal(np.diff(joints, axis=0) * radii, result.encoders[1:])
     grid = messages["/map"][0].ros_msg
     cells = np.asarray(grid.data).reshape(grid.info.height, grid.info.width)
     assert set(np.unique(cells)) <= {0, 100} and 0.02 < np.mean(cells == 100) < 0.5
@@ -186,3 +188,52 @@ def test_without_rosbags_the_bag_is_one_line_that_says_what_to_install(tmp_path,
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "pip install 'testbed[ros]'" in err[0]
     assert not json_path.exists() and not (tmp_path / "bag").exists()
+
+
+def test_sweep_writes_one_bag_per_run_and_refuses_one_that_is_there(tmp_path, capsys):
+    from testbed.cli.main import main
+
+    from .conftest import DATA
+
+    scenario = str(DATA / "short.toml")
+    out, bags = tmp_path / "sweep", tmp_path / "bags"
+    (bags / "seed1").mkdir(parents=True)
+    assert main(["sweep", scenario, "--runs", "2", "--jobs", "1", "--out", str(out),
+                 "--bag", str(bags)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "seed1" in err[0] and "is there already" in err[0]
+    assert not out.exists()
+    (bags / "seed1").rmdir()
+    main(["sweep", scenario, "--runs", "2", "--jobs", "1", "--out", str(out), "--bag", str(bags)])
+    assert "one ROS 2 bag each" in capsys.readouterr().out
+    for seed in (0, 1):
+        with (bags / f"seed{seed}" / f"seed{seed}.mcap").open("rb") as stream:
+            summary = make_reader(stream).get_summary()
+        assert summary is not None and summary.statistics.message_count > 100
+
+
+def _evo_ape() -> str | None:
+    """evo's APE command, if it is installed (it is GPL: never a dependency of ours). Looked
+    for on PATH, or named by TESTBED_EVO_APE."""
+    import os
+
+    return os.environ.get("TESTBED_EVO_APE") or shutil.which("evo_ape")
+
+
+@pytest.mark.skipif(_evo_ape() is None, reason="evo is not installed (pip install evo, beside "
+                    "the testbed, or name its evo_ape in TESTBED_EVO_APE)")
+def test_evo_measures_the_ape_the_results_hold(paper_bag, tmp_path):
+    import os
+    import re
+
+    result, folder, _ = paper_bag
+    command = _evo_ape()
+    assert command is not None
+    env = {**os.environ, "HOME": str(tmp_path), "MPLBACKEND": "Agg"}
+    done = subprocess.run([command, "bag2", str(folder), "/truth", "/estimates/faukf"],
+                          capture_output=True, text=True, timeout=300, env=env)
+    assert done.returncode == 0, done.stderr
+    found = re.search(r"rmse\s+([0-9.eE+-]+)", done.stdout)
+    assert found is not None, done.stdout
+    assert float(found.group(1)) == pytest.approx(result.summary.estimators["faukf"].rmse_pos,
+                                                  rel=1e-3)

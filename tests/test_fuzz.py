@@ -1,7 +1,8 @@
 """Property-based fuzzing of the loaders: scenarios and worlds, valid and hostile, written as
-TOML files; whatever they hold, loading either succeeds or raises the project's own error
-(one line on the command line, exit 2), never anything else. The examples are drawn from a
-fixed seed (``derandomize``) and few enough for CI."""
+TOML files; ROS maps; ROS 2 bags for ``testbed replay``, damaged or holding any values.
+Whatever they hold, loading either succeeds or raises the project's own error (one line on
+the command line, exit 2), never anything else. The examples are drawn from a fixed seed
+(``derandomize``) and few enough for CI."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import string
 from pathlib import Path
 from typing import Any
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -261,3 +263,136 @@ def test_any_map_imports_or_fails_with_one_line(tmp_path_factory, case):
         assert message and "\n" not in message, message[:500]  # one line
         assert len(message) < 2 * len(str(folder)) + 600, message[:500]  # that quotes little
         assert not (folder / "out").exists()  # nothing written, no folder left
+
+
+@pytest.fixture(scope="module")
+def tiny_bag(tmp_path_factory):
+    """A run's bag of a second and a half, for the bag fuzzers."""
+    import dataclasses
+
+    from testbed.loop.run import run_scenario
+    from testbed.outputs.bag import write_bag
+
+    scenario = load_scenario(DATA / "short.toml")
+    result = run_scenario(dataclasses.replace(scenario, duration_s=1.5), seed=3)
+    folder = tmp_path_factory.mktemp("fuzz") / "tiny"
+    write_bag(result, folder)
+    return folder
+
+
+BAG_SETTINGS = settings(max_examples=30, derandomize=True, deadline=None,
+                        suppress_health_check=[HealthCheck.too_slow,
+                                               HealthCheck.function_scoped_fixture])
+
+
+def _replays_or_one_line(bag: Path, json_path: Path) -> None:
+    from testbed.cli.jobs import replay_job
+
+    try:
+        replay_job(bag, str(DATA / "short.toml"), json_path=json_path)
+    except TestbedError as err:
+        message = str(err)
+        assert "\n" not in message and message, message
+        assert not json_path.exists()
+
+
+@BAG_SETTINGS
+@given(damage=st.lists(st.tuples(st.floats(0.0, 1.0), st.binary(min_size=1, max_size=16)),
+                       max_size=4),
+       cut=st.one_of(st.none(), st.floats(0.0, 1.0)),
+       metadata=st.one_of(st.none(), HOSTILE_YAML))
+def test_any_damaged_bag_replays_or_fails_with_one_line(tiny_bag, tmp_path_factory, damage, cut,
+                                                        metadata):
+    """Bytes overwritten anywhere in the bag's MCAP file, the file cut short, a value of its
+    metadata.yaml made hostile: the replay runs, or it is one line."""
+    import shutil
+
+    folder = tmp_path_factory.mktemp("damaged") / "tiny"
+    shutil.copytree(tiny_bag, folder)
+    mcap = folder / "tiny.mcap"
+    data = bytearray(mcap.read_bytes())
+    for where, junk in damage:
+        at = int(where * (len(data) - 1))
+        data[at:at + len(junk)] = junk
+    if cut is not None:
+        data = data[:int(cut * len(data))]
+    mcap.write_bytes(bytes(data))
+    if metadata is not None:
+        text = (folder / "metadata.yaml").read_text()
+        hostile = (_alias_bomb(BOMB_LEVELS) if "*b" in metadata else "") + text.replace(
+            "message_count: ", f"message_count: {metadata} #", 1)
+        (folder / "metadata.yaml").write_text(hostile)
+    _replays_or_one_line(folder, folder.parent / "r.json")
+
+
+HOSTILE_FLOATS = st.one_of(st.sampled_from([math.nan, math.inf, -math.inf, 1e308, -1e308, 0.0,
+                                            -0.0, 5e-324, 1e6, -1e6]), st.floats())
+
+
+@st.composite
+def message_edits(draw) -> list[tuple[str, int, str, Any]]:
+    """A few fields of a few of a bag's messages set to anything of their type."""
+    edits = []
+    for _ in range(draw(st.integers(1, 4))):
+        topic, field = draw(st.sampled_from([
+            ("/joint_states", "position"), ("/joint_states", "stamp"), ("/scan", "ranges"),
+            ("/scan", "angle_increment"), ("/scan", "range_max"), ("/scan", "time_increment"),
+            ("/scan", "stamp"), ("/truth", "x"), ("/truth", "stamp"), ("/observations", "width"),
+            ("/observations", "data"), ("/joint_states", "name")]))
+        value: Any
+        if field == "stamp":
+            value = (draw(st.integers(0, 2**31 - 1)), draw(st.integers(0, 10**9 - 1)))
+        elif field == "width":
+            value = draw(st.integers(0, 2**32 - 1))
+        elif field == "data":
+            value = draw(st.binary(max_size=200))
+        elif field == "name":
+            value = draw(st.lists(st.text(max_size=20), max_size=3))
+        elif field in ("position", "ranges"):
+            value = draw(st.lists(HOSTILE_FLOATS, max_size=5))
+        else:
+            value = draw(HOSTILE_FLOATS)
+        edits.append((topic, draw(st.integers(0, 12)), field, value))
+    return edits
+
+
+def _edited(message: Any, field: str, value: Any) -> Any:
+    import numpy as np
+
+    if field == "stamp":
+        message.header.stamp.sec, message.header.stamp.nanosec = value
+    elif field == "position":
+        message.position = np.array(value or [0.0], dtype=np.float64)
+    elif field == "ranges":
+        message.ranges = np.array(value, dtype=np.float32)
+    elif field == "x":
+        message.pose.position.x = value
+    elif field == "data":
+        message.data = np.frombuffer(value, dtype=np.uint8)
+    elif field in ("name", "width"):
+        setattr(message, field, value)
+    else:  # the scan's limits: float32 fields, so a float beyond them is infinite
+        setattr(message, field, float(np.float32(value)))
+    return message
+
+
+@BAG_SETTINGS
+@given(edits=message_edits())
+def test_a_bag_of_any_values_replays_or_fails_with_one_line(tiny_bag, tmp_path_factory, edits):
+    """NaN, infinities and huge numbers in the encoders, the scans, the truth and the
+    observations, stamps anywhere, joints of any names: the replay runs, or it is one line."""
+    import warnings
+
+    from .test_replay import _rewrite
+
+    def change(topic: str, message: Any, i: int) -> Any:
+        for where, index, field, value in edits:
+            if where == topic and index == i:
+                message = _edited(message, field, value)
+        return message
+
+    folder = tmp_path_factory.mktemp("edited") / "tiny"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # float32 of a huge float: inf
+        _rewrite(tiny_bag, folder, change)
+    _replays_or_one_line(folder, folder.parent / "r.json")

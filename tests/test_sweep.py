@@ -308,7 +308,7 @@ def test_resume_refuses_the_runs_of_another_scenario_and_reruns_an_empty_file(sw
     assert _without_timing(summary) == _without_timing(first)
 
 
-def _fake_run(scenario_path, seed, tum=None, vary_world=False):
+def _fake_run(scenario_path, seed, tum=None, vary_world=False, bag=None):
     """A run in no time: a golden run's results (timing put back) and a flat NEES."""
     from .golden import ESTIMATOR_TIMING_FIELDS, TIMING_FIELDS, golden_path
 

@@ -3,11 +3,12 @@ validate worlds, record a world. Each command-line verb calls one function here.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
 import os
 import re
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
@@ -33,7 +34,9 @@ from testbed.experiments.sweep import sweep
 from testbed.loop.estimation import PluginStateError
 from testbed.loop.failures import plugin_failure
 from testbed.loop.navigation import Navigation
+from testbed.loop.replay import ReplayResult
 from testbed.loop.run import ClosedLoop, Progress, RunResult
+from testbed.outputs.bag_replay import BagTopics
 from testbed.outputs.export import TEMPORARY_NAME_EXTRA, write_json, write_trajectories
 from testbed.scenario.loading import files_read, find_scenario, load_scenario, run_name_problem
 from testbed.sim.robot import RobotGeometry
@@ -136,6 +139,36 @@ def default_json_path(scenario_name: str, seed: int) -> Path:
     return Path("results") / f"{scenario_name}-seed{seed}.json"
 
 
+def _result_outputs(loaded: Scenario, json_path: Path, record: Path | None,
+                    csv_path: Path | None, tum_dir: Path | None) -> list[Output]:
+    """What a run or a replay of ``loaded`` will write: the results JSON, the recording, the
+    per-step CSV, the TUM folder and each of its files."""
+    outputs: list[Output] = [("--json", json_path, False)]
+    outputs += [(flag, path, False) for flag, path in (("--record", record), ("--csv", csv_path))
+                if path is not None]
+    if tum_dir is not None:
+        outputs.append(("--tum", tum_dir, True))
+        outputs += [("--tum", tum_dir / f"{name}.tum", False)
+                    for name in ("truth", *(spec.name for spec in loaded.estimators.run))]
+    return outputs
+
+
+@contextlib.contextmanager
+def _plugins_named(loaded: Scenario) -> Iterator[None]:
+    """A plug-in's failure inside as one line naming the plug-in and the scenario's field:
+    a state the run cannot go on from, or an exception of its own."""
+    try:
+        yield
+    except PluginStateError as err:
+        raise ConfigError(loaded.path, f"estimators.{err.estimator}", f"the plug-in "
+                          f"{err.estimator}: {err.problem}") from None
+    except Exception as err:
+        failure = None if isinstance(err, TestbedError) else plugin_failure(loaded, err)
+        if failure is None:
+            raise
+        raise failure from None
+
+
 def run_job(scenario: str | None, seed: int | None = None, record: Path | None = None,
             json_path: Path | None = None, tum_dir: Path | None = None,
             progress: Progress | None = None, csv_path: Path | None = None,
@@ -150,49 +183,34 @@ def run_job(scenario: str | None, seed: int | None = None, record: Path | None =
     loaded = load_scenario(find_scenario(scenario))
     json_path = json_path or default_json_path(loaded.name,
                                                loaded.seed if seed is None else seed)
-    outputs: list[Output] = [("--json", json_path, False)]
-    outputs += [(flag, path, False) for flag, path in (("--record", record), ("--csv", csv_path))
-                if path is not None]
-    if tum_dir is not None:
-        outputs.append(("--tum", tum_dir, True))
-        outputs += [("--tum", tum_dir / f"{name}.tum", False)
-                    for name in ("truth", *(spec.name for spec in loaded.estimators.run))]
+    outputs = _result_outputs(loaded, json_path, record, csv_path, tum_dir)
     if bag is not None:
         from testbed.outputs.bag import check_bag_target
 
         check_bag_target(bag)
         outputs.append(("--bag", bag, True))
     check_outputs(outputs, files_read(loaded))
-    try:
-        with ClosedLoop(loaded, seed, progress=progress) as loop:
-            recorder = None
-            if record is not None or viewer is not None:
-                from testbed.outputs.recording import RunRecorder  # rerun is only loaded when asked
+    with _plugins_named(loaded), ClosedLoop(loaded, seed, progress=progress) as loop:
+        recorder = None
+        if record is not None or viewer is not None:
+            from testbed.outputs.recording import RunRecorder  # rerun is only loaded when asked
 
-                recorder = _writing(record, lambda: RunRecorder(loop, record, viewer))
-            try:
-                loop.run(None if recorder is None else recorder.tick)
-                result = loop.result()
-            except BaseException as err:
-                if recorder is not None:
-                    _writing(record or json_path, functools.partial(recorder.stop, err))
-                    if isinstance(err, KeyboardInterrupt) and record is not None:
-                        raise Interrupted(f"the recording up to then is in {record}") from None
-                raise
-            unrecorded = None  # the recording's own failure: the results are written first
+            recorder = _writing(record, lambda: RunRecorder(loop, record, viewer))
+        try:
+            loop.run(None if recorder is None else recorder.tick)
+            result = loop.result()
+        except BaseException as err:
             if recorder is not None:
-                try:
-                    _writing(record or json_path, lambda: recorder.finish(result))
-                except TestbedError as err:
-                    unrecorded = err
-    except PluginStateError as err:
-        raise ConfigError(loaded.path, f"estimators.{err.estimator}", f"the plug-in "
-                          f"{err.estimator}: {err.problem}") from None
-    except Exception as err:
-        failure = None if isinstance(err, TestbedError) else plugin_failure(loaded, err)
-        if failure is None:
+                _writing(record or json_path, functools.partial(recorder.stop, err))
+                if isinstance(err, KeyboardInterrupt) and record is not None:
+                    raise Interrupted(f"the recording up to then is in {record}") from None
             raise
-        raise failure from None
+        unrecorded = None  # the recording's own failure: the results are written first
+        if recorder is not None:
+            try:
+                _writing(record or json_path, lambda: recorder.finish(result))
+            except TestbedError as err:
+                unrecorded = err
     _writing(json_path, lambda: write_json(json_path, result.summary.to_json()))
     _writing(tum_dir or csv_path or json_path,
              lambda: write_trajectories(result, tum_dir, csv_path))
@@ -202,6 +220,40 @@ def run_job(scenario: str | None, seed: int | None = None, record: Path | None =
         _writing(bag, lambda: write_bag(result, bag))
     if unrecorded is not None:
         raise TestbedError(f"{unrecorded}; the results are in {json_path}")
+    return result, json_path
+
+
+def default_replay_json_path(scenario_name: str, seed: int) -> Path:
+    return Path("results") / f"{scenario_name}-replay-seed{seed}.json"
+
+
+def replay_job(bag: Path, scenario: str | None = None, seed: int | None = None,
+               json_path: Path | None = None, record: Path | None = None,
+               tum_dir: Path | None = None, csv_path: Path | None = None,
+               topics: BagTopics | None = None) -> tuple[ReplayResult, Path]:
+    """Replay a ROS 2 bag (its folder, or its .mcap file) through a scenario's estimators
+    (shipped name or path; None: the one the bag names) with ``seed`` (None: the bag's, else
+    the scenario's), the bag's topics as ``topics`` names them, and write the results JSON
+    (default ``results/NAME-replay-seedN.json``), the TUM trajectories, the per-step CSV and
+    the recording. Nothing is written unless the whole bag replays. Returns the result and
+    where the JSON went."""
+    from testbed.api import replay, replayed_with
+
+    _check_seed(seed)
+    loaded, seed = replayed_with(bag, scenario, seed)
+    json_path = json_path or default_replay_json_path(loaded.name, seed)
+    outputs = _result_outputs(loaded, json_path, record, csv_path, tum_dir)
+    bag_files = [bag] if bag.is_file() else sorted(bag.iterdir())
+    check_outputs(outputs, [*files_read(loaded), *(("the bag's file", f) for f in bag_files)])
+    with _plugins_named(loaded):
+        result = replay(bag, loaded, seed, topics)
+    _writing(json_path, lambda: write_json(json_path, result.summary.to_json()))
+    _writing(tum_dir or csv_path or json_path,
+             lambda: write_trajectories(result, tum_dir, csv_path))
+    if record is not None:
+        from testbed.outputs.recording import write_replay_recording  # rerun only when asked
+
+        _writing(record, lambda: write_replay_recording(record, result))
     return result, json_path
 
 
@@ -215,10 +267,11 @@ def sweep_job(scenario: str | None, runs: int, out: Path, jobs: int | None = Non
               progress: Callable[[int, int], None] | None = None,
               tum_dir: Path | None = None, executor: str = "local",
               address: str | None = None, vary: tuple[str, ...] = (),
-              keep_errors: bool = False) -> SweepSummary:
+              keep_errors: bool = False, bag_dir: Path | None = None) -> SweepSummary:
     """Run a Monte Carlo sweep of a scenario (shipped name or path) into ``out``, in local
     worker processes or as Ray tasks (``executor = "ray"``, on the cluster at ``address``);
-    ``vary = ("world",)`` draws a generated world per seed. With ``resume``, the runs that
+    ``vary = ("world",)`` draws a generated world per seed; ``bag_dir`` gets each run as a
+    ROS 2 bag, ``bag_dir/seedN``. With ``resume``, the runs that
     ended in an error run again unless ``keep_errors``."""
     if not 1 <= runs <= MAX_SWEEP_RUNS:
         raise TestbedError(f"--runs: must be from 1 to {MAX_SWEEP_RUNS}, not {runs}")
@@ -234,6 +287,8 @@ def sweep_job(scenario: str | None, runs: int, out: Path, jobs: int | None = Non
     outputs: list[Output] = [("--out", out, True)]
     if tum_dir is not None:
         outputs.append(("--tum", tum_dir, True))
+    if bag_dir is not None:
+        outputs.append(("--bag", bag_dir, True))
     inputs = files_read(load_scenario(path))
     check_outputs(outputs, inputs)
     for flag, folder, written in (("--out", out, SWEEP_FILES), ("--tum", tum_dir, SWEEP_TUM)):
@@ -246,7 +301,7 @@ def sweep_job(scenario: str | None, runs: int, out: Path, jobs: int | None = Non
                                    f"is {what}; each output needs a file of its own")
     try:
         return sweep(path, runs, out, jobs, seed0, resume, progress, tum_dir, executor,
-                     address, vary, keep_errors)
+                     address, vary, keep_errors, bag_dir)
     except OSError as err:  # named: a run's file there that is a named pipe, say
         raise TestbedError(f"{err.filename or out}: cannot write: {err.strerror or err}") from None
 

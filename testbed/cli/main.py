@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, NoReturn
 
 from testbed import __version__
 from testbed.config import resources
-from testbed.core.errors import Interrupted, Signalled, TestbedError
+from testbed.core.errors import Interrupted, Signalled, TestbedError, printable
 from testbed.core.network import host_and_port, rerun_viewer_url, unreachable
 
 if TYPE_CHECKING:  # the simulation's modules load inside main(), so a Ctrl-C while they load
@@ -86,6 +86,36 @@ def _cmd_run(args: argparse.Namespace) -> int:
             _clear_progress()
     print(summary_table(result.summary, result.scenario.reference,
                         result.scenario.reference_source))
+    _say_written(json_path, args)
+    from testbed.evaluation.expect import check
+
+    return _judged([f.line() for f in check(result.scenario.expect,
+                                             result.summary.to_json(), "run")])
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from testbed.cli.jobs import replay_job
+    from testbed.outputs.bag_replay import BagTopics
+    from testbed.outputs.report import replay_table
+
+    joints = BagTopics().wheel_joints
+    if args.wheel_joints is not None:
+        named = [j.strip() for j in args.wheel_joints.split(",")]
+        if len(named) != 2 or not all(named):
+            raise TestbedError(f"--wheel-joints: must be two joint names, LEFT,RIGHT, not "
+                               f"{printable(args.wheel_joints, 200)!r}")
+        joints = (named[0], named[1])
+    topics = BagTopics(args.encoders, args.scan, args.observations, args.truth, joints,
+                       args.detect)
+    result, json_path = replay_job(args.bag, args.scenario, args.seed, args.json, args.record,
+                                   args.tum, args.csv, topics)
+    print(replay_table(result.summary))
+    _say_written(json_path, args)
+    return 0
+
+
+def _say_written(json_path: Path, args: argparse.Namespace) -> None:
+    """One line naming every file a run or a replay wrote."""
     written = [f"results {json_path}"]
     if args.tum:
         written.append(f"trajectories {args.tum}/")
@@ -93,13 +123,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         written.append(f"steps {args.csv}")
     if args.record:
         written.append(f"recording {args.record}")
-    if args.bag:
+    if getattr(args, "bag", None) and args.command == "run":
         written.append(f"ROS 2 bag {args.bag}/")
     print("wrote " + ", ".join(written))
-    from testbed.evaluation.expect import check
-
-    return _judged([f.line() for f in check(result.scenario.expect,
-                                             result.summary.to_json(), "run")])
 
 
 def _judged(failures: list[str]) -> int:
@@ -135,12 +161,13 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     try:
         summary = sweep_job(args.scenario, args.runs, args.out, args.jobs, args.seed0,
                             args.resume, progress, args.tum, args.executor, args.address,
-                            tuple(args.vary or ()), args.keep_errors)
+                            tuple(args.vary or ()), args.keep_errors, args.bag)
     finally:
         if progress is not None:
             _clear_progress()
     print(sweep_table(summary))
-    print(f"wrote {args.out}/summary.json, {args.out}/anees.csv and one run-seedN.json each")
+    print(f"wrote {args.out}/summary.json, {args.out}/anees.csv and one run-seedN.json each"
+          + (f", and one ROS 2 bag each in {args.bag}/seedN/" if args.bag else ""))
     if summary.runs == 0:
         print(f"testbed: no run of the sweep finished ({len(summary.failed)} failed; their "
               f"errors are in {args.out}/summary.json)", file=sys.stderr)
@@ -370,6 +397,43 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--quiet", action="store_true", help="no progress display")
     run.set_defaults(handler=_cmd_run)
 
+    replayer = verbs.add_parser(
+        "replay", help="run the estimators on a ROS 2 bag's encoder and lidar streams")
+    replayer.add_argument("bag", type=Path, metavar="BAG",
+                          help="the bag's folder (or its .mcap file)")
+    replayer.add_argument("--scenario", metavar="S",
+                          help="shipped scenario name or path: its estimators and world (the "
+                               "map); default: the one a testbed run's bag names")
+    replayer.add_argument("--seed", type=int,
+                          help="the estimators' start and streams (default: the bag's run's, "
+                               "else the scenario's)")
+    replayer.add_argument("--json", type=Path, metavar="FILE",
+                          help="results JSON (default: results/NAME-replay-seedN.json)")
+    replayer.add_argument("--record", type=Path, metavar="FILE.rrd",
+                          help="write a Rerun recording")
+    replayer.add_argument("--tum", type=Path, metavar="DIR",
+                          help="write truth.tum and one NAME.tum per estimator")
+    replayer.add_argument("--csv", type=Path, metavar="FILE",
+                          help="write one row per encoder reading: truth, estimates, errors")
+    replayer.add_argument("--encoders", default="/joint_states", metavar="TOPIC",
+                          help="the wheel encoders: sensor_msgs/JointState or nav_msgs/Odometry "
+                               "(default /joint_states)")
+    replayer.add_argument("--wheel-joints", metavar="LEFT,RIGHT",
+                          help="the wheel joints in a JointState (default: the testbed robot's, "
+                               "left_wheel_joint,right_wheel_joint)")
+    replayer.add_argument("--scan", default="/scan", metavar="TOPIC",
+                          help="the lidar: sensor_msgs/LaserScan (default /scan)")
+    replayer.add_argument("--observations", default="/observations", metavar="TOPIC",
+                          help="the pole observations a testbed bag carries, used where the bag "
+                               "has them (default /observations)")
+    replayer.add_argument("--detect", action="store_true",
+                          help="find the poles in the scans with the scan detector, even where "
+                               "the bag has observations")
+    replayer.add_argument("--truth", default="/truth", metavar="TOPIC",
+                          help="the ground truth: PoseStamped, PoseWithCovarianceStamped or "
+                               "Odometry (default /truth)")
+    replayer.set_defaults(handler=_cmd_replay)
+
     sweep = verbs.add_parser("sweep", help="run many seeds of a scenario and summarise them")
     sweep.add_argument("scenario", nargs="?", help="shipped scenario name or path (default: paper)")
     sweep.add_argument("--runs", type=int, required=True, metavar="N")
@@ -384,6 +448,9 @@ def _parser() -> argparse.ArgumentParser:
                             "again")
     sweep.add_argument("--tum", type=Path, metavar="DIR",
                        help="each run's TUM trajectories and steps.csv in DIR/seedN/")
+    sweep.add_argument("--bag", type=Path, metavar="DIR",
+                       help="each run as a ROS 2 bag (rosbag2, MCAP) in the new folder "
+                            "DIR/seedN/ (pip install 'testbed[ros]')")
     sweep.add_argument("--executor", choices=("local", "ray"), default="local",
                        help="local worker processes (default), or a Ray task per run "
                             "(pip install '.[ray]')")

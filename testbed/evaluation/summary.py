@@ -300,6 +300,44 @@ class RunSummary:
 
 
 @dataclass(frozen=True)
+class ReplaySummary:
+    """The headline numbers of a replay (``testbed replay``): a recorded sensor stream (a ROS 2
+    bag) run again through a scenario's estimators, judged against the ground truth the
+    recording holds. ``to_json()`` is its results JSON: what a run's holds of the estimators
+    and the lidar; of the robot's drive, only what the truth shows."""
+
+    source: str  # the bag replayed
+    scenario: str  # the scenario whose estimators and map replayed it (its name)
+    world: str  # its world (the map)
+    seed: int  # the seed of the estimators' start and streams
+    sim_s: float  # [s] recorded, first encoder reading to last
+    wall_s: float  # [s] wall-clock time of the replay
+    distance_m: float  # [m] driven (true)
+    estimator_in_loop: str  # the one watched and relocalised, as in the run
+    lidar: LidarSummary
+    estimators: dict[str, EstimatorSummary]
+    calibration: str = "none"
+    truth: str = ""  # the topic the ground truth came from
+    faults: list[FaultSummary] = field(default_factory=list)  # the scenario's, as replayed
+    relocalisations: list[RelocalisationSummary] = field(default_factory=list)
+
+    nested: ClassVar[dict[str, tuple[type, bool | str]]] = {
+        "lidar": (LidarSummary, False), "estimators": (EstimatorSummary, True),
+        "faults": (FaultSummary, "list"), "relocalisations": (RelocalisationSummary, "list")}
+
+    def to_json(self) -> dict[str, Any]:
+        """The replay's results document: plain dicts, lists, numbers and strings."""
+        data: dict[str, Any] = _plain(self)
+        return data
+
+    @classmethod
+    def from_json(cls, data: Any) -> ReplaySummary:
+        """Read a replay's results document back; ResultsFormatError if it is not one."""
+        summary: ReplaySummary = _read(cls, data, "replay results")
+        return summary
+
+
+@dataclass(frozen=True)
 class Comparison:
     """Two estimators' position RMSE over the same seeds, paired."""
 

@@ -146,7 +146,7 @@ def run_suite(entries: list[Entry], seeds: int, jobs: int | None = None,
     an error case at each seed."""
     cases = [] if cases is None else cases
     loaded = [entry for entry in entries if entry.error is None]
-    tasks: list[Task] = [(str(entry.path), seed, None, False) for entry in loaded
+    tasks: list[Task] = [(str(entry.path), seed, None, False, None) for entry in loaded
                          for seed in range(seeds)]
     records: dict[tuple[str, int], RunRecord] = {}
 

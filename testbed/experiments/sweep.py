@@ -65,6 +65,11 @@ def run_files(out: Path, seed: int) -> tuple[Path, Path]:
     return out / f"run-seed{seed}.json", out / f"run-seed{seed}.npz"
 
 
+def bag_folder(bags: Path, seed: int) -> Path:
+    """Where a sweep's ``--bag`` folder keeps the bag of the run with ``seed``."""
+    return bags / f"seed{seed}"
+
+
 @dataclass(frozen=True)
 class RunRecord:
     """What one run of a sweep gives the driver to write: its results JSON (or its error) and
@@ -76,10 +81,11 @@ class RunRecord:
 
 
 def run_one(scenario_path: str, seed: int, tum: str | None = None,
-            vary_world: bool = False) -> RunRecord:
+            vary_world: bool = False, bag: str | None = None) -> RunRecord:
     """Run one seed (a worker's task, in a local process or on a Ray node); with ``tum``, also
-    write its trajectories and per-step CSV in ``tum/seedN/``; with ``vary_world``, in a world
-    generated from the seed. A failure is recorded, not raised: the sweep goes on."""
+    write its trajectories and per-step CSV in ``tum/seedN/``; with ``bag``, the run as a ROS 2
+    bag in the new folder ``bag/seedN``; with ``vary_world``, in a world generated from the
+    seed. A failure is recorded, not raised: the sweep goes on."""
     scenario = None
     try:
         scenario = load_scenario(Path(scenario_path), world_seed=seed if vary_world else None)
@@ -87,6 +93,10 @@ def run_one(scenario_path: str, seed: int, tum: str | None = None,
         if tum is not None:
             folder = Path(tum) / f"seed{seed}"
             write_trajectories(result, folder, folder / "steps.csv")
+        if bag is not None:
+            from testbed.outputs.bag import write_bag  # rosbags is only loaded when asked
+
+            write_bag(result, bag_folder(Path(bag), seed))
         arrays: dict[str, np.ndarray] = {"times": result.times}
         for name, estimate in result.estimates.items():
             P = result.covariances[name]
@@ -165,7 +175,7 @@ def _done(out: Path, seed: int, made_by: str, keep_errors: bool = False) -> bool
     return True
 
 
-Task = tuple[str, int, str | None, bool]  # run_one's arguments
+Task = tuple[str, int, str | None, bool, str | None]  # run_one's arguments
 
 
 def _worker(connection: Connection, task: Task) -> None:
@@ -290,17 +300,21 @@ def sweep(scenario_path: Path, runs: int, out: Path, jobs: int | None = None, se
           resume: bool = False, progress: SweepProgress | None = None,
           tum_dir: Path | None = None, executor: str = "local",
           address: str | None = None, vary: tuple[str, ...] = (),
-          keep_errors: bool = False) -> SweepSummary:
-    """Run the sweep and write ``summary.json``; returns the summary. ``executor`` is
-    ``"local"`` (``jobs`` worker processes) or ``"ray"`` (a task per run on the Ray cluster at
-    ``address``); the runs' results are the same either way. ``vary`` names what each seed
-    draws anew besides the noise and the robot: ``("world",)``, a generated world per seed.
+          keep_errors: bool = False, bag_dir: Path | None = None) -> SweepSummary:
+    """Run the sweep and write ``summary.json``; returns the summary. With ``bag_dir``, each
+    run is also written as a ROS 2 bag, ``bag_dir/seedN`` (:mod:`testbed.outputs.bag`).
+    ``executor`` is ``"local"`` (``jobs`` worker processes) or ``"ray"`` (a task per run on
+    the Ray cluster at ``address``); the runs' results are the same either way. ``vary`` names
+    what each seed draws anew besides the noise and the robot: ``("world",)``, a generated
+    world per seed.
     ``resume`` keeps the runs already in ``out`` and runs again those that ended in an error,
     unless ``keep_errors``."""
     if executor not in EXECUTORS:
         raise TestbedError(f"--executor: must be one of {', '.join(EXECUTORS)}, not {executor!r}")
     if executor == "ray" and tum_dir is not None:
         raise TestbedError("--tum: writes on the workers' disks; use it with --executor local")
+    if executor == "ray" and bag_dir is not None:
+        raise TestbedError("--bag: writes on the workers' disks; use it with --executor local")
     if executor == "local" and address is not None:
         raise TestbedError("--address: is for --executor ray")
     if keep_errors and not resume:
@@ -316,10 +330,12 @@ def sweep(scenario_path: Path, runs: int, out: Path, jobs: int | None = None, se
         raise TestbedError(f"{scenario_path}: start: --vary world draws a new world per seed, "
                            "so start and goal must be left to its generator (leave both out)")
     made_by = fingerprint(scenario_path, loaded, vary)
-    out.mkdir(parents=True, exist_ok=True)
     seeds = list(range(seed0, seed0 + runs))
     todo = [s for s in seeds if not (resume and _done(out, s, made_by, keep_errors))]
     finished = len(seeds) - len(todo)
+    if bag_dir is not None:
+        _check_bags(bag_dir, todo)
+    out.mkdir(parents=True, exist_ok=True)
     if progress is not None:
         progress(finished, len(seeds))
 
@@ -333,7 +349,8 @@ def sweep(scenario_path: Path, runs: int, out: Path, jobs: int | None = None, se
 
     if todo:
         tum = None if tum_dir is None else str(tum_dir)
-        tasks: list[Task] = [(str(scenario_path), seed, tum, vary_world) for seed in todo]
+        bags = None if bag_dir is None else str(bag_dir)
+        tasks: list[Task] = [(str(scenario_path), seed, tum, vary_world, bags) for seed in todo]
         try:
             if executor == "ray":
                 _run_on_ray(tasks, address, done)
@@ -347,6 +364,18 @@ def sweep(scenario_path: Path, runs: int, out: Path, jobs: int | None = None, se
     summary = summarize(out, seeds)
     write_json(out / "summary.json", summary.to_json())
     return summary
+
+
+def _check_bags(bag_dir: Path, seeds: list[int]) -> None:
+    """Refuse, before any run, a bag a run would write that is there already (on
+    ``--resume`` too: a bag is never written over), or a missing ``rosbags``."""
+    from testbed.outputs.bag import check_bag_target, ros_available
+
+    if not ros_available():
+        check_bag_target(bag_dir)  # says what to install
+    bag_dir.mkdir(parents=True, exist_ok=True)
+    for seed in seeds:
+        check_bag_target(bag_folder(bag_dir, seed))
 
 
 def anees_test(per_run: list[np.ndarray], dims: int) -> dict[str, Any]:

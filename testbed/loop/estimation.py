@@ -22,6 +22,7 @@ from testbed.config.types import (
     ComponentSpec,
     EstimatorsConfig,
     ProcessNoiseConfig,
+    Scenario,
     WatchdogConfig,
     World,
 )
@@ -42,6 +43,7 @@ from testbed.estimators.common import (
 from testbed.loop.watchdog import Relocaliser, Watchdog, best_prior_nis
 from testbed.models import RANGE_BEARING, UNIDENTIFIED, LaserScan, Measurement
 from testbed.sensors.base import Reading
+from testbed.sensors.lidar import lidar_noise
 
 Array = NDArray[np.float64]
 
@@ -475,3 +477,26 @@ class Estimation:
             series = self.diagnostics[name].setdefault(key, DiagnosticSeries())
             series.times.append(t)
             series.values.append(value)
+
+
+def scenario_estimation(scenario: Scenario, seed: int, wheel_base: float,
+                        noise: Mapping[str, Array], relocalise: bool = True) -> Estimation:
+    """The estimation stage of a run of ``scenario`` with ``seed``, or of a replay of one's
+    sensor stream: every estimator of ``[estimators] run`` from the run's one start
+    (:func:`initial_estimate`), the in-loop one watched and, with ``relocalise`` and the
+    scenario's watchdog asking for it, set again from the landmarks once lost. ``wheel_base``
+    is the one the software knows [m], ``noise`` the R each measurement model has."""
+    config = scenario.estimators
+    x0 = initial_estimate(config, np.array(scenario.start), seed)
+    watchdog = config.watchdog
+    relocaliser = (Relocaliser(wheel_base, lidar_noise(scenario), config.gate_probability,
+                               watchdog.fix_observations,
+                               landmarks=scenario.world.landmark_positions())
+                   if watchdog.relocalise and relocalise else None)
+    return Estimation(
+        build_estimators(config, x0, wheel_base, 1.0 / scenario.rates.control_hz, noise, seed,
+                         scenario.path, scenario.assumed_friction_at, scenario.world),
+        config.in_loop, watchdog, relocaliser,
+        frozenset(spec.name for spec in config.run if spec.source != "testbed"),
+        LandmarkMap.of(scenario.world.landmarks), dict(config.association),
+        config.gate_probability, config.jcbb_max_nodes)

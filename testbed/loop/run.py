@@ -20,21 +20,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from types import TracebackType
 
-import numpy as np
-
 from testbed.config.types import Scenario
 from testbed.loop.actuation import Actuation
-from testbed.loop.estimation import (
-    Estimation,
-    LandmarkMap,
-    build_estimators,
-    initial_estimate,
-)
+from testbed.loop.estimation import scenario_estimation
 from testbed.loop.navigation import Navigation
 from testbed.loop.sensing import Sensing, sensors_for
 from testbed.loop.trace import RunResult, Trace
-from testbed.loop.watchdog import Relocaliser
-from testbed.sensors.lidar import lidar_noise
 from testbed.sim.simulation import Simulation
 
 __all__ = ["ClosedLoop", "Progress", "RunResult", "Status", "run_scenario"]
@@ -77,24 +68,10 @@ class ClosedLoop:
         try:
             geometry = sim.robot.nominal  # the robot's software knows its drawing
             self.sensing = Sensing(sensors_for(scenario, sim, seed))
-            x0 = initial_estimate(scenario.estimators, np.array(scenario.start), seed)
             wheel_base = scenario.estimators.kinematics.base(geometry.wheel_base)
-            watchdog = scenario.estimators.watchdog
-            relocaliser = (Relocaliser(wheel_base, lidar_noise(scenario),
-                                       scenario.estimators.gate_probability,
-                                       watchdog.fix_observations,
-                                       landmarks=scenario.world.landmark_positions())
-                           if watchdog.relocalise and not steer_by_truth else None)
-            self.estimation = Estimation(
-                build_estimators(scenario.estimators, x0, wheel_base, dt, self.sensing.noise,
-                                 seed, scenario.path, scenario.assumed_friction_at,
-                                 scenario.world),
-                scenario.estimators.in_loop, watchdog, relocaliser,
-                frozenset(spec.name for spec in scenario.estimators.run
-                          if spec.source != "testbed"),
-                LandmarkMap.of(scenario.world.landmarks),
-                dict(scenario.estimators.association),
-                scenario.estimators.gate_probability, scenario.estimators.jcbb_max_nodes)
+            self.estimation = scenario_estimation(scenario, seed, wheel_base,
+                                                  self.sensing.noise,
+                                                  relocalise=not steer_by_truth)
             self.navigation = Navigation(scenario, geometry.radius, geometry.wheel_base, dt, seed,
                                          None if progress is None else self._planning)
             self.navigation.lidar_offset = (float(geometry.lidar_offset[0]),

@@ -7,7 +7,7 @@ import functools
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Any, TypedDict
+from typing import Any, Protocol, TypedDict
 
 import numpy as np
 from numpy.typing import NDArray
@@ -57,8 +57,24 @@ from testbed.worlds.footprint import world_footprint
 Array = NDArray[np.float64]
 
 
+class SensorReadings:
+    """The readings of a run (or a replay), by sensor name, in order (``readings``)."""
+
+    readings: dict[str, list[Reading]]
+
+    @property
+    def encoders(self) -> Array:
+        """(k, 2) [m] ds_l, ds_r read at each tick (0 at t_0)."""
+        return np.array([r.odometry for r in self.readings.get("encoders", [])]).reshape(-1, 2)
+
+    @property
+    def scans(self) -> list[ScanRecord]:
+        """The lidar's scans, with the observations as the estimators received them."""
+        return [r.raw for r in self.readings.get("lidar", [])]
+
+
 @dataclass
-class RunResult:
+class RunResult(SensorReadings):
     """Everything one run produced: per-tick trajectories, the readings and the summary."""
 
     scenario: Scenario
@@ -83,16 +99,6 @@ class RunResult:
     people_clocks: Array = field(default_factory=lambda: np.zeros((0, 0)))  # (k, people) [s]
     # each person's walk clock at each tick (sim time less what they stood for the robot)
     summary: RunSummary = field(init=False)  # set once the result is whole
-
-    @property
-    def encoders(self) -> Array:
-        """(k, 2) [m] ds_l, ds_r read at each tick (0 at t_0)."""
-        return np.array([r.odometry for r in self.readings.get("encoders", [])]).reshape(-1, 2)
-
-    @property
-    def scans(self) -> list[ScanRecord]:
-        """The lidar's scans, with the observations as the estimators received them."""
-        return [r.raw for r in self.readings.get("lidar", [])]
 
 
 class Trace:
@@ -182,25 +188,7 @@ def summarize(result: RunResult, estimation: Estimation, navigation: Navigation,
     truth = result.truth
     final_distance = float(np.hypot(*(truth[-1, :2] - np.asarray(scenario.goal))))
     scans = result.scans
-    seen_at = [s.t for s in scans if len(s.observations)]
-    gaps = np.diff([0.0, *seen_at, result.times[-1]]) if scans else np.array([0.0])
-    rows: dict[str, EstimatorSummary] = {}
-    for name, estimate in result.estimates.items():
-        P = result.covariances[name]
-        estimator = estimation.estimators[name]
-        rows[name] = EstimatorSummary(
-            **error_summary(truth, estimate), cpu_s=estimation.cpu[name],
-            nees_mean=float(np.mean(nees(truth, estimate, P, 2))),
-            nees3_mean=float(np.mean(nees(truth, estimate, P, 3))),
-            updates=int(getattr(estimator, "updates", 0)),
-            rejected=int(getattr(estimator, "rejected", 0)),
-            diagnostics=_diagnostic_summaries(result.diagnostics[name], estimator, name),
-            diverged=estimation.watchdogs[name].diverged_at is not None,
-            diverged_at_s=estimation.watchdogs[name].diverged_at,
-            **_consistency(truth, estimate, estimation.watchdogs[name].innovations),
-            association=association_summary(
-                scans, estimation.pairings[name], estimation.associations[name])
-            if name in estimation.pairings else None)
+    rows = estimator_summaries(truth, result.estimates, result.covariances, estimation, scans)
     first = result.plans[0] if result.plans else None
     arrived = bool(navigation.controller.arrived)
     goal_reached = arrived and final_distance <= scenario.controller.goal_tolerance
@@ -214,10 +202,7 @@ def summarize(result: RunResult, estimation: Estimation, navigation: Navigation,
         distance_m=driven, goal_reached=goal_reached,
         goal_distance_m=final_distance, collisions=actuation.collisions,
         max_tilt_deg=actuation.max_tilt_deg, estimator_in_loop=estimation.in_loop_name,
-        lidar=LidarSummary(scans=len(scans),
-                           observations=int(sum(len(s.observations) for s in scans)),
-                           scans_with_landmark=len(seen_at),
-                           longest_blind_s=float(np.max(gaps))),
+        lidar=lidar_summary(scans, float(result.times[-1])),
         estimators=rows, time_to_goal_s=navigation.arrived_at if goal_reached else None,
         planner=first.planner if first else None, path_length_m=navigation.route_length,
         path_length_raw_m=first.plan.raw_length if first else None,
@@ -226,13 +211,48 @@ def summarize(result: RunResult, estimation: Estimation, navigation: Navigation,
         min_clearance_m=float(np.min(world_footprint(scenario.world).distance(truth[:, :2]))),
         robot=robot_summary(actuation.robot), calibration=calibration,
         faults=fault_summaries(result),
-        relocalisations=[RelocalisationSummary(r.lost_at, r.t, float(np.hypot(
-            r.after[0] - r.before[0], r.after[1] - r.before[1]))) for r in result.relocalisations],
+        relocalisations=relocalisation_summaries(result.relocalisations),
         optimal_path_m=optimal,
         spl=None if optimal is None else float(goal_reached) * optimal / max(driven, optimal),
         path_jerk=path_jerk(result.times, truth), path_curvature=path_curvature(truth),
         perception=perception_summary(scans, scenario.lidar.detector),
         people_collisions=actuation.people_collisions)
+
+
+def lidar_summary(scans: list[ScanRecord], end_s: float) -> LidarSummary:
+    """How many scans and observations a run's lidar gave, and its longest stretch without
+    one (to the run's end ``end_s`` [s])."""
+    seen_at = [s.t for s in scans if len(s.observations)]
+    gaps = np.diff([0.0, *seen_at, end_s]) if scans else np.array([0.0])
+    return LidarSummary(scans=len(scans),
+                        observations=int(sum(len(s.observations) for s in scans)),
+                        scans_with_landmark=len(seen_at), longest_blind_s=float(np.max(gaps)))
+
+
+def estimator_summaries(truth: Array, estimates: dict[str, Array],
+                        covariances: dict[str, Array], estimation: Estimation,
+                        scans: list[ScanRecord] | None) -> dict[str, EstimatorSummary]:
+    """Each estimator's row of the results, against ``truth``: its errors, consistency and
+    the CPU time it took; how its pairings fared against the truth the ``scans`` carry (None:
+    they carry none, as a replayed bag's)."""
+    rows: dict[str, EstimatorSummary] = {}
+    for name, estimate in estimates.items():
+        P = covariances[name]
+        estimator = estimation.estimators[name]
+        rows[name] = EstimatorSummary(
+            **error_summary(truth, estimate), cpu_s=estimation.cpu[name],
+            nees_mean=float(np.mean(nees(truth, estimate, P, 2))),
+            nees3_mean=float(np.mean(nees(truth, estimate, P, 3))),
+            updates=int(getattr(estimator, "updates", 0)),
+            rejected=int(getattr(estimator, "rejected", 0)),
+            diagnostics=_diagnostic_summaries(estimation.diagnostics[name], estimator, name),
+            diverged=estimation.watchdogs[name].diverged_at is not None,
+            diverged_at_s=estimation.watchdogs[name].diverged_at,
+            **_consistency(truth, estimate, estimation.watchdogs[name].innovations),
+            association=association_summary(
+                scans, estimation.pairings[name], estimation.associations[name])
+            if scans is not None and name in estimation.pairings else None)
+    return rows
 
 
 def perception_summary(scans: list[ScanRecord], detector: str) -> PerceptionSummary:
@@ -305,7 +325,24 @@ def _consistency(truth: Array, estimate: Array,
                        nis_in_bounds=nis_in_bounds)
 
 
-def fault_summaries(result: RunResult) -> list[FaultSummary]:
+class Trajectories(Protocol):
+    """What a run's or a replay's result has of its rows, for the summaries made of them."""
+
+    scenario: Scenario
+    times: Array
+    truth: Array
+    estimates: dict[str, Array]
+
+
+def relocalisation_summaries(relocalisations: list[Relocalisation],
+                             ) -> list[RelocalisationSummary]:
+    """Each relocalisation of the in-loop estimator: when lost, when set again, how far."""
+    return [RelocalisationSummary(r.lost_at, r.t, float(np.hypot(r.after[0] - r.before[0],
+                                                                 r.after[1] - r.before[1])))
+            for r in relocalisations]
+
+
+def fault_summaries(result: Trajectories) -> list[FaultSummary]:
     """Each of the scenario's faults, with each estimator's recovery time from it, seen before
     the next fault that begins after it has ended."""
     errors = {name: np.hypot(*(estimate[:, :2] - result.truth[:, :2]).T)

@@ -46,12 +46,15 @@ TOPICS: dict[str, tuple[str, str]] = {
     "/tf_static": ("tf2_msgs/msg/TFMessage", "base_link -> lidar_link, latched"),
     "/odom": ("nav_msgs/msg/Odometry", "the wheel odometry in odom, its covariance, and the speed "
               "the encoders measured, each control tick"),
-    "/joint_states": ("sensor_msgs/msg/JointState", "the wheel joints' angles and speeds as the "
-                      "encoders count them, each control tick"),
+    "/joint_states": ("sensor_msgs/msg/JointState", "the wheel joints' angles as the encoders "
+                      "count them, and their speeds, each control tick"),
     "/scan": ("sensor_msgs/msg/LaserScan", "the rays as measured (inf where nothing returned), "
-              "stamped with the scan's first ray"),
+              "stamped with the scan's first ray, logged when the estimators got it"),
     "/landmarks": ("visualization_msgs/msg/MarkerArray", "the landmark observations the "
                    "estimators got from each scan, as cylinders in base_link, ns their id"),
+    "/observations": ("sensor_msgs/msg/PointCloud2", "the same observations, exactly: per "
+                      "point x, y, z (float32, base_link, for display), id (int32, -1: named "
+                      "by none), range [m] and bearing [rad] (float64) from base_link"),
     "/map": ("nav_msgs/msg/OccupancyGrid", "the map the estimators weigh scans against (the "
              "world rasterised, or the ROS map it came from), latched"),
     "/plan": ("nav_msgs/msg/Path", "the first plan and each replan, in map"),
@@ -102,6 +105,25 @@ def write_bag(result: RunResult, target: Path) -> None:
 
 def _ns(t: float) -> int:
     return round(t * 1e9)
+
+
+def delivery_time(began: float, scan_time: float, latency: float, control_hz: float) -> float:
+    """The control tick [s] at which a scan begun at ``began`` reached the estimators, as the
+    lidar delivers it: the first tick at which its last ray is in (``scan_time`` after it
+    began) and at or after ``began + latency``."""
+    finished = math.ceil((began + scan_time - 1e-9) * control_hz)
+    due = math.ceil((began + latency - 1e-9) * control_hz)
+    return max(finished, due) * (1.0 / control_hz)
+
+
+CUSTOM_KEYS = ("testbed.scenario", "testbed.seed", "testbed.in_loop")
+
+
+def bag_facts(result: RunResult) -> dict[str, str]:
+    """What the bag's metadata (``custom_data``) says of the run it holds, for a replay: the
+    scenario's name, the seed and the estimator in the loop."""
+    return dict(zip(CUSTOM_KEYS, (result.scenario.name, str(result.seed),
+                                  result.summary.estimator_in_loop), strict=True))
 
 
 def _urdf_origins(urdf: Path) -> dict[str, tuple[float, float, float]]:
@@ -195,10 +217,15 @@ def _write(result: RunResult, folder: Path) -> None:
     odom = result.estimates.get(DEAD_RECKONING, np.zeros_like(body))  # none: odom is map
     odom_covariance = result.covariances.get(DEAD_RECKONING, np.zeros((len(times), 3, 3)))
     map_to_odom = _relative(body, odom)
-    rolled = np.cumsum(result.encoders, axis=0)  # [m] each wheel's distance from t_0
+    counts = [r.raw for r in result.readings.get("encoders", [])]
+    # [rad] each wheel joint's angle as its encoder counts it (the difference of two is what
+    # the estimators were given, times the radius)
+    counted = (np.array(counts, dtype=np.float64).reshape(-1, 2) if counts and all(
+        c is not None for c in counts) else np.cumsum(result.encoders, axis=0) / radii)
     steps = np.diff(np.concatenate([[0.0], times]))
     steps[0] = steps[1] if len(steps) > 1 else 1.0
     speeds = result.encoders / steps[:, None]  # [m/s] each wheel, over the tick before
+    turning = np.diff(counted, axis=0, prepend=counted[:1]) / steps[:, None]  # [rad/s]
     origins = _urdf_origins(result.scenario.robot.urdf)
     lidar_origin = origins.get(LIDAR, (0.0, 0.0, 0.0))
     truth_3d = result.truth_3d
@@ -227,7 +254,7 @@ def _write(result: RunResult, folder: Path) -> None:
         for k, tick in enumerate(times):
             t, ns = float(tick), _ns(float(tick))
             yield ns, "/clock", m["rosgraph_msgs/msg/Clock"](clock=stamp(t))
-            angles = rolled[k] / radii
+            angles = counted[k]
             frames = [transform(t, "odom", "base_link", odom[k, 0], odom[k, 1], 0.0,
                                 yaw(odom[k, 2])),
                       transform(t, "map", "odom", map_to_odom[k, 0], map_to_odom[k, 1], 0.0,
@@ -250,7 +277,7 @@ def _write(result: RunResult, folder: Path) -> None:
             yield ns, "/joint_states", m["sensor_msgs/msg/JointState"](
                 header=header(t, ""), name=[LEFT_WHEEL, RIGHT_WHEEL],
                 position=np.asarray(angles, dtype=np.float64),
-                velocity=np.asarray(speeds[k] / radii, dtype=np.float64), effort=np.zeros(0))
+                velocity=np.asarray(turning[k], dtype=np.float64), effort=np.zeros(0))
             yield ns, "/cmd_vel", twist(*result.wheel_commands[k])
             for name, estimate in result.estimates.items():
                 yield ns, f"/estimates/{name}", m["geometry_msgs/msg/PoseWithCovarianceStamped"](
@@ -262,15 +289,20 @@ def _write(result: RunResult, folder: Path) -> None:
                 header=header(t, "map"), pose=pose(*result.truth[k]))
 
     def scans() -> Iterator[tuple[int, str, Any]]:
-        scan_time = result.scenario.lidar.scan_time
+        lidar, hz = result.scenario.lidar, result.scenario.rates.control_hz
         for reading in result.readings.get("lidar", []):
-            for topic, message in _lidar_messages(reading, scan_time, m, header, pose, vector):
-                yield _ns(reading.t), topic, message
+            delivered = _ns(delivery_time(reading.t, lidar.scan_time, lidar.latency, hz))
+            for topic, message in _lidar_messages(reading, lidar.scan_time, m, header, pose,
+                                                  vector):
+                yield delivered, topic, message
 
     # each source comes in time order, and merging them keeps it: a long run's messages are
     # made and written one at a time, never held all at once
     merged = heapq.merge(once(), plans(), ticks(), scans(), key=lambda item: item[0])
-    with Writer(folder, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP) as writer:
+    writer = Writer(folder, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
+    for key, value in bag_facts(result).items():
+        writer.set_custom_data(key, value)
+    with writer:
         connections: dict[str, Any] = {}
         for ns, topic, message in merged:
             if topic not in connections:
@@ -308,6 +340,31 @@ def _lidar_messages(reading: Any, scan_time: float, m: dict[str, Any], header: A
                                0, pose(r * math.cos(bearing), r * math.sin(bearing), 0.0),
                                vector(0.05, 0.05, 0.2)))
     yield "/landmarks", m["visualization_msgs/msg/MarkerArray"](markers=markers)
+    yield "/observations", _observation_cloud(m, header(reading.t, "base_link"), observations)
+
+
+POINT_DATATYPES = {"<i4": 5, "<f4": 7, "<f8": 8}  # sensor_msgs/PointField's datatype constants
+OBSERVATION_FIELDS = (("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("id", "<i4"), ("range", "<f8"),
+                      ("bearing", "<f8"))  # one /observations point, packed in this order
+OBSERVATION_POINT = np.dtype(list(OBSERVATION_FIELDS))
+
+
+def _observation_cloud(m: dict[str, Any], head: Any, observations: Any) -> Any:
+    """A scan's observations as a sensor_msgs/PointCloud2 of :data:`OBSERVATION_POINT`."""
+    points = np.zeros(len(observations.ids), dtype=OBSERVATION_POINT)
+    points["range"], points["bearing"] = observations.ranges, observations.bearings
+    points["x"] = observations.ranges * np.cos(observations.bearings)
+    points["y"] = observations.ranges * np.sin(observations.bearings)
+    points["id"] = observations.ids
+    fields, offset = [], 0
+    for name, kind in OBSERVATION_FIELDS:
+        fields.append(m["sensor_msgs/msg/PointField"](name=name, offset=offset,
+                                                      datatype=POINT_DATATYPES[kind], count=1))
+        offset += np.dtype(kind).itemsize
+    return m["sensor_msgs/msg/PointCloud2"](
+        header=head, height=1, width=len(points), fields=fields, is_bigendian=False,
+        point_step=OBSERVATION_POINT.itemsize, row_step=OBSERVATION_POINT.itemsize * len(points),
+        data=np.frombuffer(points.tobytes(), dtype=np.uint8), is_dense=True)
 
 
 def _marker(m: dict[str, Any], head: Any, ns: str, ident: int, action: int, where: Any,

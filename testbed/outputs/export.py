@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 
 from testbed.core.files import file_kind
 from testbed.core.geometry import quaternion_from_yaw
+from testbed.loop.replay import ReplayResult
 from testbed.loop.trace import RunResult
 from testbed.models import wrap_angle
 
@@ -130,9 +131,10 @@ def write_steps_csv(target: Path, times: NDArray[np.float64], truth: NDArray[np.
         np.savetxt(handle, table, delimiter=",", fmt="%.9g")
 
 
-def write_trajectories(result: RunResult, tum_dir: Path | None = None,
+def write_trajectories(result: RunResult | ReplayResult, tum_dir: Path | None = None,
                        csv_path: Path | None = None) -> None:
-    """A run's TUM files (``truth.tum``, one ``NAME.tum`` per estimator) and per-step CSV."""
+    """A run's (or a replay's) TUM files (``truth.tum``, one ``NAME.tum`` per estimator) and
+    per-step CSV."""
     if tum_dir is not None:
         write_tum(tum_dir / "truth.tum", result.times, result.truth)
         for name, estimate in result.estimates.items():

@@ -53,9 +53,10 @@ from testbed.core.geometry import quaternion_from_yaw
 from testbed.core.network import RERUN_VIEWER_PORT, rerun_viewer_url
 from testbed.evaluation.coverage import Coverage
 from testbed.evaluation.metrics import nees, pose_errors
-from testbed.evaluation.summary import RunSummary
+from testbed.evaluation.summary import ReplaySummary, RunSummary
 from testbed.loop.estimation import Cloud, DiagnosticSeries, Pairing
 from testbed.loop.navigation import PlanRecord
+from testbed.loop.replay import ReplayResult
 from testbed.loop.run import ClosedLoop
 from testbed.loop.trace import RunResult, estimator_colours
 from testbed.outputs.export import atomic_path, temporary_beside
@@ -266,10 +267,10 @@ class Rows:
 
 
 def log_start(rec: rr.RecordingStream, scenario: Scenario, cspace: ConfigurationSpace | None,
-              colours: dict[str, palette.Colour]) -> Any:
+              colours: dict[str, palette.Colour], route: bool = True) -> Any:
     """What is known before the first tick: the world, the robot's model, the goal, the
-    planner's footprint, a fixed route, and each estimator's series style; returns the
-    robot's wheel joints (:func:`log_robot_urdf`)."""
+    planner's footprint, a fixed route (with ``route``), and each estimator's series style;
+    returns the robot's wheel joints (:func:`log_robot_urdf`)."""
     log_world(rec, scenario.world, map_resolution=scenario.estimators.map_resolution)
     joints = log_robot_urdf(rec, scenario.robot.urdf)
     rec.log("world/goal", rr.Points3D(np.array([[*scenario.goal, FLOOR_Z]]),
@@ -279,7 +280,7 @@ def log_start(rec: rr.RecordingStream, scenario: Scenario, cspace: Configuration
         rec.log("world/plan/footprint", rr.LineStrips3D(
             [_flat(o, FLOOR_Z) for o in inflated_outlines(cspace)],
             colors=[palette.FOOTPRINT_RGBA], radii=0.0015), static=True)
-    else:
+    elif route:
         rec.log("world/route", rr.LineStrips3D(
             [_flat(np.array([scenario.start[:2], *scenario.route]), FLOOR_Z)],
             colors=[palette.ROUTE], radii=0.003), static=True)
@@ -338,7 +339,7 @@ def fault_steps(fault: Fault) -> tuple[np.ndarray, np.ndarray]:
             np.array([0.0, 1.0, 1.0, 0.0]))
 
 
-def log_faults(rec: rr.RecordingStream, result: RunResult) -> None:
+def log_faults(rec: rr.RecordingStream, result: RunResult | ReplayResult) -> None:
     """The faults in the world, once the run is whole (static, like the paths): where each
     struck (a labelled point at the true pose) and the true path while it lasted; each
     kidnap's jump; each relocalisation of the in-loop estimate, with a log line on the
@@ -356,7 +357,7 @@ def log_faults(rec: rr.RecordingStream, result: RunResult) -> None:
         if len(during) > 1:
             rec.log(f"world/faults/{name}/path", rr.LineStrips3D(
                 [_flat(during, PATH_Z)], colors=[palette.FAULT], radii=0.007), static=True)
-    for kidnap in result.kidnaps:
+    for kidnap in result.kidnaps if isinstance(result, RunResult) else ():  # a bag has none
         start = np.array([kidnap.before[0], kidnap.before[1], PATH_Z])
         rec.log("world/faults/kidnap_jump", rr.Arrows3D(
             origins=[start], vectors=[[kidnap.after[0] - kidnap.before[0],
@@ -462,6 +463,11 @@ def detection_marks(record: ScanRecord, pairing: Pairing | None,
     truth = obs.true_ids
     named = pairing.ids if pairing is not None and len(pairing.ids) == len(obs) else obs.ids
     colours, labels = [], []
+    if not record.truth_known:  # a replayed bag's: marked only by how it was paired
+        for given in named.tolist():
+            colours.append(palette.UNPAIRED if given < 0 else palette.OBSERVATION)
+            labels.append("unpaired" if given < 0 else f"as L{given}")
+        return colours, labels
     for true, given in zip(truth.tolist(), named.tolist(), strict=True):
         if true < 0:
             colours.append(palette.FALSE_RETURN)
@@ -529,8 +535,9 @@ def log_diagnostics(rec: rr.RecordingStream,
                 sent[(name, key)] = len(series.values)
 
 
-def log_end(rec: rr.RecordingStream, result: RunResult) -> None:
-    """What only the whole run gives: the paths as static lines, and the summary."""
+def log_end(rec: rr.RecordingStream, result: RunResult | ReplayResult) -> None:
+    """What only the whole run (or replay) gives: the paths as static lines, and the
+    summary."""
     rec.log("world/truth/path", rr.LineStrips3D([_flat(result.truth, PATH_Z)],
                                                 colors=[palette.TRUTH], radii=0.004),
             static=True)
@@ -539,8 +546,9 @@ def log_end(rec: rr.RecordingStream, result: RunResult) -> None:
                                                        colors=[result.colours[name]],
                                                        radii=0.003), static=True)
     log_faults(rec, result)
-    rec.log("summary", rr.TextDocument(summary_markdown(result.summary),
-                                       media_type=rr.MediaType.MARKDOWN), static=True)
+    text = (summary_markdown(result.summary) if isinstance(result, RunResult)
+            else replay_markdown(result.summary))
+    rec.log("summary", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
 
 
 CHUNK_TICKS = 250  # ticks a streaming recording sends together (5 s of sim time at 50 Hz): each
@@ -685,8 +693,55 @@ def summary_markdown(summary: RunSummary) -> str:
              f"goal reached: {summary.goal_reached}, collisions: {summary.collisions}, "
              f"in the loop: {summary.estimator_in_loop}, calibration: {summary.calibration}",
              "",
-             robot_line(summary), "",
-             "| estimator | rmse x [m] | rmse y [m] | rmse theta [rad] | rmse pos [m] "
+             robot_line(summary), "", *_estimator_rows(summary)]
+    lines += ["", *(f"- {line}" for line in watchdog_lines(summary))]
+    return "\n".join(lines)
+
+
+def write_replay_recording(target: Path, result: ReplayResult) -> None:
+    """Write a replay's recording (``testbed replay --record``): the world, the true pose and
+    each estimate with its covariance, errors and NEES, the encoders, the scans placed from
+    the true pose, the diagnostics, the paths and the results; the layout of a run's."""
+    scenario = result.scenario
+    layout = blueprint(scenario.world, diagnostic_keys(result), bool(scenario.faults),
+                       robot=urdf_name(scenario.robot.urdf))
+
+    def fill(rec: rr.RecordingStream) -> None:
+        joints = log_start(rec, scenario, None, result.colours, route=False)  # none drove
+        t, truth = result.times, result.truth
+        truth_3d = np.column_stack([truth[:, :2], np.full(len(t), result.base_height),
+                                    quaternion_from_yaw(truth[:, 2])])
+        unknown = np.full((len(t), 2), np.nan)  # no bag holds the controller's target
+        encoders = result.encoders
+        steps = np.diff(t, prepend=t[:1] - (t[1] - t[0] if len(t) > 1 else 1.0))
+        log_rows(rec, Rows(t, truth, truth_3d, result.estimates, result.covariances, unknown,
+                           unknown, encoders / steps[:, None], encoders), result.colours)
+        counted = [r.raw for r in result.readings.get("encoders", [])]
+        if counted:
+            log_wheel_joints(rec, joints, t, np.array(counted, dtype=float).reshape(-1, 2))
+        in_loop = result.pairings.get(result.summary.estimator_in_loop)
+        log_scans(rec, result.scans, in_loop)
+        log_diagnostics(rec, result.diagnostics, result.colours, {})
+        log_end(rec, result)
+
+    _write(target, f"replay-{scenario.name}-seed{result.seed}", layout, fill)
+
+
+def replay_markdown(summary: ReplaySummary) -> str:
+    """A replay's summary as a Markdown table, for the recording's text panel."""
+    lines = [f"# Replay of {summary.source}", "",
+             f"Through scenario {summary.scenario} (world {summary.world}, seed "
+             f"{summary.seed}): {summary.sim_s:.2f} s recorded, {summary.distance_m:.2f} m "
+             f"driven, truth from {summary.truth}, watched as in the loop: "
+             f"{summary.estimator_in_loop}, calibration: {summary.calibration}", "",
+             *_estimator_rows(summary), "",
+             *(f"- {line}" for line in watchdog_lines(summary))]
+    return "\n".join(lines)
+
+
+def _estimator_rows(summary: RunSummary | ReplaySummary) -> list[str]:
+    """The estimators' Markdown table of a run's or a replay's summary."""
+    lines = ["| estimator | rmse x [m] | rmse y [m] | rmse theta [rad] | rmse pos [m] "
              "| final error [m] | NEES | diagnostics (mean) |",
              "|---|---|---|---|---|---|---|---|"]
     for name, e in summary.estimators.items():
@@ -694,11 +749,10 @@ def summary_markdown(summary: RunSummary) -> str:
         lines.append(f"| {name} | {e.rmse_x:.4f} | {e.rmse_y:.4f} | {e.rmse_theta:.4f} | "
                      f"{e.rmse_pos:.4f} | {e.final_error_m:.4f} | {e.nees_mean:.2f} | "
                      f"{reported or '-'} |")
-    lines += ["", *(f"- {line}" for line in watchdog_lines(summary))]
-    return "\n".join(lines)
+    return lines
 
 
-def diagnostic_keys(result: RunResult) -> dict[str, list[str]]:
+def diagnostic_keys(result: RunResult | ReplayResult) -> dict[str, list[str]]:
     """Each diagnostic key the run's estimators reported, with the estimators that did."""
     keys: dict[str, list[str]] = {}
     for name, reported in result.diagnostics.items():

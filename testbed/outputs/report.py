@@ -5,7 +5,12 @@ from __future__ import annotations
 import textwrap
 from collections.abc import Iterable
 
-from testbed.evaluation.summary import RunSummary, SweepSummary
+from testbed.evaluation.summary import (
+    EstimatorSummary,
+    ReplaySummary,
+    RunSummary,
+    SweepSummary,
+)
 
 TABLE_COLUMNS = (("mae_x", "mae x"), ("mae_y", "mae y"), ("mae_theta", "mae th"),
                  ("rmse_pos", "rmse pos"), ("cpu_s", "cpu s"))
@@ -61,7 +66,7 @@ def robot_line(summary: RunSummary) -> str:
             f"{pct(a.tyre_stiffness_r, n.tyre_stiffness_r)}")
 
 
-def watchdog_lines(summary: RunSummary) -> list[str]:
+def watchdog_lines(summary: RunSummary | ReplaySummary) -> list[str]:
     """Which estimators the watchdog judged diverged (and when), each relocalisation of the
     in-loop one, and each fault with every estimator's recovery time; one line each."""
     diverged = [f"{name} at {e.diverged_at_s:.1f} s" for name, e in summary.estimators.items()
@@ -105,18 +110,26 @@ def summary_table(summary: RunSummary, reference: dict[str, dict[str, float]] | 
                         summary.path_curvature),
         "",
     ]
-    reference = {name: row for name, row in (reference or {}).items()
-                 if name in summary.estimators}
+    return "\n".join(_wrapped(head) + estimator_lines(summary, reference, reference_source))
+
+
+def estimator_lines(summary: RunSummary | ReplaySummary,
+                    reference: dict[str, dict[str, float]] | None = None,
+                    reference_source: str = "") -> list[str]:
+    """The estimators' table (:func:`summary_table`), their consistency, the published
+    numbers beside them, and the notes: the watchdog's, and each one's diagnostics."""
+    estimators: dict[str, EstimatorSummary] = summary.estimators
+    reference = {name: row for name, row in (reference or {}).items() if name in estimators}
     titles = ["estimator", *(t for _, t in TABLE_COLUMNS), *(t for _, t in EXTRA_COLUMNS),
               "used", "gated"]
     rows: list[tuple[str, ...]] = [tuple(titles)]
-    for name, e in summary.estimators.items():
+    for name, e in estimators.items():
         rows.append((name, *(f"{getattr(e, k):.4f}" for k, _ in TABLE_COLUMNS),
                      *(f"{getattr(e, k):.4f}" if k == "final_error_m" else f"{getattr(e, k):.2f}"
                        for k, _ in EXTRA_COLUMNS), str(e.updates), str(e.rejected)))
     consistency = ["", *_consistency_table(
         (name, e.rpe_trans_m, e.rpe_rot_rad, e.nis_mean, e.nis_in_bounds)
-        for name, e in summary.estimators.items())]
+        for name, e in estimators.items())]
     published: list[str] = []
     if reference:  # the paper's numbers in a table of their own, beside ours in layout
         source = reference_source or "published"
@@ -134,11 +147,27 @@ def summary_table(summary: RunSummary, reference: dict[str, dict[str, float]] | 
     notes += ["", *watchdog_lines(summary)]
     diagnostics = _diagnostic_lines({
         name: {key: f"{d.mean:.4g} (last {d.final:.4g})" for key, d in e.diagnostics.items()}
-        for name, e in summary.estimators.items()})
+        for name, e in estimators.items()})
     if diagnostics:
         notes += ["", "diagnostics, mean over the updates (last value):", *diagnostics]
-    return "\n".join(_wrapped(head) + _table(rows) + consistency + published
-                     + _wrapped(notes))
+    return _table(rows) + consistency + published + _wrapped(notes)
+
+
+def replay_table(summary: ReplaySummary) -> str:
+    """A replay's headline numbers, then the estimators' table as a run's."""
+    lidar = summary.lidar
+    head = [
+        f"replay of {summary.source} through scenario {summary.scenario} (world "
+        f"{summary.world}, seed {summary.seed}): {summary.sim_s:.2f} s recorded, replayed in "
+        f"{summary.wall_s:.2f} s, {summary.distance_m:.2f} m driven (truth: {summary.truth})",
+        f"watched and relocalised as in the loop: {summary.estimator_in_loop}"
+        + ("" if summary.calibration == UNCALIBRATED else
+           f" (calibration: {summary.calibration})"),
+        f"lidar: {lidar.scans} scans, {lidar.observations} landmark observations, "
+        f"longest stretch without one {lidar.longest_blind_s:.1f} s",
+        "",
+    ]
+    return "\n".join(_wrapped(head) + estimator_lines(summary))
 
 
 def _consistency_table(rows: Iterable[tuple[str, float | None, float | None, float | None,

@@ -24,6 +24,16 @@ from testbed.sim.faults import frozen_wheels
 from testbed.sim.robot import Robot
 
 
+def counted_angles(angles: NDArray[np.float64], ticks_per_rev: float) -> tuple[float, float]:
+    """The two wheel joints' ``angles`` [rad] as encoders of ``ticks_per_rev`` counts a
+    revolution count them: down to a whole count (0: not quantised)."""
+    left, right = np.asarray(angles, dtype=float).tolist()
+    if ticks_per_rev:
+        step = 2.0 * math.pi / ticks_per_rev
+        return math.floor(left / step) * step, math.floor(right / step) * step
+    return left, right
+
+
 class WheelEncoders:
     """The two wheel encoders of one robot, read every control tick."""
 
@@ -39,7 +49,8 @@ class WheelEncoders:
         nominal = robot.nominal.wheel_radius
         left, right = radii if radii is not None else (nominal, nominal)
         self.radii = (float(left), float(right))  # [m]
-        self._last = self.angles()
+        self._counted = self.angles()  # [rad] what each encoder's count stands at, as an angle
+        self._slipped = (0.0, 0.0)  # [rad] how far each joint turned while its encoder froze
 
     @property
     def noise(self) -> dict[str, NDArray[np.float64]]:
@@ -48,24 +59,30 @@ class WheelEncoders:
 
     def angles(self) -> tuple[float, float]:
         """The two wheel angles [rad] as the encoders count them."""
-        left, right = self.robot.wheel_angles().tolist()
-        if self.ticks_per_rev:
-            step = 2.0 * math.pi / self.ticks_per_rev
-            return math.floor(left / step) * step, math.floor(right / step) * step
-        return left, right
+        return counted_angles(self.robot.wheel_angles(), self.ticks_per_rev)
 
     def distances(self, frozen: tuple[bool, bool] = (False, False)) -> NDArray[np.float64]:
         """``[ds_l, ds_r]``: distance [m] rolled by each wheel since the last read (none for
-        a ``frozen`` encoder)."""
+        a ``frozen`` encoder), the difference of its counts: the joint's angle less what it
+        turned while its encoder was frozen."""
         angles = self.angles()
-        (left, right), (last_l, last_r), (radius_l, radius_r) = angles, self._last, self.radii
-        self._last = angles
-        return np.array([0.0 if frozen[0] else (left - last_l) * radius_l,
-                         0.0 if frozen[1] else (right - last_r) * radius_r])
+        counted = []
+        for wheel in (0, 1):
+            if frozen[wheel]:  # the count stands; the joint's turning is not counted
+                counted.append(self._counted[wheel])
+            else:  # exactly the joint's angle, unless the encoder ever froze
+                counted.append(angles[wheel] - self._slipped[wheel])
+        self._slipped = (angles[0] - counted[0], angles[1] - counted[1])
+        (left, right), (last_l, last_r) = counted, self._counted
+        self._counted = (counted[0], counted[1])
+        return np.array([(left - last_l) * self.radii[0], (right - last_r) * self.radii[1]])
 
     def read(self, t: float) -> Reading:
+        """The distances since the last read, and (``raw``) the counts as angles [rad]:
+        what a ROS driver publishes as the wheel joints' positions."""
         frozen = frozen_wheels(self.faults, t) if self.faults else (False, False)
-        return Reading(self.name, t, odometry=self.distances(frozen))
+        ds = self.distances(frozen)
+        return Reading(self.name, t, odometry=ds, raw=np.array(self._counted))
 
 
 def encoders(setup: SensorSetup) -> WheelEncoders:

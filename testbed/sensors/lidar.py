@@ -50,6 +50,7 @@ from testbed.models import (
 )
 from testbed.sensors import detection
 from testbed.sensors.base import Reading, SensorSetup
+from testbed.sensors.encoders import counted_angles
 from testbed.sim import faults as fault_effects
 from testbed.sim.physics import pybullet
 from testbed.sim.robot import RAYS_SKIP_ROBOT, Robot
@@ -206,9 +207,7 @@ class Lidar:
                 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Range and bearing of points seen at ``distance`` and ``bearing`` from the lidar,
         from the base origin, through the lidar's nominal mount."""
-        ox, oy, _ = self.robot.nominal.lidar_offset
-        cx, cy = ox + distance * np.cos(bearing), oy + distance * np.sin(bearing)
-        return np.hypot(cx, cy), np.arctan2(cy, cx)
+        return lidar_to_base(self.robot.nominal.lidar_offset, distance, bearing)
 
     def oracle(self, scan: Scan) -> Observations:
         """The oracle's observations: the rays grouped by the pole each hit, which names it."""
@@ -250,6 +249,36 @@ class Lidar:
         return self.scene.landmark_ids[indices].astype(np.int64)
 
 
+def lidar_to_base(offset: tuple[float, float, float], distance: NDArray[np.float64],
+                  bearing: NDArray[np.float64]) -> tuple[NDArray[np.float64],
+                                                         NDArray[np.float64]]:
+    """Range and bearing from the base origin of points seen at ``distance`` [m] and
+    ``bearing`` [rad] from a lidar mounted at ``offset`` (x, y, z [m]) in the base frame."""
+    ox, oy, _ = offset
+    cx, cy = ox + distance * np.cos(bearing), oy + distance * np.sin(bearing)
+    return np.hypot(cx, cy), np.arctan2(cy, cx)
+
+
+def scan_ray_poses(ray_times: NDArray[np.float64], times: NDArray[np.float64],
+                   wheels: NDArray[np.float64], odometry: tuple[float, float, float],
+                   mount: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The lidar's pose (n, 3) at each ray, taken at ``ray_times`` [s], in the base frame at
+    the scan's start: dead reckoning from the wheel joints' angles ``wheels`` (k, 2) [rad] at
+    ``times`` (k,) [s] with the left and right radii and wheel base ``odometry`` [m] the
+    software knows, interpolated between them, and the lidar's ``mount`` (x, y, yaw)."""
+    left, right, wheel_base = odometry
+    rolled = np.diff(wheels, axis=0) * np.array([left, right])
+    base = np.zeros((len(wheels), 3))
+    for i, u in enumerate(rolled):
+        base[i + 1] = motion(base[i], u, wheel_base)
+    yaw = np.unwrap(base[:, 2])
+    bx, by, byaw = (np.interp(ray_times, times, base[:, 0]),
+                    np.interp(ray_times, times, base[:, 1]), np.interp(ray_times, times, yaw))
+    c, s = np.cos(byaw), np.sin(byaw)
+    return np.column_stack([bx + c * mount[0] - s * mount[1],
+                            by + s * mount[0] + c * mount[1], byaw + mount[2]])
+
+
 def detection_settings(config: LidarConfig,
                        radii: NDArray[np.float64]) -> detection.DetectorConfig:
     """The scan detector's settings for a lidar: the scenario's ``[lidar.pole_detector]``,
@@ -277,6 +306,7 @@ class ScanRecord:
     # returns; None: none are
     faults: tuple[str, ...] = ()  # the lidar faults in force for this scan
     in_view: NDArray[np.int64] | None = None  # the ids of the poles wholly in view (truth)
+    truth_known: bool = True  # whether the observations' truth is known (not a replayed bag's)
 
 
 class LidarSensor:
@@ -297,15 +327,18 @@ class LidarSensor:
                  bias: tuple[float, float] = (0.0, 0.0), faults: tuple[Fault, ...] = (),
                  fault_rng: np.random.Generator | None = None,
                  scan_interval_s: float = 0.2,
-                 odometry: tuple[float, float, float] | None = None) -> None:
+                 odometry: tuple[float, float, float] | None = None,
+                 ticks_per_rev: float = 0.0) -> None:
         """``odometry``: the left and right wheel radii and the wheel base [m] the robot's
         software knows, with which the scan's rays are placed by what the wheel encoders
-        counted while it was under way (default: the drawing's)."""
+        (of ``ticks_per_rev`` counts a revolution) counted while it was under way (default:
+        the drawing's)."""
         self.lidar = lidar
         nominal = lidar.robot.nominal
         self.odometry = odometry if odometry is not None else (
             nominal.wheel_radius, nominal.wheel_radius, nominal.wheel_base)
         self.scan_interval_s = scan_interval_s  # [s] from one scan's start to the next's
+        self.ticks_per_rev = ticks_per_rev
         self.faults = tuple(f for f in faults
                             if f.kind in ("lidar_blackout", "spurious_landmarks", "lidar_bias"))
         self.fault_rng = fault_rng if fault_rng is not None else np.random.default_rng(0)
@@ -333,7 +366,9 @@ class LidarSensor:
         self._ticks += 1
         if self._poses or starts:
             origin, heading = self.lidar.pose()
-            wheels = self.lidar.robot.wheel_angles() if config.scan_time > 0 else np.zeros(2)
+            wheels = (np.array(counted_angles(self.lidar.robot.wheel_angles(),
+                                              self.ticks_per_rev))
+                      if config.scan_time > 0 else np.zeros(2))
             if self._poses:  # a scan under way: one more pose, and the end if it is time
                 self._poses.append((t, origin, heading, wheels))
                 if t >= self._poses[0][0] + config.scan_time - 1e-9:
@@ -390,31 +425,24 @@ class LidarSensor:
         """The lidar's pose at each ray in the base frame at the scan's start, from the
         wheel angles the encoders counted at each tick of the scan (dead reckoning with the
         radii and wheel base the software knows), interpolated between the ticks."""
-        left, right, wheel_base = self.odometry
-        wheels = np.array([s[3] for s in self._poses])
-        rolled = np.diff(wheels, axis=0) * np.array([left, right])
-        base = np.zeros((len(wheels), 3))
-        for i, u in enumerate(rolled):
-            base[i + 1] = motion(base[i], u, wheel_base)
-        yaw = np.unwrap(base[:, 2])
-        bx, by, byaw = (np.interp(ray_times, times, base[:, 0]),
-                        np.interp(ray_times, times, base[:, 1]), np.interp(ray_times, times, yaw))
-        c, s = np.cos(byaw), np.sin(byaw)
-        return np.column_stack([bx + c * mount[0] - s * mount[1],
-                                by + s * mount[0] + c * mount[1], byaw + mount[2]])
+        return scan_ray_poses(ray_times, times, np.array([s[3] for s in self._poses]),
+                              self.odometry, mount)
 
     def _laser_scan(self, began: float, scan: Scan, poses: NDArray[np.float64],
                     faults: tuple[str, ...]) -> LaserScan:
         """The scan as the robot's software receives it: ranges, angles and which rays
         returned, each ray's pose from the encoders, with the ``lidar_bias`` fault's offsets
-        in force (a blackout's blank scan is already blank). The calibration's bias is the
-        pole observations' and is not taken off the rays."""
+        in force (a blackout's blank scan is already blank). The ranges of the rays that
+        returned are single precision, as a lidar's driver gives them (a ROS LaserScan's
+        float32), so that the scan a bag holds is the scan the estimators weighed. The
+        calibration's bias is the pole observations' and is not taken off the rays."""
         ranges, angles = scan.ranges, scan.angles
         range_bias, bearing_bias = (fault_effects.lidar_bias(self.faults, began)
                                     if "lidar_bias" in faults else (0.0, 0.0))
         if range_bias:
             ranges = np.where(scan.hit, np.clip(ranges + range_bias, 0.0,
                                                 self.lidar.config.max_range), ranges)
+        ranges = np.where(scan.hit, ranges.astype(np.float32).astype(np.float64), ranges)
         if bearing_bias:
             angles = angles + bearing_bias
         return LaserScan(began, angles, ranges, scan.hit, self.lidar.config.max_range, poses)
@@ -465,7 +493,8 @@ def lidar(setup: SensorSetup) -> LidarSensor:
                        lidar_noise(scenario), stream(setup.seed, "sensors"),
                        (config.range_bias, config.bearing_bias), scenario.faults,
                        stream(setup.seed, "faults"), 1.0 / scenario.rates.lidar_hz,
-                       (left, right, config.kinematics.base(nominal.wheel_base)))
+                       (left, right, config.kinematics.base(nominal.wheel_base)),
+                       scenario.robot.encoder_ticks_per_rev)
 
 
 def lidar_noise(scenario: Scenario) -> NDArray[np.float64]:
