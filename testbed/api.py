@@ -117,6 +117,8 @@ def replayed_with(bag: Path, scenario: ScenarioSource | None = None,
         raise TestbedError("replay: reading ROS 2 bags needs the rosbags package: "
                            "pip install 'testbed[ros]'")
     check_bag_source(bag)
+    if isinstance(scenario, Scenario) and seed is not None:  # nothing to ask the bag
+        return scenario, seed
     facts = read_bag_facts(bag)
     if scenario is None:
         if facts.scenario is None:

@@ -56,7 +56,12 @@ class Arrival:
     @property
     def odometry(self) -> bool:
         """Whether the encoders read at this arrival (a row of the replay's trace)."""
-        return any(r.odometry is not None for r in self.readings)
+        return has_odometry(self.readings)
+
+
+def has_odometry(readings: Iterable[Reading]) -> bool:
+    """Whether any of ``readings`` is the encoders' (wheel distances for the predict)."""
+    return any(r.odometry is not None for r in readings)
 
 
 @dataclass

@@ -211,17 +211,15 @@ def _write(result: RunResult, folder: Path) -> None:
 
     times = result.times
     nominal = result.summary.robot.nominal
-    radii = np.array([nominal.wheel_radius_l_m, nominal.wheel_radius_r_m])
     wheel_base = nominal.wheel_base_m
     body = result.estimates[result.summary.estimator_in_loop]
     odom = result.estimates.get(DEAD_RECKONING, np.zeros_like(body))  # none: odom is map
     odom_covariance = result.covariances.get(DEAD_RECKONING, np.zeros((len(times), 3, 3)))
     map_to_odom = _relative(body, odom)
-    counts = [r.raw for r in result.readings.get("encoders", [])]
     # [rad] each wheel joint's angle as its encoder counts it (the difference of two is what
     # the estimators were given, times the radius)
-    counted = (np.array(counts, dtype=np.float64).reshape(-1, 2) if counts and all(
-        c is not None for c in counts) else np.cumsum(result.encoders, axis=0) / radii)
+    counted = np.array([r.raw for r in result.readings.get("encoders", [])],
+                       dtype=np.float64).reshape(-1, 2)
     steps = np.diff(np.concatenate([[0.0], times]))
     steps[0] = steps[1] if len(steps) > 1 else 1.0
     speeds = result.encoders / steps[:, None]  # [m/s] each wheel, over the tick before

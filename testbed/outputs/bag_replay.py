@@ -34,13 +34,11 @@ from numpy.typing import NDArray
 from testbed.config.types import Scenario
 from testbed.core.errors import TestbedError, printable
 from testbed.core.files import MEGABYTE, file_kind
-from testbed.loop.replay import Arrival
+from testbed.loop.replay import Arrival, has_odometry
 from testbed.models import (
     RANGE_BEARING,
     UNIDENTIFIED,
     LaserScan,
-    Measurement,
-    range_bearing_residual,
     wrap_angle,
 )
 from testbed.outputs.bag import POINT_DATATYPES
@@ -51,6 +49,7 @@ from testbed.sensors.lidar import (
     Scan,
     ScanRecord,
     detection_settings,
+    landmark_measurement,
     lidar_noise,
     lidar_to_base,
     scan_ray_poses,
@@ -188,9 +187,12 @@ class BagStream:
         self.detector = detection_settings(
             scenario.lidar, np.array([m.radius for m in scenario.world.landmarks], dtype=float))
         self.noise = {RANGE_BEARING.name: self.R}
+        lidar = scenario.lidar
+        self.angles = np.linspace(-lidar.fov / 2, lidar.fov / 2, lidar.rays)  # as a run's
         with _OpenBag(folder) as reader:
             self.kinds = self._check_topics(reader)
             self.truth_times, self.truth = self._read(reader, self._truth_of)
+        self._truth_heading = np.unwrap(self.truth[:, 2])  # for placing the scans' rays
         self.named = topics.observations in self.kinds  # observations as the run named them
         if not self.named and scenario.lidar.detector == "oracle":
             why = ("--detect asks" if topics.detect else
@@ -288,7 +290,7 @@ class BagStream:
                     if logged is not None and log_ns < logged:
                         raise _MessageError(topic, f"the bag's log time goes back at {log_ns} ns")
                     if logged is not None and (log_ns != logged or (
-                            topic == self.topics.encoders and _has_odometry(group))):
+                            topic == self.topics.encoders and has_odometry(group))):
                         if group:
                             yield Arrival(self._tick(logged * 1e-9), _ordered(group))
                         group = []
@@ -428,7 +430,7 @@ class BagStream:
         returned = (np.isfinite(ranges) & (ranges >= message.range_min)
                     & (ranges <= message.range_max))
         ranges = np.where(returned, ranges, range_max)
-        ours = np.linspace(-lidar.fov / 2, lidar.fov / 2, lidar.rays)
+        ours = self.angles
         if n == lidar.rays and abs(message.angle_min - ours[0]) < 1e-6 and abs(
                 message.angle_max - ours[-1]) < 1e-6:
             angles = ours  # the scenario's lidar: its angles as the run has them
@@ -498,11 +500,7 @@ class BagStream:
     def _lidar(self, scan: LaserScan, observed: Observations) -> Reading:
         """The lidar's reading of a scan: its observations as a range-bearing measurement of
         the landmarks they name, less the bias a calibration measured, as a run makes it."""
-        z = range_bearing_residual(np.column_stack([observed.ranges, observed.bearings]),
-                                   self.bias)
-        at = np.array([self.positions.get(int(i), (np.nan, np.nan))
-                       for i in observed.ids]).reshape(-1, 2)
-        measurement = Measurement(RANGE_BEARING, z, at, self.R, observed.ids, scan.t)
+        measurement = landmark_measurement(observed, self.positions, self.bias, self.R, scan.t)
         return Reading("lidar", scan.t, measurement=measurement,
                        raw=ScanRecord(scan.t, self._world_scan(scan), observed,
                                       truth_known=False), scan=scan)
@@ -513,7 +511,7 @@ class BagStream:
         n = len(scan.angles)
         truth = np.array([np.interp(scan.t, self.truth_times, self.truth[:, i])
                           for i in range(2)])
-        heading = float(np.interp(scan.t, self.truth_times, np.unwrap(self.truth[:, 2])))
+        heading = float(np.interp(scan.t, self.truth_times, self._truth_heading))
         c, s = math.cos(heading), math.sin(heading)
         x = truth[0] + c * scan.poses[:, 0] - s * scan.poses[:, 1]
         y = truth[1] + s * scan.poses[:, 0] + c * scan.poses[:, 1]
@@ -537,10 +535,6 @@ class _StreamState:
 
 
 RECENT = 256  # encoder readings kept for placing a scan's rays (5 s at 50 Hz)
-
-
-def _has_odometry(group: list[Reading]) -> bool:
-    return any(r.odometry is not None for r in group)
 
 
 def _ordered(group: list[Reading]) -> list[Reading]:

@@ -249,6 +249,20 @@ class Lidar:
         return self.scene.landmark_ids[indices].astype(np.int64)
 
 
+def landmark_measurement(observed: Observations,
+                         positions: dict[int, tuple[float, float]],
+                         bias: NDArray[np.float64], R: NDArray[np.float64],
+                         t: float) -> Measurement:
+    """A scan's observations as the estimators get them: a range-bearing measurement at
+    ``t`` [s] of the landmarks they name (each one's map ``positions``; NaN for one named by
+    none), less the ``bias`` (range [m], bearing [rad]) a calibration measured, with the
+    per-landmark ``R``. A run's lidar and a bag's replay make it alike."""
+    z = range_bearing_residual(np.column_stack([observed.ranges, observed.bearings]), bias)
+    at = np.array([positions.get(int(i), (np.nan, np.nan))
+                   for i in observed.ids]).reshape(-1, 2)
+    return Measurement(RANGE_BEARING, z, at, R, observed.ids, t)
+
+
 def lidar_to_base(offset: tuple[float, float, float], distance: NDArray[np.float64],
                   bearing: NDArray[np.float64]) -> tuple[NDArray[np.float64],
                                                          NDArray[np.float64]]:
@@ -409,11 +423,7 @@ class LidarSensor:
         kinds: tuple[str, ...] = ()
         if self.faults:
             scan, observed, spurious, kinds = self._with_faults(began, scan, observed)
-        z = range_bearing_residual(np.column_stack([observed.ranges, observed.bearings]),
-                                   self.bias)
-        at = np.array([self._positions.get(int(i), (np.nan, np.nan))
-                       for i in observed.ids]).reshape(-1, 2)
-        measurement = Measurement(RANGE_BEARING, z, at, self.R, observed.ids, began)
+        measurement = landmark_measurement(observed, self._positions, self.bias, self.R, began)
         reading = Reading(self.name, began, measurement=measurement,
                           raw=ScanRecord(began, scan, observed, spurious, kinds,
                                          self.lidar.in_view(scan)),
